@@ -1,0 +1,242 @@
+//! Error-state EKF mechanics: covariance propagation with a block-sparse
+//! transition, the Joseph-form update with χ² gating, and injection.
+//!
+//! Formulation after Solà, "Quaternion kinematics for the error-state Kalman
+//! filter" (2017): the nominal state integrates the motion model, the error
+//! state's covariance is propagated with the linearised transition `F` and
+//! corrected by measurements; each correction is injected into the nominal
+//! state and the error reset to zero. The reset Jacobian `I − [½δθ]×` is
+//! taken as identity (its effect is second order in the correction).
+
+use nalgebra::{Matrix3, SMatrix, SVector};
+
+use crate::state::{ErrCov, ErrJac, ErrVec, NominalState, ERR_DIM};
+
+/// What happened to a measurement offered to the filter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outcome {
+    /// Fused; carries the normalised innovation squared `νᵀ S⁻¹ ν`.
+    Fused(f64),
+    /// Rejected by the χ² gate; carries the normalised innovation squared.
+    Gated(f64),
+    /// Not usable: a singular innovation covariance or a non-finite result.
+    Invalid,
+    /// Deliberately not fused (a model's validity condition failed, e.g. too
+    /// much tilt for the rangefinder, or the filter is not yet initialised).
+    Skipped,
+}
+
+/// A transition `F = I + Σ_k E_{r_k} B_k E_{c_k}ᵀ`: identity plus 3×3 blocks
+/// `B_k` at (row block `r_k`, column block `c_k`). Propagating with it costs
+/// O(blocks · n) instead of the O(n³) of a dense product.
+#[derive(Clone, Debug, Default)]
+pub struct BlockTransition {
+    blocks: [(usize, usize, Matrix3<f64>); Self::MAX_BLOCKS],
+    len: usize,
+}
+
+impl BlockTransition {
+    /// Most blocks a transition may have.
+    pub const MAX_BLOCKS: usize = 8;
+
+    /// Adds block `b` at error-state rows `row..row+3`, columns `col..col+3`
+    /// (to the identity, so a diagonal block holds `F_kk − I`).
+    pub fn add(&mut self, row: usize, col: usize, b: Matrix3<f64>) {
+        assert!(self.len < Self::MAX_BLOCKS, "too many transition blocks");
+        self.blocks[self.len] = (row, col, b);
+        self.len += 1;
+    }
+
+    /// The dense matrix (for tests).
+    pub fn dense(&self) -> ErrCov {
+        let mut f = ErrCov::identity();
+        for (row, col, b) in &self.blocks[..self.len] {
+            let mut view = f.fixed_view_mut::<3, 3>(*row, *col);
+            view += b;
+        }
+        f
+    }
+
+    /// `F P` without forming `F`.
+    fn left_multiply(&self, p: &ErrCov) -> ErrCov {
+        let mut fp = *p;
+        for (row, col, b) in &self.blocks[..self.len] {
+            let delta: SMatrix<f64, 3, ERR_DIM> = b * p.fixed_rows::<3>(*col);
+            let mut rows = fp.fixed_rows_mut::<3>(*row);
+            rows += delta;
+        }
+        fp
+    }
+
+    /// `P ← F P Fᵀ + Q` with `Q` given by the caller afterwards.
+    pub fn propagate(&self, p: &mut ErrCov) {
+        let fp = self.left_multiply(p);
+        // F (F P)ᵀ = F P Fᵀ, as P is symmetric.
+        *p = self.left_multiply(&fp.transpose());
+        symmetrize(p);
+    }
+}
+
+/// Makes `p` exactly symmetric: `(P + Pᵀ) / 2`.
+pub fn symmetrize(p: &mut ErrCov) {
+    for r in 0..ERR_DIM {
+        for c in (r + 1)..ERR_DIM {
+            let mean = 0.5 * (p[(r, c)] + p[(c, r)]);
+            p[(r, c)] = mean;
+            p[(c, r)] = mean;
+        }
+    }
+}
+
+/// The filter: nominal state and error-state covariance.
+#[derive(Clone, Debug)]
+pub struct Ekf {
+    /// Nominal state.
+    pub x: NominalState,
+    /// Error-state covariance.
+    pub p: ErrCov,
+}
+
+impl Ekf {
+    /// A filter at `x` with covariance `p`.
+    pub fn new(x: NominalState, p: ErrCov) -> Self {
+        Self { x, p }
+    }
+
+    /// Fuses a measurement with innovation `ν = z − h(x)`, Jacobian
+    /// `H = ∂h/∂δx` and noise covariance `R`, unless its normalised
+    /// innovation squared exceeds `gate`.
+    ///
+    /// The covariance update is the Joseph form
+    /// `P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ`, expanded as
+    /// `P − K Uᵀ − U Kᵀ + K S Kᵀ` with `U = P Hᵀ`, `S = H U + R`: exact for any
+    /// gain and O(M n²) rather than O(n³).
+    pub fn update<const M: usize>(
+        &mut self,
+        innovation: &SVector<f64, M>,
+        h: &ErrJac<M>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+    ) -> Outcome {
+        if !innovation.iter().all(|v| v.is_finite()) || !h.iter().all(|v| v.is_finite()) {
+            return Outcome::Invalid;
+        }
+        let u: SMatrix<f64, ERR_DIM, M> = self.p * h.transpose();
+        let s: SMatrix<f64, M, M> = h * u + r;
+        let Some(chol) = s.cholesky() else {
+            return Outcome::Invalid;
+        };
+        let s_inv_nu = chol.solve(innovation);
+        let nis = innovation.dot(&s_inv_nu);
+        if !nis.is_finite() {
+            return Outcome::Invalid;
+        }
+        if nis > gate {
+            return Outcome::Gated(nis);
+        }
+        // K = U S⁻¹, computed as (S⁻¹ Uᵀ)ᵀ since S is symmetric.
+        let k: SMatrix<f64, ERR_DIM, M> = chol.solve(&u.transpose()).transpose();
+        let dx: ErrVec = k * innovation;
+        let ks = k * s;
+        let mut p_new = self.p - k * u.transpose() - u * k.transpose() + ks * k.transpose();
+        symmetrize(&mut p_new);
+        let diagonal_ok = (0..ERR_DIM).all(|i| p_new[(i, i)] >= 0.0 && p_new[(i, i)].is_finite());
+        if !diagonal_ok || !dx.iter().all(|v| v.is_finite()) {
+            return Outcome::Invalid;
+        }
+        let mut x_new = self.x.clone();
+        x_new.inject(&dx);
+        if !x_new.is_finite() {
+            return Outcome::Invalid;
+        }
+        self.x = x_new;
+        self.p = p_new;
+        Outcome::Fused(nis)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_spd(seed: u64) -> ErrCov {
+        // A deterministic SPD matrix: A Aᵀ + I.
+        let mut a = ErrCov::zeros();
+        let mut state = seed;
+        for v in a.iter_mut() {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            *v = ((state >> 33) as f64 / (1u64 << 31) as f64) - 0.5;
+        }
+        a * a.transpose() + ErrCov::identity()
+    }
+
+    #[test]
+    fn block_propagation_equals_dense_product() {
+        let p0 = random_spd(7);
+        let mut f = BlockTransition::default();
+        f.add(
+            0,
+            0,
+            Matrix3::new(0.1, 0.2, 0.0, -0.3, 0.0, 0.1, 0.0, 0.05, -0.02),
+        );
+        f.add(0, 9, Matrix3::identity() * -0.01);
+        f.add(
+            3,
+            0,
+            Matrix3::new(0.0, 0.4, -0.2, 0.1, 0.0, 0.3, 0.2, -0.1, 0.0),
+        );
+        f.add(6, 3, Matrix3::identity() * 0.01);
+        let dense = f.dense();
+        let expected = dense * p0 * dense.transpose();
+        let mut p = p0;
+        f.propagate(&mut p);
+        assert!((p - expected).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn joseph_update_matches_textbook_form() {
+        let p0 = random_spd(11);
+        let mut ekf = Ekf::new(NominalState::default(), p0);
+        let mut h = ErrJac::<2>::zeros();
+        h[(0, 6)] = 1.0;
+        h[(1, 7)] = 0.5;
+        h[(1, 0)] = -0.3;
+        let r = SMatrix::<f64, 2, 2>::identity() * 0.01;
+        let nu = SVector::<f64, 2>::new(0.1, -0.05);
+        let s = h * p0 * h.transpose() + r;
+        let k = p0 * h.transpose() * s.try_inverse().unwrap();
+        let i_kh = ErrCov::identity() - k * h;
+        let expected = i_kh * p0 * i_kh.transpose() + k * r * k.transpose();
+        assert!(matches!(
+            ekf.update(&nu, &h, &r, f64::INFINITY),
+            Outcome::Fused(_)
+        ));
+        assert!((ekf.p - expected).abs().max() < 1e-10);
+        let dx = k * nu;
+        assert!((ekf.x.p_tb_w.x - dx[6]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gate_rejects_large_innovation_and_leaves_state_alone() {
+        let mut ekf = Ekf::new(NominalState::default(), ErrCov::identity() * 0.01);
+        let mut h = ErrJac::<1>::zeros();
+        h[(0, 6)] = 1.0;
+        let r = SMatrix::<f64, 1, 1>::new(0.01);
+        let nu = SVector::<f64, 1>::new(10.0);
+        assert!(matches!(ekf.update(&nu, &h, &r, 9.0), Outcome::Gated(_)));
+        assert_eq!(ekf.x, NominalState::default());
+    }
+
+    #[test]
+    fn nan_innovation_is_invalid_and_harmless() {
+        let mut ekf = Ekf::new(NominalState::default(), ErrCov::identity());
+        let mut h = ErrJac::<1>::zeros();
+        h[(0, 6)] = 1.0;
+        let r = SMatrix::<f64, 1, 1>::new(0.01);
+        let nu = SVector::<f64, 1>::new(f64::NAN);
+        assert_eq!(ekf.update(&nu, &h, &r, f64::INFINITY), Outcome::Invalid);
+        assert!(ekf.x.is_finite());
+    }
+}

@@ -1,0 +1,786 @@
+//! The asynchronous fusion engine, the paper's Algorithm 1.
+//!
+//! Events arrive in any order. Each is held in a time-sorted buffer until it
+//! is older than the newest event by the lag window; then it is fused at its
+//! own timestamp: the state is predicted to that time (splitting the IMU
+//! interval: the last IMU sample is held up to the measurement, and the
+//! prediction continues from there when the next sample arrives) and the
+//! measurement's model is dispatched by sensor. Events older than the last
+//! fused one are dropped and counted late. Every event ends in exactly one
+//! counter per sensor: fused, gated (χ²), late, invalid (unusable value or
+//! singular model) or skipped (a model's validity condition, or waiting for
+//! initialisation).
+//!
+//! The engine allocates only when it is built: its buffer has a fixed capacity
+//! set from the lag, growing (rarely) only if a burst overfills it.
+
+use std::collections::VecDeque;
+
+use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
+
+use crate::config::{Config, ConfigError, FlowModel, MotionModel};
+use crate::event::{Event, Measurement, Sensor};
+use crate::filter::{Ekf, Outcome};
+use crate::gating::chi2_threshold;
+use crate::init::{multilaterate, BurstRange, HeightPrior, BURST_CAPACITY};
+use crate::math::{exp_so3, log_so3, quat_from_wxyz, yaw_rotation};
+use crate::models::imu::{ImuNoise, RandomWalks};
+use crate::models::kinematic::KinematicNoise;
+use crate::models::optical_flow::FlowParams;
+use crate::models::rangefinder::RangefinderParams;
+use crate::models::uwb_range::PairGeometry;
+use crate::models::{
+    attitude, barometer, imu, kinematic, magnetometer, optical_flow, rangefinder, uwb_range,
+};
+use crate::rig::Rig;
+use crate::state::{idx, ErrCov, NominalState};
+
+/// Column names of an estimate row (DESIGN.md's estimate file).
+pub const ESTIMATE_COLUMNS: [&str; 20] = [
+    "t", "px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "var_px", "var_py", "var_pz",
+    "var_vx", "var_vy", "var_vz", "cov_pxpy", "cov_pxpz", "cov_pypz",
+];
+
+/// One estimate: see [`ESTIMATE_COLUMNS`]; `p_tb_w` (m), `v_tb_w` (m/s),
+/// `q_wb` (w-first), then position and velocity covariance terms.
+pub type EstimateRow = [f64; 20];
+
+/// Ranges longer than this are invalid, m.
+pub const MAX_RANGE: f64 = 1000.0;
+/// The multilateration burst spans at most this long, s.
+const INIT_WINDOW: f64 = 0.3;
+/// A start whose range residual is larger than this is not accepted, m.
+const INIT_MAX_RMS: f64 = 0.3;
+/// σ of the rangefinder-derived height used by the start, m.
+const INIT_HEIGHT_SIGMA: f64 = 0.05;
+/// Target attitude is not extrapolated further than this past its last message, s.
+const TARGET_EXTRAPOLATION_LIMIT: f64 = 0.5;
+/// The IMU is not held longer than this over a gap; the prediction waits, s.
+const IMU_HOLD_LIMIT: f64 = 0.1;
+
+/// What happened to one sensor's events.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SensorCounters {
+    /// Fused into the estimate (for IMU and target: used).
+    pub fused: u64,
+    /// Rejected by the χ² gate.
+    pub gated: u64,
+    /// Older than the lag window allows.
+    pub late: u64,
+    /// Unusable values (non-finite, unknown antenna, impossible range) or a
+    /// singular model.
+    pub invalid: u64,
+    /// Not used by design: validity condition of the model, or before the
+    /// filter was initialised.
+    pub skipped: u64,
+}
+
+/// Counters of every sensor, indexed by [`Sensor::index`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters(pub [SensorCounters; Sensor::COUNT]);
+
+impl Counters {
+    /// Counters of one sensor.
+    pub fn get(&self, sensor: Sensor) -> &SensorCounters {
+        &self.0[sensor.index()]
+    }
+
+    fn get_mut(&mut self, sensor: Sensor) -> &mut SensorCounters {
+        &mut self.0[sensor.index()]
+    }
+}
+
+/// The fixed parameters the engine derives from its configuration.
+#[derive(Clone, Debug)]
+struct Settings {
+    motion_model: MotionModel,
+    lag: f64,
+    imu_noise: ImuNoise,
+    kinematic_noise: KinematicNoise,
+    flow: FlowParams,
+    flow_model: FlowModel,
+    flow_min_quality: f64,
+    rangefinder: RangefinderParams,
+    rangefinder_max_range: f64,
+    mag_field_w: Vector3<f64>,
+    target_extrapolate: bool,
+    estimate_range_bias: bool,
+    estimate_target_velocity: bool,
+    gate_1d: [f64; Sensor::COUNT],
+    gate_2d: [f64; Sensor::COUNT],
+    gate_3d: [f64; Sensor::COUNT],
+}
+
+/// Received target attitude messages.
+#[derive(Clone, Copy, Debug)]
+struct TargetAttitude {
+    latest: Option<(f64, UnitQuaternion<f64>)>,
+    previous: Option<(f64, UnitQuaternion<f64>)>,
+}
+
+impl TargetAttitude {
+    /// `q_wt` at time `t`: the last message held, or extrapolated from the
+    /// last two at their rate of turn; identity before any message.
+    fn at(&self, t: f64, extrapolate: bool) -> UnitQuaternion<f64> {
+        match (self.latest, self.previous) {
+            (Some((t2, q2)), Some((t1, q1))) if extrapolate && t2 > t1 => {
+                let omega_t = log_so3(&(q1.inverse() * q2)) / (t2 - t1);
+                let horizon = (t - t2).clamp(0.0, TARGET_EXTRAPOLATION_LIMIT);
+                q2 * exp_so3(&(omega_t * horizon))
+            }
+            (Some((_, q)), _) => q,
+            _ => UnitQuaternion::identity(),
+        }
+    }
+}
+
+/// The estimator: filter, reorder buffer, start-up and counters.
+#[derive(Clone, Debug)]
+pub struct Engine {
+    config: Config,
+    settings: Settings,
+    rig: Rig,
+    ekf: Ekf,
+    initialized: bool,
+    t_state: f64,
+    buffer: VecDeque<(u64, Event)>,
+    sequence: u64,
+    newest_t: f64,
+    fused_until: f64,
+    last_imu: Option<(f64, Vector3<f64>, Vector3<f64>)>,
+    target: TargetAttitude,
+    burst: [(f64, BurstRange); BURST_CAPACITY],
+    burst_len: usize,
+    latest_rangefinder: Option<(f64, f64)>,
+    latest_attitude: Option<UnitQuaternion<f64>>,
+    baro_started: bool,
+    yaw_offset_active: bool,
+    counters: Counters,
+}
+
+fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
+    let g = &config.filter.gate;
+    let mut out = [f64::INFINITY; Sensor::COUNT];
+    out[Sensor::Uwb.index()] = chi2_threshold(dof, g.uwb);
+    out[Sensor::Flow.index()] = chi2_threshold(dof, g.flow);
+    out[Sensor::Rangefinder.index()] = chi2_threshold(dof, g.rangefinder);
+    out[Sensor::Baro.index()] = chi2_threshold(dof, g.baro);
+    out[Sensor::Mag.index()] = chi2_threshold(dof, g.mag);
+    out[Sensor::Attitude.index()] = chi2_threshold(dof, g.attitude);
+    out
+}
+
+fn is_finite3(v: &Vector3<f64>) -> bool {
+    v.iter().all(|c| c.is_finite())
+}
+
+impl Engine {
+    /// An engine for `config`, or the first problem with it.
+    pub fn new(config: Config) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let n = &config.noise;
+        let f = &config.filter;
+        let settings = Settings {
+            motion_model: config.motion_model,
+            lag: f.lag,
+            imu_noise: ImuNoise {
+                gyro: n.gyro,
+                accel: n.accel,
+                gyro_bias_rw: n.gyro_bias_rw,
+                accel_bias_rw: n.accel_bias_rw,
+                target_accel: n.target_accel,
+            },
+            kinematic_noise: KinematicNoise {
+                accel: n.kinematic_accel,
+                attitude: n.kinematic_attitude,
+            },
+            flow: FlowParams {
+                target_height: config.target_height,
+                scale: config.flow_scale,
+                min_height: f.flow_min_height,
+            },
+            flow_model: f.flow_model,
+            flow_min_quality: f.flow_min_quality,
+            rangefinder: RangefinderParams {
+                target_height: config.target_height,
+                max_tilt: f.rangefinder_max_tilt,
+            },
+            rangefinder_max_range: f.rangefinder_max_range,
+            mag_field_w: Vector3::from(config.mag_field_w).normalize(),
+            target_extrapolate: f.target_extrapolate,
+            estimate_range_bias: f.estimate_range_bias,
+            estimate_target_velocity: f.estimate_target_velocity,
+            gate_1d: gates(&config, 1),
+            gate_2d: gates(&config, 2),
+            gate_3d: gates(&config, 3),
+        };
+        let rig = Rig::from_config(&config);
+        let capacity = 64 + (f.lag * 2000.0).min(1.0e6) as usize;
+        let empty_range = BurstRange {
+            pair: PairGeometry {
+                a_i_b: Vector3::zeros(),
+                a_j_t: Vector3::zeros(),
+                q_wt: UnitQuaternion::identity(),
+                offset: 0.0,
+                bias_slot: None,
+            },
+            range: 0.0,
+        };
+        Ok(Self {
+            config,
+            settings,
+            rig,
+            ekf: Ekf::new(NominalState::default(), ErrCov::zeros()),
+            initialized: false,
+            t_state: f64::NEG_INFINITY,
+            buffer: VecDeque::with_capacity(capacity),
+            sequence: 0,
+            newest_t: f64::NEG_INFINITY,
+            fused_until: f64::NEG_INFINITY,
+            last_imu: None,
+            target: TargetAttitude {
+                latest: None,
+                previous: None,
+            },
+            burst: [(0.0, empty_range); BURST_CAPACITY],
+            burst_len: 0,
+            latest_rangefinder: None,
+            latest_attitude: None,
+            baro_started: false,
+            yaw_offset_active: false,
+            counters: Counters::default(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The filter (nominal state and covariance).
+    pub fn filter(&self) -> &Ekf {
+        &self.ekf
+    }
+
+    /// True once the start-up multilateration has succeeded.
+    pub fn is_initialized(&self) -> bool {
+        self.initialized
+    }
+
+    /// Time of the state, s (−∞ before the first fused event).
+    pub fn time(&self) -> f64 {
+        self.t_state
+    }
+
+    /// Per-sensor counters.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// Offers an event; fuses every buffered event that has left the lag window.
+    pub fn push(&mut self, event: Event) {
+        self.push_observed(event, |_, _| {});
+    }
+
+    /// As [`Engine::push`], calling `observer(t, filter)` after each event
+    /// fused (or used) while the filter is initialised.
+    pub fn push_observed(&mut self, event: Event, mut observer: impl FnMut(f64, &Ekf)) {
+        let sensor = event.measurement.sensor();
+        if !event.t.is_finite() {
+            self.counters.get_mut(sensor).invalid += 1;
+            return;
+        }
+        if event.t < self.fused_until {
+            self.counters.get_mut(sensor).late += 1;
+            return;
+        }
+        self.insert_sorted(event);
+        self.newest_t = self.newest_t.max(event.t);
+        let release_before = self.newest_t - self.settings.lag;
+        while let Some((_, front)) = self.buffer.front() {
+            if front.t > release_before {
+                break;
+            }
+            let (_, ready) = self.buffer.pop_front().expect("front exists");
+            self.process(ready, &mut observer);
+        }
+    }
+
+    /// Fuses everything still held in the lag window.
+    pub fn flush(&mut self) {
+        self.flush_observed(|_, _| {});
+    }
+
+    /// As [`Engine::flush`], with an observer as in [`Engine::push_observed`].
+    pub fn flush_observed(&mut self, mut observer: impl FnMut(f64, &Ekf)) {
+        while let Some((_, ready)) = self.buffer.pop_front() {
+            self.process(ready, &mut observer);
+        }
+    }
+
+    /// The current estimate row, or `None` before initialisation.
+    pub fn estimate(&self) -> Option<EstimateRow> {
+        self.initialized
+            .then(|| estimate_row(self.t_state, &self.ekf))
+    }
+
+    fn insert_sorted(&mut self, event: Event) {
+        let key = event.order_key();
+        let sequence = self.sequence;
+        self.sequence += 1;
+        // Events mostly arrive in order: search from the back.
+        let mut position = self.buffer.len();
+        while position > 0 {
+            let (other_seq, other) = &self.buffer[position - 1];
+            let other_key = other.order_key();
+            if other_key < key || (other_key == key && *other_seq < sequence) {
+                break;
+            }
+            position -= 1;
+        }
+        self.buffer.insert(position, (sequence, event));
+    }
+
+    fn process(&mut self, event: Event, observer: &mut impl FnMut(f64, &Ekf)) {
+        self.fused_until = event.t;
+        let sensor = event.measurement.sensor();
+        let outcome = self.dispatch(&event);
+        let counter = self.counters.get_mut(sensor);
+        match outcome {
+            Outcome::Fused(_) => counter.fused += 1,
+            Outcome::Gated(_) => counter.gated += 1,
+            Outcome::Invalid => counter.invalid += 1,
+            Outcome::Skipped => counter.skipped += 1,
+        }
+        if self.initialized && matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
+            observer(self.t_state, &self.ekf);
+        }
+    }
+
+    fn random_walks(&self) -> RandomWalks {
+        let n = &self.config.noise;
+        RandomWalks {
+            baro_offset: if self.baro_started {
+                n.baro_offset_rw
+            } else {
+                0.0
+            },
+            target_velocity: if self.settings.estimate_target_velocity {
+                n.target_velocity_rw
+            } else {
+                0.0
+            },
+            yaw_offset: if self.yaw_offset_active {
+                n.yaw_offset_rw
+            } else {
+                0.0
+            },
+            range_bias: if self.settings.estimate_range_bias {
+                n.range_bias_rw
+            } else {
+                0.0
+            },
+            range_bias_slots: if self.settings.estimate_range_bias {
+                self.rig.pair_count()
+            } else {
+                0
+            },
+        }
+    }
+
+    /// Predicts the state to `t` with the motion model.
+    fn predict_to(&mut self, t: f64) {
+        if !self.initialized || t <= self.t_state {
+            return;
+        }
+        let walks = self.random_walks();
+        match self.settings.motion_model {
+            MotionModel::Kinematic => {
+                kinematic::propagate(
+                    &mut self.ekf,
+                    t - self.t_state,
+                    &self.settings.kinematic_noise,
+                    &walks,
+                );
+                self.t_state = t;
+            }
+            MotionModel::Inertial => {
+                if let Some((t_imu, gyro_b, accel_b)) = self.last_imu {
+                    // Hold the last sample over at most IMU_HOLD_LIMIT past it.
+                    let until = t.min(t_imu + IMU_HOLD_LIMIT);
+                    if until > self.t_state {
+                        imu::propagate(
+                            &mut self.ekf,
+                            &gyro_b,
+                            &accel_b,
+                            until - self.t_state,
+                            &self.settings.imu_noise,
+                            &walks,
+                        );
+                    }
+                }
+                self.t_state = t;
+            }
+        }
+    }
+
+    fn dispatch(&mut self, event: &Event) -> Outcome {
+        let t = event.t;
+        match event.measurement {
+            Measurement::Target { q_wt } => {
+                let Some(q_wt) = quat_from_wxyz(q_wt) else {
+                    return Outcome::Invalid;
+                };
+                self.target.previous = self.target.latest;
+                self.target.latest = Some((t, q_wt));
+                Outcome::Fused(0.0)
+            }
+            Measurement::Imu { gyro_b, accel_b } => {
+                if !is_finite3(&gyro_b) || !is_finite3(&accel_b) {
+                    return Outcome::Invalid;
+                }
+                if self.settings.motion_model == MotionModel::Kinematic {
+                    return Outcome::Skipped;
+                }
+                self.predict_to(t);
+                self.last_imu = Some((t, gyro_b, accel_b));
+                Outcome::Fused(0.0)
+            }
+            Measurement::Uwb {
+                requester,
+                responder,
+                range,
+            } => self.fuse_range(t, requester, responder, range),
+            Measurement::Flow { flow_b, quality } => {
+                if !flow_b.iter().all(|c| c.is_finite()) || !quality.is_finite() {
+                    return Outcome::Invalid;
+                }
+                if quality < self.settings.flow_min_quality {
+                    return Outcome::Skipped;
+                }
+                if !self.initialized {
+                    return Outcome::Skipped;
+                }
+                self.predict_to(t);
+                let gate = self.settings.gate_2d[Sensor::Flow.index()];
+                let sigma = self.config.noise.flow;
+                match self.settings.flow_model {
+                    FlowModel::Full => {
+                        match optical_flow::innovation(&self.ekf.x, &self.settings.flow, flow_b) {
+                            Some((nu, h)) => {
+                                let r = SMatrix::<f64, 2, 2>::identity() * (sigma * sigma);
+                                self.ekf.update(&nu, &h, &r, gate)
+                            }
+                            None => Outcome::Skipped,
+                        }
+                    }
+                    FlowModel::Augmented => {
+                        match optical_flow::augmented_velocity(
+                            &self.ekf.x,
+                            &self.settings.flow,
+                            flow_b,
+                            sigma,
+                        ) {
+                            Some((nu, h, r)) => {
+                                let gate = self.settings.gate_3d[Sensor::Flow.index()];
+                                self.ekf.update(&nu, &h, &r, gate)
+                            }
+                            None => Outcome::Skipped,
+                        }
+                    }
+                }
+            }
+            Measurement::Rangefinder { range } => {
+                if !range.is_finite() || range <= 0.0 || range > self.settings.rangefinder_max_range
+                {
+                    return Outcome::Invalid;
+                }
+                self.latest_rangefinder = Some((t, range));
+                if !self.initialized {
+                    return Outcome::Skipped;
+                }
+                self.predict_to(t);
+                match rangefinder::innovation(&self.ekf.x, &self.settings.rangefinder, range) {
+                    Some((nu, h)) => {
+                        let sigma = self.config.noise.rangefinder;
+                        let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                        self.ekf.update(
+                            &nu,
+                            &h,
+                            &r,
+                            self.settings.gate_1d[Sensor::Rangefinder.index()],
+                        )
+                    }
+                    None => Outcome::Skipped,
+                }
+            }
+            Measurement::Baro { altitude } => {
+                if !altitude.is_finite() {
+                    return Outcome::Invalid;
+                }
+                if !self.initialized {
+                    return Outcome::Skipped;
+                }
+                self.predict_to(t);
+                let sigma = self.config.noise.baro;
+                if !self.baro_started {
+                    // The offset is unknown until the first reading: start it
+                    // there, as uncertain as the height and the reading.
+                    self.baro_started = true;
+                    self.ekf.x.b0 = altitude - self.ekf.x.p_tb_w.z;
+                    let p_zz = self.ekf.p[(idx::POS + 2, idx::POS + 2)];
+                    self.ekf.p[(idx::BARO_OFFSET, idx::BARO_OFFSET)] = p_zz + sigma * sigma;
+                    self.ekf.p[(idx::BARO_OFFSET, idx::POS + 2)] = -p_zz;
+                    self.ekf.p[(idx::POS + 2, idx::BARO_OFFSET)] = -p_zz;
+                    return Outcome::Fused(0.0);
+                }
+                let (nu, h) = barometer::innovation(&self.ekf.x, altitude);
+                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                self.ekf
+                    .update(&nu, &h, &r, self.settings.gate_1d[Sensor::Baro.index()])
+            }
+            Measurement::Mag { mag_b } => {
+                if !is_finite3(&mag_b) {
+                    return Outcome::Invalid;
+                }
+                if !self.initialized {
+                    return Outcome::Skipped;
+                }
+                self.predict_to(t);
+                match magnetometer::innovation(&self.ekf.x, &self.settings.mag_field_w, &mag_b) {
+                    Some((nu, h)) => {
+                        let sigma = self.config.noise.mag;
+                        let r = Matrix3::identity() * (sigma * sigma);
+                        self.ekf
+                            .update(&nu, &h, &r, self.settings.gate_3d[Sensor::Mag.index()])
+                    }
+                    None => Outcome::Invalid,
+                }
+            }
+            Measurement::Attitude { q_wb } => {
+                let Some(q_ahrs) = quat_from_wxyz(q_wb) else {
+                    return Outcome::Invalid;
+                };
+                self.latest_attitude = Some(q_ahrs);
+                if !self.initialized {
+                    return Outcome::Skipped;
+                }
+                self.predict_to(t);
+                if !self.yaw_offset_active {
+                    // First message after the start: the offset is whatever
+                    // rotates our yaw onto the source's.
+                    let offset = q_ahrs * self.ekf.x.q_wb.inverse();
+                    self.ekf.x.yaw_offset = offset.euler_angles().2;
+                    let sigma = self.config.initial.yaw_sigma;
+                    self.ekf.p[(idx::YAW_OFFSET, idx::YAW_OFFSET)] = sigma * sigma;
+                    self.yaw_offset_active = true;
+                }
+                let (nu, h) = attitude::innovation(&self.ekf.x, &q_ahrs);
+                let n = &self.config.noise;
+                let r = attitude::noise(n.attitude_roll_pitch, n.attitude_yaw);
+                self.ekf
+                    .update(&nu, &h, &r, self.settings.gate_3d[Sensor::Attitude.index()])
+            }
+        }
+    }
+
+    fn pair_geometry(
+        &self,
+        t: f64,
+        pair: usize,
+        requester: usize,
+        responder: usize,
+    ) -> PairGeometry {
+        PairGeometry {
+            a_i_b: self.rig.requesters_b[requester],
+            a_j_t: self.rig.responders_t[responder],
+            q_wt: self.target.at(t, self.settings.target_extrapolate),
+            offset: self.rig.range_offset(pair),
+            bias_slot: self.settings.estimate_range_bias.then_some(pair),
+        }
+    }
+
+    fn fuse_range(&mut self, t: f64, requester: usize, responder: usize, range: f64) -> Outcome {
+        let Some(pair) = self.rig.pair(requester, responder) else {
+            return Outcome::Invalid;
+        };
+        if !range.is_finite() || range <= 0.0 || range > MAX_RANGE {
+            return Outcome::Invalid;
+        }
+        let geometry = self.pair_geometry(t, pair, requester, responder);
+        if !self.initialized {
+            self.collect_for_start(t, geometry, range);
+            return Outcome::Skipped;
+        }
+        self.predict_to(t);
+        match uwb_range::innovation(&self.ekf.x, &geometry, range) {
+            Some((nu, h)) => {
+                let sigma = self.config.noise.uwb_range;
+                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                self.ekf
+                    .update(&nu, &h, &r, self.settings.gate_1d[Sensor::Uwb.index()])
+            }
+            None => Outcome::Invalid,
+        }
+    }
+
+    /// Reference attitude for the start: the AHRS in the kinematic model,
+    /// else levelled from the last accelerometer sample (yaw zero).
+    fn reference_attitude(&self) -> UnitQuaternion<f64> {
+        match (
+            self.settings.motion_model,
+            self.latest_attitude,
+            self.last_imu,
+        ) {
+            (MotionModel::Kinematic, Some(q), _) => q,
+            (_, _, Some((_, _, f_b))) if f_b.norm() > 1.0 => {
+                let roll = f_b.y.atan2(f_b.z);
+                let pitch = (-f_b.x).atan2((f_b.y * f_b.y + f_b.z * f_b.z).sqrt());
+                UnitQuaternion::from_euler_angles(roll, pitch, 0.0)
+            }
+            (_, Some(q), _) => q,
+            _ => UnitQuaternion::identity(),
+        }
+    }
+
+    fn collect_for_start(&mut self, t: f64, pair: PairGeometry, range: f64) {
+        // Slide the window: drop ranges older than INIT_WINDOW, and the
+        // oldest when full.
+        let keep_from = self.burst[..self.burst_len]
+            .iter()
+            .position(|(tb, _)| *tb >= t - INIT_WINDOW)
+            .unwrap_or(self.burst_len);
+        let drop = if self.burst_len - keep_from == BURST_CAPACITY {
+            keep_from + 1
+        } else {
+            keep_from
+        };
+        self.burst.copy_within(drop..self.burst_len, 0);
+        self.burst_len -= drop;
+        self.burst[self.burst_len] = (t, BurstRange { pair, range });
+        self.burst_len += 1;
+
+        let ranges: Vec<BurstRange> = self.burst[..self.burst_len]
+            .iter()
+            .map(|(_, b)| *b)
+            .collect();
+        let span = t - self.burst[0].0;
+        let distinct = {
+            let mut seen = [false; 64];
+            let mut count = 0;
+            for b in &ranges {
+                let key = self
+                    .rig
+                    .requesters_b
+                    .iter()
+                    .position(|a| *a == b.pair.a_i_b)
+                    .unwrap_or(0)
+                    * 8
+                    + self
+                        .rig
+                        .responders_t
+                        .iter()
+                        .position(|a| *a == b.pair.a_j_t)
+                        .unwrap_or(0);
+                if key < seen.len() && !seen[key] {
+                    seen[key] = true;
+                    count += 1;
+                }
+            }
+            count
+        };
+        let pairs = self.rig.pair_count();
+        let enough =
+            distinct >= pairs.min(8) || (distinct >= pairs.min(4) && span >= 0.8 * INIT_WINDOW);
+        if !enough {
+            return;
+        }
+        let q_ref = self.reference_attitude();
+        let height = self.latest_rangefinder.and_then(|(t_rf, l)| {
+            let cos_tilt = q_ref.to_rotation_matrix().matrix()[(2, 2)];
+            (t - t_rf < INIT_WINDOW && cos_tilt > 0.5).then(|| HeightPrior {
+                z: l * cos_tilt - self.rig.target_height,
+                sigma: INIT_HEIGHT_SIGMA,
+            })
+        });
+        let Some(start) = multilaterate(&ranges, &q_ref, height) else {
+            return;
+        };
+        if start.rms_residual > INIT_MAX_RMS {
+            return;
+        }
+        self.start(t, &start, q_ref);
+    }
+
+    fn start(&mut self, t: f64, start: &crate::init::Start, q_ref: UnitQuaternion<f64>) {
+        let mut x = NominalState {
+            q_wb: yaw_rotation(start.yaw) * q_ref,
+            p_tb_w: start.p_tb_w,
+            ..NominalState::default()
+        };
+        let s = &self.config.initial;
+        let mut p = ErrCov::zeros();
+        let set = |p: &mut ErrCov, i: usize, sigma: f64| p[(i, i)] = sigma * sigma;
+        set(&mut p, idx::ATT, s.attitude_sigma);
+        set(&mut p, idx::ATT + 1, s.attitude_sigma);
+        set(&mut p, idx::ATT + 2, s.yaw_sigma);
+        for k in 0..3 {
+            set(&mut p, idx::VEL + k, s.velocity_sigma);
+            set(&mut p, idx::POS + k, s.position_sigma);
+            if self.settings.motion_model == MotionModel::Inertial {
+                set(&mut p, idx::GYRO_BIAS + k, s.gyro_bias_sigma);
+                set(&mut p, idx::ACCEL_BIAS + k, s.accel_bias_sigma);
+            }
+            if self.settings.estimate_target_velocity {
+                set(&mut p, idx::TARGET_VEL + k, s.target_velocity_sigma);
+            }
+        }
+        if self.settings.estimate_range_bias {
+            for k in 0..self.rig.pair_count() {
+                set(&mut p, idx::RANGE_BIAS + k, s.range_bias_sigma);
+            }
+        }
+        if self.settings.motion_model == MotionModel::Kinematic && self.latest_attitude.is_some() {
+            // q_ahrs = Rz(ψ_off) q_wb and q_wb = Rz(yaw) q_ahrs give ψ_off = −yaw.
+            x.yaw_offset = -start.yaw;
+            set(&mut p, idx::YAW_OFFSET, s.yaw_sigma);
+            self.yaw_offset_active = true;
+        }
+        self.ekf = Ekf::new(x, p);
+        self.t_state = t;
+        self.initialized = true;
+        self.burst_len = 0;
+        if let Some((_, gyro_b, accel_b)) = self.last_imu {
+            self.last_imu = Some((t, gyro_b, accel_b));
+        }
+    }
+}
+
+/// The estimate row of a filter at time `t`.
+pub fn estimate_row(t: f64, ekf: &Ekf) -> EstimateRow {
+    let x = &ekf.x;
+    let p = &ekf.p;
+    let (pi, vi) = (idx::POS, idx::VEL);
+    [
+        t,
+        x.p_tb_w.x,
+        x.p_tb_w.y,
+        x.p_tb_w.z,
+        x.v_tb_w.x,
+        x.v_tb_w.y,
+        x.v_tb_w.z,
+        x.q_wb.w,
+        x.q_wb.i,
+        x.q_wb.j,
+        x.q_wb.k,
+        p[(pi, pi)],
+        p[(pi + 1, pi + 1)],
+        p[(pi + 2, pi + 2)],
+        p[(vi, vi)],
+        p[(vi + 1, vi + 1)],
+        p[(vi + 2, vi + 2)],
+        p[(pi, pi + 1)],
+        p[(pi, pi + 2)],
+        p[(pi + 1, pi + 2)],
+    ]
+}

@@ -1,0 +1,204 @@
+//! Start (and restart) of the filter: robust multilateration from a burst of
+//! ranges.
+//!
+//! The unknowns are the relative position `p_tb_w` and the yaw `ψ` of the MAV
+//! (`q_wb = Rz(ψ) ⊗ q_ref`, with `q_ref` a known reference attitude: levelled
+//! from the accelerometer, or the external AHRS). Roll and pitch are known
+//! from that reference. Ranges to two responders leave the position on a
+//! circle around their baseline and the antennas' lever arms (a fraction of
+//! a metre) hardly lift that; a height measurement (rangefinder) does. The
+//! cost is therefore multi-modal, and it is minimised by Gauss–Newton from a
+//! grid of starts around the responders, keeping the best, with Huber
+//! weights so a few outliers in the burst do not decide the start.
+
+use nalgebra::{Matrix4, UnitQuaternion, Vector3, Vector4};
+
+use crate::math::yaw_rotation;
+use crate::models::uwb_range::PairGeometry;
+
+/// Most ranges one burst holds.
+pub const BURST_CAPACITY: usize = 64;
+/// Huber threshold of the multilateration residuals, m.
+const HUBER_THRESHOLD: f64 = 0.1;
+/// Gauss–Newton iterations per start.
+const ITERATIONS: usize = 15;
+/// Azimuths of the starting grid around the responders.
+const START_AZIMUTHS: usize = 12;
+/// Elevations of the starting grid, rad.
+const START_ELEVATIONS: [f64; 3] = [-0.6, 0.0, 0.6];
+/// Yaws of the starting grid.
+const START_YAWS: usize = 4;
+
+/// One range of the burst.
+#[derive(Clone, Copy, Debug)]
+pub struct BurstRange {
+    /// The pair's geometry (lever arms, target attitude, offset).
+    pub pair: PairGeometry,
+    /// Measured range, m.
+    pub range: f64,
+}
+
+/// A known height of the MAV relative to the target frame origin, m, with its σ.
+#[derive(Clone, Copy, Debug)]
+pub struct HeightPrior {
+    /// `p_tb_w.z`, m.
+    pub z: f64,
+    /// 1σ, m.
+    pub sigma: f64,
+}
+
+/// The multilateration result.
+#[derive(Clone, Copy, Debug)]
+pub struct Start {
+    /// Position of the MAV relative to the target, w, m.
+    pub p_tb_w: Vector3<f64>,
+    /// Yaw to apply to the reference attitude, rad.
+    pub yaw: f64,
+    /// Root-mean-square range residual, m.
+    pub rms_residual: f64,
+}
+
+fn residual_and_gradient<'a>(
+    burst: &'a [BurstRange],
+    q_ref: &UnitQuaternion<f64>,
+    p: &Vector3<f64>,
+    yaw: f64,
+) -> impl Iterator<Item = (f64, Vector4<f64>)> + 'a {
+    let q_wb = yaw_rotation(yaw) * q_ref;
+    let p = *p;
+    burst.iter().map(move |b| {
+        let lever_w = q_wb * b.pair.a_i_b;
+        let r_w = p + lever_w - b.pair.q_wt * b.pair.a_j_t;
+        let distance = r_w.norm().max(1e-6);
+        let u = r_w / distance;
+        let d_yaw = u.dot(&Vector3::z().cross(&lever_w));
+        (
+            b.range - distance - b.pair.offset,
+            Vector4::new(u.x, u.y, u.z, d_yaw),
+        )
+    })
+}
+
+fn huber_weight(residual: f64) -> f64 {
+    let a = residual.abs();
+    if a <= HUBER_THRESHOLD {
+        1.0
+    } else {
+        HUBER_THRESHOLD / a
+    }
+}
+
+fn robust_cost(
+    burst: &[BurstRange],
+    q_ref: &UnitQuaternion<f64>,
+    p: &Vector3<f64>,
+    yaw: f64,
+    height: Option<HeightPrior>,
+) -> f64 {
+    let ranges: f64 = residual_and_gradient(burst, q_ref, p, yaw)
+        .map(|(r, _)| {
+            let a = r.abs();
+            if a <= HUBER_THRESHOLD {
+                0.5 * r * r
+            } else {
+                HUBER_THRESHOLD * (a - 0.5 * HUBER_THRESHOLD)
+            }
+        })
+        .sum();
+    let height_term = height.map_or(0.0, |h| {
+        let r = (p.z - h.z) / h.sigma * HUBER_THRESHOLD;
+        0.5 * r * r
+    });
+    ranges + height_term
+}
+
+/// Solves for position and yaw from a burst, or `None` when the burst cannot
+/// determine them (fewer than four ranges or three distinct pairs).
+pub fn multilaterate(
+    burst: &[BurstRange],
+    q_ref: &UnitQuaternion<f64>,
+    height: Option<HeightPrior>,
+) -> Option<Start> {
+    if burst.len() < 4 {
+        return None;
+    }
+    let mut distinct = 0usize;
+    for (k, b) in burst.iter().enumerate() {
+        let seen = burst[..k]
+            .iter()
+            .any(|o| o.pair.a_i_b == b.pair.a_i_b && o.pair.a_j_t == b.pair.a_j_t);
+        if !seen {
+            distinct += 1;
+        }
+    }
+    if distinct < 3 {
+        return None;
+    }
+    let n = burst.len() as f64;
+    let centre_w = burst
+        .iter()
+        .map(|b| b.pair.q_wt * b.pair.a_j_t)
+        .sum::<Vector3<f64>>()
+        / n;
+    let mean_range = burst.iter().map(|b| b.range).sum::<f64>() / n;
+
+    let mut best: Option<(f64, Vector3<f64>, f64)> = None;
+    for ia in 0..START_AZIMUTHS {
+        let azimuth = std::f64::consts::TAU * ia as f64 / START_AZIMUTHS as f64;
+        for &elevation in &START_ELEVATIONS {
+            for iy in 0..START_YAWS {
+                let mut p = centre_w
+                    + Vector3::new(
+                        azimuth.cos() * elevation.cos(),
+                        azimuth.sin() * elevation.cos(),
+                        elevation.sin(),
+                    ) * mean_range;
+                if let Some(h) = height {
+                    p.z = h.z;
+                }
+                let mut yaw = std::f64::consts::TAU * iy as f64 / START_YAWS as f64;
+                for _ in 0..ITERATIONS {
+                    let mut normal = Matrix4::<f64>::zeros();
+                    let mut rhs = Vector4::<f64>::zeros();
+                    for (r, g) in residual_and_gradient(burst, q_ref, &p, yaw) {
+                        let w = huber_weight(r);
+                        normal += g * g.transpose() * w;
+                        rhs += g * (r * w);
+                    }
+                    if let Some(h) = height {
+                        let w = (HUBER_THRESHOLD / h.sigma).powi(2);
+                        normal[(2, 2)] += w;
+                        rhs[2] += (h.z - p.z) * w;
+                    }
+                    // Levenberg damping keeps the step sane where the
+                    // geometry is weak (yaw from short lever arms).
+                    for k in 0..4 {
+                        normal[(k, k)] += 1e-6 + 1e-3 * normal[(k, k)];
+                    }
+                    let Some(step) = normal.cholesky().map(|c| c.solve(&rhs)) else {
+                        break;
+                    };
+                    p += step.fixed_rows::<3>(0);
+                    yaw += step[3];
+                    if step.norm() < 1e-6 {
+                        break;
+                    }
+                }
+                let cost = robust_cost(burst, q_ref, &p, yaw, height);
+                if cost.is_finite() && best.is_none_or(|(c, _, _)| cost < c) {
+                    best = Some((cost, p, yaw));
+                }
+            }
+        }
+    }
+    let (_, p, yaw) = best?;
+    let sum_sq: f64 = residual_and_gradient(burst, q_ref, &p, yaw)
+        .map(|(r, _)| r * r)
+        .sum();
+    let yaw = (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    Some(Start {
+        p_tb_w: p,
+        yaw,
+        rms_residual: (sum_sq / n).sqrt(),
+    })
+}

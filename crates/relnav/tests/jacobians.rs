@@ -1,0 +1,379 @@
+//! Every measurement Jacobian and motion-model transition against central
+//! finite differences on the error-state manifold, at random states.
+//!
+//! For a measurement with innovation `ν(x) = z − h(x)` the model's `H` must
+//! equal `−∂ν/∂δx`, column k estimated as `−(ν(x ⊕ εe_k) − ν(x ⊕ −εe_k)) / 2ε`.
+//! A sign or frame error in any model (a transposed rotation, a lever arm in
+//! the wrong frame, a flipped attitude perturbation) fails these tests.
+
+use nalgebra::{SVector, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use relnav::math::{exp_so3, log_so3};
+use relnav::models::optical_flow::FlowParams;
+use relnav::models::rangefinder::RangefinderParams;
+use relnav::models::uwb_range::PairGeometry;
+use relnav::models::{
+    attitude, barometer, imu, magnetometer, optical_flow, rangefinder, uwb_range,
+};
+use relnav::state::{idx, ErrJac, ErrVec, NominalState, ERR_DIM, MAX_BIAS_PAIRS};
+
+const EPS: f64 = 1e-6;
+/// Absolute tolerance on a Jacobian entry (FD truncation + rounding).
+const TOL: f64 = 1e-6;
+const STATES: usize = 25;
+
+fn random_vec(rng: &mut impl Rng, scale: f64) -> Vector3<f64> {
+    Vector3::new(
+        rng.gen_range(-scale..scale),
+        rng.gen_range(-scale..scale),
+        rng.gen_range(-scale..scale),
+    )
+}
+
+fn random_state(rng: &mut impl Rng) -> NominalState {
+    let tilt = random_vec(rng, 0.3);
+    let yaw = rng.gen_range(-3.0..3.0);
+    let mut range_bias = [0.0; MAX_BIAS_PAIRS];
+    for b in range_bias.iter_mut() {
+        *b = rng.gen_range(-0.3..0.3);
+    }
+    NominalState {
+        q_wb: UnitQuaternion::from_euler_angles(tilt.x, tilt.y, yaw),
+        v_tb_w: random_vec(rng, 2.0),
+        p_tb_w: Vector3::new(
+            rng.gen_range(-4.0..4.0),
+            rng.gen_range(-4.0..4.0),
+            rng.gen_range(0.5..2.5),
+        ),
+        b_g: random_vec(rng, 0.05),
+        b_a: random_vec(rng, 0.3),
+        b0: rng.gen_range(-5.0..5.0),
+        v_wt_w: random_vec(rng, 0.5),
+        yaw_offset: rng.gen_range(-3.0..3.0),
+        range_bias,
+    }
+}
+
+fn perturbed(x: &NominalState, k: usize, eps: f64) -> NominalState {
+    let mut dx = ErrVec::zeros();
+    dx[k] = eps;
+    let mut y = x.clone();
+    y.inject(&dx);
+    y
+}
+
+/// Checks `H` against finite differences of `nu` for every error-state index.
+fn check<const M: usize>(
+    name: &str,
+    x: &NominalState,
+    h: &ErrJac<M>,
+    nu: impl Fn(&NominalState) -> SVector<f64, M>,
+) {
+    for k in 0..ERR_DIM {
+        let column = -(nu(&perturbed(x, k, EPS)) - nu(&perturbed(x, k, -EPS))) / (2.0 * EPS);
+        for m in 0..M {
+            let scale = 1.0 + column[m].abs();
+            assert!(
+                (h[(m, k)] - column[m]).abs() < TOL * scale,
+                "{name}: H[{m},{k}] = {} but finite differences give {}",
+                h[(m, k)],
+                column[m]
+            );
+        }
+    }
+}
+
+#[test]
+fn uwb_range_jacobian() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        let pair = PairGeometry {
+            a_i_b: random_vec(&mut rng, 0.4),
+            a_j_t: random_vec(&mut rng, 1.0),
+            q_wt: UnitQuaternion::from_euler_angles(0.05, -0.02, rng.gen_range(-3.0..3.0)),
+            offset: 0.05,
+            bias_slot: Some(rng.gen_range(0..MAX_BIAS_PAIRS)),
+        };
+        let z = 3.0;
+        let (_, h) = uwb_range::innovation(&x, &pair, z).unwrap();
+        check("uwb", &x, &h, |y| {
+            uwb_range::innovation(y, &pair, z).unwrap().0
+        });
+    }
+}
+
+#[test]
+fn uwb_range_matches_geometry() {
+    // The predicted range is the distance between the antennas placed in w:
+    // a lever arm rotated the wrong way would not match.
+    let x = NominalState {
+        q_wb: UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        p_tb_w: Vector3::new(1.0, 0.0, 0.0),
+        ..NominalState::default()
+    };
+    let pair = PairGeometry {
+        a_i_b: Vector3::new(1.0, 0.0, 0.0), // body x points along world y
+        a_j_t: Vector3::new(0.0, 0.0, 1.0),
+        q_wt: UnitQuaternion::identity(),
+        offset: 0.0,
+        bias_slot: None,
+    };
+    let (d, _): (f64, _) = uwb_range::predict(&x, &pair).unwrap();
+    let expected: f64 = (Vector3::new(1.0, 1.0, 0.0) - Vector3::new(0.0, 0.0, 1.0)).norm();
+    assert!((d - expected).abs() < 1e-12);
+}
+
+#[test]
+fn uwb_range_singular_case_is_none() {
+    let x = NominalState::default();
+    let pair = PairGeometry {
+        a_i_b: Vector3::zeros(),
+        a_j_t: Vector3::zeros(),
+        q_wt: UnitQuaternion::identity(),
+        offset: 0.0,
+        bias_slot: None,
+    };
+    assert!(uwb_range::innovation(&x, &pair, 1.0).is_none());
+}
+
+#[test]
+fn optical_flow_jacobian() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+    let params = FlowParams {
+        target_height: 0.1,
+        scale: 0.9,
+        min_height: 0.2,
+    };
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        let z = [0.3, -0.2];
+        let (_, h) = optical_flow::innovation(&x, &params, z).unwrap();
+        check("flow", &x, &h, |y| {
+            optical_flow::innovation(y, &params, z).unwrap().0
+        });
+    }
+}
+
+#[test]
+fn optical_flow_sign_and_frame() {
+    // Flying forward along body x at 1 m/s, 2 m up, yawed 90°: body x is
+    // world y, so the world velocity is +y and the flow is +x/h.
+    let x = NominalState {
+        q_wb: UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        v_tb_w: Vector3::new(0.0, 1.0, 0.0),
+        p_tb_w: Vector3::new(0.0, 0.0, 2.0),
+        ..NominalState::default()
+    };
+    let params = FlowParams {
+        target_height: 0.0,
+        scale: 1.0,
+        min_height: 0.2,
+    };
+    let flow = optical_flow::predict(&x, &params).unwrap();
+    assert!(
+        (flow.x - 0.5).abs() < 1e-12 && flow.y.abs() < 1e-12,
+        "{flow:?}"
+    );
+}
+
+#[test]
+fn augmented_flow_jacobian() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let params = FlowParams {
+        target_height: 0.0,
+        scale: 1.0,
+        min_height: 0.2,
+    };
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        // The pseudo-measurement depends on the state itself; at a measured
+        // flow equal to the prediction it must give a zero innovation.
+        let predicted = optical_flow::predict(&x, &params).unwrap();
+        let (nu, h, _) =
+            optical_flow::augmented_velocity(&x, &params, [predicted.x, predicted.y], 0.1).unwrap();
+        assert!(nu.norm() < 1e-9);
+        assert_eq!(h[(0, idx::VEL)], 1.0);
+    }
+}
+
+#[test]
+fn rangefinder_jacobian() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+    let params = RangefinderParams {
+        target_height: 0.2,
+        max_tilt: 0.8,
+    };
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        let (_, h) = rangefinder::innovation(&x, &params, 1.0).unwrap();
+        check("rangefinder", &x, &h, |y| {
+            rangefinder::innovation(y, &params, 1.0).unwrap().0
+        });
+    }
+}
+
+#[test]
+fn rangefinder_tilt_and_guard() {
+    let params = RangefinderParams {
+        target_height: 0.0,
+        max_tilt: 0.5,
+    };
+    let tilted = |angle: f64| NominalState {
+        q_wb: UnitQuaternion::from_euler_angles(angle, 0.0, 0.7),
+        p_tb_w: Vector3::new(0.0, 0.0, 1.0),
+        ..NominalState::default()
+    };
+    let l = rangefinder::predict(&tilted(0.3), &params).unwrap();
+    assert!((l - 1.0 / 0.3f64.cos()).abs() < 1e-12);
+    assert!(rangefinder::predict(&tilted(0.6), &params).is_none());
+}
+
+#[test]
+fn barometer_jacobian() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        let (_, h) = barometer::innovation(&x, 3.0);
+        check("baro", &x, &h, |y| barometer::innovation(y, 3.0).0);
+    }
+}
+
+#[test]
+fn magnetometer_jacobian() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(6);
+    let m_w = Vector3::new(0.4, 0.1, -0.9).normalize();
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        let z = Vector3::new(0.2, 0.3, -0.8);
+        let (_, h) = magnetometer::innovation(&x, &m_w, &z).unwrap();
+        check("mag", &x, &h, |y| {
+            magnetometer::innovation(y, &m_w, &z).unwrap().0
+        });
+    }
+}
+
+#[test]
+fn magnetometer_frame() {
+    // Yawed +90° (body x = world y), a field along world y reads along body x.
+    let x = NominalState {
+        q_wb: UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        ..NominalState::default()
+    };
+    let m_b = magnetometer::predict(&x, &Vector3::y());
+    assert!((m_b - Vector3::x()).norm() < 1e-12);
+}
+
+#[test]
+fn attitude_jacobian() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        // At the prediction the first-order Jacobian is exact.
+        let z = attitude::predict(&x);
+        let (nu, h) = attitude::innovation(&x, &z);
+        assert!(nu.norm() < 1e-12);
+        check("attitude", &x, &h, |y| attitude::innovation(y, &z).0);
+    }
+}
+
+/// `x ⊖ y`: the error state taking `y` to `x`.
+fn boxminus(x: &NominalState, y: &NominalState) -> ErrVec {
+    let mut dx = ErrVec::zeros();
+    dx.fixed_rows_mut::<3>(idx::ATT)
+        .copy_from(&log_so3(&(y.q_wb.inverse() * x.q_wb)));
+    dx.fixed_rows_mut::<3>(idx::VEL)
+        .copy_from(&(x.v_tb_w - y.v_tb_w));
+    dx.fixed_rows_mut::<3>(idx::POS)
+        .copy_from(&(x.p_tb_w - y.p_tb_w));
+    dx.fixed_rows_mut::<3>(idx::GYRO_BIAS)
+        .copy_from(&(x.b_g - y.b_g));
+    dx.fixed_rows_mut::<3>(idx::ACCEL_BIAS)
+        .copy_from(&(x.b_a - y.b_a));
+    dx
+}
+
+#[test]
+fn imu_transition_matches_finite_differences() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+    let noise = imu::ImuNoise {
+        gyro: 0.0,
+        accel: 0.0,
+        gyro_bias_rw: 0.0,
+        accel_bias_rw: 0.0,
+        target_accel: 0.0,
+    };
+    let dt = 0.01;
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        let gyro_b = random_vec(&mut rng, 1.0);
+        let accel_b = Vector3::new(0.0, 0.0, 9.81) + random_vec(&mut rng, 2.0);
+        let f = imu::transition(&x, &gyro_b, &accel_b, dt).dense();
+        let step = |y: &NominalState| {
+            let mut ekf = relnav::filter::Ekf::new(y.clone(), relnav::state::ErrCov::zeros());
+            imu::propagate(
+                &mut ekf,
+                &gyro_b,
+                &accel_b,
+                dt,
+                &noise,
+                &imu::RandomWalks::default(),
+            );
+            ekf.x
+        };
+        let nominal = step(&x);
+        for k in 0..idx::BARO_OFFSET {
+            let plus = boxminus(&step(&perturbed(&x, k, EPS)), &nominal);
+            let minus = boxminus(&step(&perturbed(&x, k, -EPS)), &nominal);
+            let column = (plus - minus) / (2.0 * EPS);
+            for m in 0..idx::BARO_OFFSET {
+                // θ–b_g uses −dt I for −J_r(ω dt) dt: exact to O(|ω| dt²).
+                let tolerance = 1e-5 + 1e-3 * dt * dt;
+                assert!(
+                    (f[(m, k)] - column[m]).abs() < tolerance,
+                    "F[{m},{k}] = {} but finite differences give {}",
+                    f[(m, k)],
+                    column[m]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn imu_gravity_sign() {
+    // At rest the accelerometer reads +g up (specific force); the velocity
+    // must not change.
+    let mut ekf = relnav::filter::Ekf::new(NominalState::default(), relnav::state::ErrCov::zeros());
+    let noise = imu::ImuNoise {
+        gyro: 0.0,
+        accel: 0.0,
+        gyro_bias_rw: 0.0,
+        accel_bias_rw: 0.0,
+        target_accel: 0.0,
+    };
+    for _ in 0..100 {
+        imu::propagate(
+            &mut ekf,
+            &Vector3::zeros(),
+            &Vector3::new(0.0, 0.0, 9.81),
+            0.01,
+            &noise,
+            &Default::default(),
+        );
+    }
+    assert!(ekf.x.v_tb_w.norm() < 1e-12 && ekf.x.p_tb_w.norm() < 1e-12);
+    // Rotating about body z at 0.5 rad/s for 1 s yaws by +0.5 rad (right-multiplied rate).
+    for _ in 0..100 {
+        imu::propagate(
+            &mut ekf,
+            &Vector3::new(0.0, 0.0, 0.5),
+            &Vector3::new(0.0, 0.0, 9.81),
+            0.01,
+            &noise,
+            &Default::default(),
+        );
+    }
+    let expected = exp_so3(&Vector3::new(0.0, 0.0, 0.5));
+    assert!(ekf.x.q_wb.angle_to(&expected) < 1e-9);
+}
