@@ -54,6 +54,24 @@ impl Sensor {
         }
     }
 
+    /// The sensor of a stream name, or `None`.
+    pub fn from_name(name: &str) -> Option<Sensor> {
+        Sensor::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// The stream's columns in the log format, time first.
+    pub fn columns(self) -> &'static [&'static str] {
+        match self {
+            Sensor::Target | Sensor::Attitude => &["t", "qw", "qx", "qy", "qz"],
+            Sensor::Imu => &["t", "gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z"],
+            Sensor::Uwb => &["t", "requester", "responder", "range"],
+            Sensor::Flow => &["t", "flow_x", "flow_y", "quality"],
+            Sensor::Rangefinder => &["t", "range"],
+            Sensor::Baro => &["t", "altitude"],
+            Sensor::Mag => &["t", "mag_x", "mag_y", "mag_z"],
+        }
+    }
+
     /// Position in [`Sensor::ALL`].
     pub fn index(self) -> usize {
         self as usize
@@ -140,7 +158,52 @@ pub struct Event {
     pub measurement: Measurement,
 }
 
+/// Turns a non-negative integral value into an index; anything else becomes
+/// an index no rig has, so the engine rejects and counts the sample.
+fn antenna_index(value: f64) -> usize {
+    if value >= 0.0 && value.fract() == 0.0 && value < u32::MAX as f64 {
+        value as usize
+    } else {
+        usize::MAX
+    }
+}
+
 impl Event {
+    /// The event of one row of a stream in the log format (columns as
+    /// [`Sensor::columns`]), or `None` when the row has the wrong length.
+    /// Values are not checked here: the engine rejects and counts bad ones.
+    pub fn from_row(sensor: Sensor, row: &[f64]) -> Option<Event> {
+        if row.len() != sensor.columns().len() {
+            return None;
+        }
+        let v3 = |k: usize| Vector3::new(row[k], row[k + 1], row[k + 2]);
+        let measurement = match sensor {
+            Sensor::Uwb => Measurement::Uwb {
+                requester: antenna_index(row[1]),
+                responder: antenna_index(row[2]),
+                range: row[3],
+            },
+            Sensor::Imu => Measurement::Imu {
+                gyro_b: v3(1),
+                accel_b: v3(4),
+            },
+            Sensor::Flow => Measurement::Flow {
+                flow_b: [row[1], row[2]],
+                quality: row[3],
+            },
+            Sensor::Rangefinder => Measurement::Rangefinder { range: row[1] },
+            Sensor::Baro => Measurement::Baro { altitude: row[1] },
+            Sensor::Mag => Measurement::Mag { mag_b: v3(1) },
+            Sensor::Attitude => Measurement::Attitude {
+                q_wb: [row[1], row[2], row[3], row[4]],
+            },
+            Sensor::Target => Measurement::Target {
+                q_wt: [row[1], row[2], row[3], row[4]],
+            },
+        };
+        Some(Event::new(row[0], measurement))
+    }
+
     /// A new event.
     pub fn new(t: f64, measurement: Measurement) -> Self {
         Self { t, measurement }

@@ -57,23 +57,54 @@ impl BlockTransition {
         f
     }
 
-    /// `F P` without forming `F`.
-    fn left_multiply(&self, p: &ErrCov) -> ErrCov {
-        let mut fp = *p;
-        for (row, col, b) in &self.blocks[..self.len] {
-            let delta: SMatrix<f64, 3, ERR_DIM> = b * p.fixed_rows::<3>(*col);
-            let mut rows = fp.fixed_rows_mut::<3>(*row);
-            rows += delta;
-        }
-        fp
+    /// `P ← F P Fᵀ` in place: first the rows (`F P`), then the columns
+    /// (`(F P) Fᵀ`), each block's contribution computed from the matrix
+    /// before that pass. Symmetric up to rounding; the next update mirrors
+    /// it exactly.
+    pub fn propagate(&self, p: &mut ErrCov) {
+        self.propagate_active(p, ERR_DIM);
     }
 
-    /// `P ← F P Fᵀ + Q` with `Q` given by the caller afterwards.
-    pub fn propagate(&self, p: &mut ErrCov) {
-        let fp = self.left_multiply(p);
-        // F (F P)ᵀ = F P Fᵀ, as P is symmetric.
-        *p = self.left_multiply(&fp.transpose());
-        symmetrize(p);
+    /// As [`BlockTransition::propagate`] when only the first `dim` error
+    /// states are active (the rest of `P` is zero and stays zero).
+    pub fn propagate_active(&self, p: &mut ErrCov, dim: usize) {
+        let dim = dim.min(ERR_DIM);
+        let blocks = &self.blocks[..self.len];
+        let mut deltas = [[[0.0f64; 3]; ERR_DIM]; Self::MAX_BLOCKS];
+        // Rows: (F P)[r_k] = P[r_k] + B_k P[c_k], from P before the pass.
+        for (delta, &(_, col, ref b)) in deltas.iter_mut().zip(blocks) {
+            for (c, d) in delta.iter_mut().enumerate().take(dim) {
+                for (i, di) in d.iter_mut().enumerate() {
+                    *di = b[(i, 0)] * p[(col, c)]
+                        + b[(i, 1)] * p[(col + 1, c)]
+                        + b[(i, 2)] * p[(col + 2, c)];
+                }
+            }
+        }
+        for (delta, &(row, _, _)) in deltas.iter().zip(blocks) {
+            for (c, d) in delta.iter().enumerate().take(dim) {
+                for (i, di) in d.iter().enumerate() {
+                    p[(row + i, c)] += di;
+                }
+            }
+        }
+        // Columns: (F P Fᵀ)[:, r_k] = (F P)[:, r_k] + (F P)[:, c_k] B_kᵀ.
+        for (delta, &(_, col, ref b)) in deltas.iter_mut().zip(blocks) {
+            for (r, d) in delta.iter_mut().enumerate().take(dim) {
+                for (i, di) in d.iter_mut().enumerate() {
+                    *di = p[(r, col)] * b[(i, 0)]
+                        + p[(r, col + 1)] * b[(i, 1)]
+                        + p[(r, col + 2)] * b[(i, 2)];
+                }
+            }
+        }
+        for (delta, &(row, _, _)) in deltas.iter().zip(blocks) {
+            for (r, d) in delta.iter().enumerate().take(dim) {
+                for (i, di) in d.iter().enumerate() {
+                    p[(r, row + i)] += di;
+                }
+            }
+        }
     }
 }
 
@@ -95,12 +126,19 @@ pub struct Ekf {
     pub x: NominalState,
     /// Error-state covariance.
     pub p: ErrCov,
+    /// Only the first `active_dim` error states take part in propagation and
+    /// updates; the covariance of the others is zero (switched-off blocks).
+    pub active_dim: usize,
 }
 
 impl Ekf {
     /// A filter at `x` with covariance `p`.
     pub fn new(x: NominalState, p: ErrCov) -> Self {
-        Self { x, p }
+        Self {
+            x,
+            p,
+            active_dim: ERR_DIM,
+        }
     }
 
     /// Fuses a measurement with innovation `ν = z − h(x)`, Jacobian
@@ -121,7 +159,18 @@ impl Ekf {
         if !innovation.iter().all(|v| v.is_finite()) || !h.iter().all(|v| v.is_finite()) {
             return Outcome::Invalid;
         }
-        let u: SMatrix<f64, ERR_DIM, M> = self.p * h.transpose();
+        // U = P Hᵀ, summing only the columns H touches (models are sparse).
+        let dim = self.active_dim.min(ERR_DIM);
+        let mut u = SMatrix::<f64, ERR_DIM, M>::zeros();
+        for m in 0..M {
+            for j in 0..dim {
+                let h_mj = h[(m, j)];
+                if h_mj != 0.0 {
+                    let mut column = u.column_mut(m);
+                    column.axpy(h_mj, &self.p.column(j), 1.0);
+                }
+            }
+        }
         let s: SMatrix<f64, M, M> = h * u + r;
         let Some(chol) = s.cholesky() else {
             return Outcome::Invalid;
@@ -136,11 +185,19 @@ impl Ekf {
         }
         // K = U S⁻¹, computed as (S⁻¹ Uᵀ)ᵀ since S is symmetric.
         let k: SMatrix<f64, ERR_DIM, M> = chol.solve(&u.transpose()).transpose();
+        let ks: SMatrix<f64, ERR_DIM, M> = k * s;
         let dx: ErrVec = k * innovation;
-        let ks = k * s;
-        let mut p_new = self.p - k * u.transpose() - u * k.transpose() + ks * k.transpose();
-        symmetrize(&mut p_new);
-        let diagonal_ok = (0..ERR_DIM).all(|i| p_new[(i, i)] >= 0.0 && p_new[(i, i)].is_finite());
+        let entry = |r: usize, c: usize| -> f64 {
+            let mut sum = 0.0;
+            for m in 0..M {
+                sum += k[(r, m)] * u[(c, m)] + u[(r, m)] * k[(c, m)] - ks[(r, m)] * k[(c, m)];
+            }
+            sum
+        };
+        let diagonal_ok = (0..dim).all(|i| {
+            let d = self.p[(i, i)] - entry(i, i);
+            d >= 0.0 && d.is_finite()
+        });
         if !diagonal_ok || !dx.iter().all(|v| v.is_finite()) {
             return Outcome::Invalid;
         }
@@ -150,7 +207,14 @@ impl Ekf {
             return Outcome::Invalid;
         }
         self.x = x_new;
-        self.p = p_new;
+        // Upper triangle from the pre-update P, mirrored: exactly symmetric.
+        for c in 0..dim {
+            for r in 0..=c {
+                let value = 0.5 * (self.p[(r, c)] + self.p[(c, r)]) - entry(r, c);
+                self.p[(r, c)] = value;
+                self.p[(c, r)] = value;
+            }
+        }
         Outcome::Fused(nis)
     }
 }
@@ -193,6 +257,10 @@ mod tests {
         let mut p = p0;
         f.propagate(&mut p);
         assert!((p - expected).abs().max() < 1e-12);
+        // Applied twice, in place, it stays equal to the dense products.
+        f.propagate(&mut p);
+        let expected = dense * expected * dense.transpose();
+        assert!((p - expected).abs().max() < 1e-10);
     }
 
     #[test]

@@ -357,6 +357,20 @@ impl Engine {
         }
     }
 
+    /// One past the last error state in use: the optional blocks sit at the
+    /// end of the layout, so everything beyond is zero and can be skipped.
+    fn active_dim(&self) -> usize {
+        if self.settings.estimate_range_bias {
+            idx::RANGE_BIAS + self.rig.pair_count()
+        } else if self.yaw_offset_active {
+            idx::YAW_OFFSET + 1
+        } else if self.settings.estimate_target_velocity {
+            idx::TARGET_VEL + 3
+        } else {
+            idx::BARO_OFFSET + 1
+        }
+    }
+
     fn random_walks(&self) -> RandomWalks {
         let n = &self.config.noise;
         RandomWalks {
@@ -574,6 +588,7 @@ impl Engine {
                     let sigma = self.config.initial.yaw_sigma;
                     self.ekf.p[(idx::YAW_OFFSET, idx::YAW_OFFSET)] = sigma * sigma;
                     self.yaw_offset_active = true;
+                    self.ekf.active_dim = self.active_dim();
                 }
                 let (nu, h) = attitude::innovation(&self.ekf.x, &q_ahrs);
                 let n = &self.config.noise;
@@ -698,7 +713,7 @@ impl Engine {
         let q_ref = self.reference_attitude();
         let height = self.latest_rangefinder.and_then(|(t_rf, l)| {
             let cos_tilt = q_ref.to_rotation_matrix().matrix()[(2, 2)];
-            (t - t_rf < INIT_WINDOW && cos_tilt > 0.5).then(|| HeightPrior {
+            (t - t_rf < INIT_WINDOW && cos_tilt > 0.5).then_some(HeightPrior {
                 z: l * cos_tilt - self.rig.target_height,
                 sigma: INIT_HEIGHT_SIGMA,
             })
@@ -747,6 +762,7 @@ impl Engine {
             self.yaw_offset_active = true;
         }
         self.ekf = Ekf::new(x, p);
+        self.ekf.active_dim = self.active_dim();
         self.t_state = t;
         self.initialized = true;
         self.burst_len = 0;

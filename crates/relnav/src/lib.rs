@@ -20,6 +20,7 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod batch;
 pub mod config;
 pub mod event;
 pub mod filter;
@@ -27,10 +28,12 @@ pub mod fusion;
 pub mod gating;
 pub mod init;
 pub mod math;
+pub mod metrics;
 pub mod models;
 pub mod rig;
-// pub mod sim; (pending)
+pub mod sim;
 pub mod state;
+pub mod synthetic;
 
 pub use config::{Config, ConfigError};
 pub use event::{Event, Measurement, Sensor};

@@ -88,7 +88,7 @@ impl NominalState {
     /// Injects an error-state correction: `x ← x ⊕ δx`.
     pub fn inject(&mut self, dx: &ErrVec) {
         let dtheta = dx.fixed_rows::<3>(idx::ATT).into_owned();
-        self.q_wb = self.q_wb * exp_so3(&dtheta);
+        self.q_wb *= exp_so3(&dtheta);
         self.v_tb_w += dx.fixed_rows::<3>(idx::VEL);
         self.p_tb_w += dx.fixed_rows::<3>(idx::POS);
         self.b_g += dx.fixed_rows::<3>(idx::GYRO_BIAS);

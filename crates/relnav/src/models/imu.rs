@@ -99,9 +99,9 @@ pub fn propagate(
     let a_w = x.q_wb * f_b + GRAVITY_W;
     x.p_tb_w += x.v_tb_w * dt + a_w * (0.5 * dt * dt);
     x.v_tb_w += a_w * dt;
-    x.q_wb = x.q_wb * exp_so3(&(omega_b * dt));
+    x.q_wb *= exp_so3(&(omega_b * dt));
     x.q_wb.renormalize();
-    f.propagate(&mut ekf.p);
+    f.propagate_active(&mut ekf.p, ekf.active_dim);
 
     let p = &mut ekf.p;
     let q_att = noise.gyro * noise.gyro * dt;

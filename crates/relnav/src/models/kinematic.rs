@@ -31,7 +31,7 @@ pub fn propagate(ekf: &mut Ekf, dt: f64, noise: &KinematicNoise, walks: &RandomW
     ekf.x.p_tb_w += ekf.x.v_tb_w * dt;
     let mut f = BlockTransition::default();
     f.add(idx::POS, idx::VEL, Matrix3::identity() * dt);
-    f.propagate(&mut ekf.p);
+    f.propagate_active(&mut ekf.p, ekf.active_dim);
     let qa = noise.accel * noise.accel;
     let q_att = noise.attitude * noise.attitude * dt;
     let p = &mut ekf.p;
