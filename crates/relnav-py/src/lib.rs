@@ -13,6 +13,7 @@ use pyo3::types::PyDict;
 
 use relnav::event::{Event, Sensor};
 use relnav::fusion::{Counters, Engine, ESTIMATE_COLUMNS};
+use relnav::sim::SimConfig;
 use relnav::Config;
 
 fn parse_config(config_json: &str) -> PyResult<Config> {
@@ -159,6 +160,58 @@ impl Estimator {
     }
 }
 
+/// Simulates a flight: `sim_json` is a simulation configuration (JSON of
+/// `relnav::sim::SimConfig`, every key optional, `{}` for the paper's
+/// default). Returns (streams, estimator configuration JSON): streams maps
+/// each log stream and "truth" to a float64 array in the log format's columns;
+/// the configuration is the rig with noise matched to the simulation.
+#[pyfunction]
+fn simulate_flight<'py>(
+    py: Python<'py>,
+    sim_json: &str,
+    seed: u64,
+) -> PyResult<(Bound<'py, PyDict>, String)> {
+    let deserializer = &mut serde_json::Deserializer::from_str(sim_json);
+    let sim: SimConfig = serde_path_to_error::deserialize(deserializer).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        let problem = inner
+            .split(" at line ")
+            .next()
+            .unwrap_or(&inner)
+            .to_string();
+        PyValueError::new_err(format!("simulation: {path}: {problem}"))
+    })?;
+    sim.validate()
+        .map_err(|e| PyValueError::new_err(format!("simulation: {e}")))?;
+    let log = py.allow_threads(|| relnav::sim::simulate(&sim, seed));
+    let out = PyDict::new_bound(py);
+    fn add<'py, const K: usize>(
+        py: Python<'py>,
+        out: &Bound<'py, PyDict>,
+        name: &str,
+        rows: &[[f64; K]],
+    ) -> PyResult<()> {
+        if rows.is_empty() {
+            return Ok(());
+        }
+        let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+        let array = PyArray1::from_vec_bound(py, flat).reshape([rows.len(), K])?;
+        out.set_item(name, array)
+    }
+    add(py, &out, "uwb", &log.uwb)?;
+    add(py, &out, "imu", &log.imu)?;
+    add(py, &out, "flow", &log.flow)?;
+    add(py, &out, "rangefinder", &log.rangefinder)?;
+    add(py, &out, "baro", &log.baro)?;
+    add(py, &out, "mag", &log.mag)?;
+    add(py, &out, "target", &log.target)?;
+    add(py, &out, "truth", &log.truth)?;
+    let config = relnav::synthetic::estimator_config(&sim);
+    let config_json = serde_json::to_string(&config).expect("a config serialises");
+    Ok((out, config_json))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ESTIMATE_COLUMNS", ESTIMATE_COLUMNS.to_vec())?;
@@ -169,6 +222,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("STREAMS", streams)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(run_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_flight, m)?)?;
     m.add_class::<Estimator>()?;
     Ok(())
 }

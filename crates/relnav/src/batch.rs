@@ -34,11 +34,11 @@ pub fn run(config: Config, mut events: Vec<Event>) -> Result<BatchResult, Config
     let mut observer = |t: f64, ekf: &crate::filter::Ekf| {
         if t >= next_output {
             rows.push(estimate_row(t, ekf));
-            next_output = if next_output.is_finite() && t - next_output < period {
-                next_output + period
-            } else {
-                t + period
-            };
+            // The next slot of the output grid strictly after t.
+            next_output = ((t / period).floor() + 1.0) * period;
+            if next_output <= t {
+                next_output = t + period;
+            }
         }
     };
     for event in events {

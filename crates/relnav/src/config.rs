@@ -4,7 +4,7 @@
 //! to JSON); unknown keys are rejected so a misspelt setting never passes
 //! silently. [`Config::validate`] checks values that types cannot.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::state::MAX_BIAS_PAIRS;
 
@@ -26,7 +26,7 @@ impl std::fmt::Display for ConfigError {
 impl std::error::Error for ConfigError {}
 
 /// How the state is propagated between measurements.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum MotionModel {
     /// IMU-driven strapdown prediction, the paper's (2)–(4).
@@ -38,7 +38,7 @@ pub enum MotionModel {
 }
 
 /// How optical flow is fused.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum FlowModel {
     /// The flow model (8) with its full Jacobian.
@@ -50,7 +50,7 @@ pub enum FlowModel {
 }
 
 /// The whole configuration.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
     /// MAV (requester) antennas in the body frame b, m.
@@ -85,7 +85,7 @@ pub struct Config {
 }
 
 /// Measurement noise (1σ) and process noise densities.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Noise {
     /// UWB range, m.
@@ -152,7 +152,7 @@ impl Default for Noise {
 }
 
 /// χ² gate probability per sensor; 1.0 disables the gate.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Gates {
     /// UWB range.
@@ -183,7 +183,7 @@ impl Default for Gates {
 }
 
 /// Filter settings.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct FilterSettings {
     /// Reorder window, s: events up to this much older than the newest one
@@ -230,7 +230,7 @@ impl Default for FilterSettings {
 }
 
 /// Initial uncertainty (1σ) once the state has been initialised.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Initial {
     /// Position, m.

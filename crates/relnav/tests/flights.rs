@@ -280,3 +280,13 @@ fn a_sign_error_in_the_lever_arms_is_caught() {
         "good {good:?} bad {bad:?}"
     );
 }
+
+#[test]
+fn batch_rows_strictly_increase_in_time_at_the_output_rate() {
+    let sim = SimConfig::default();
+    let log = simulate(&sim, 1);
+    let (rows, _) = run_log(&sim, &log);
+    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
+    let rate = (rows.len() - 1) as f64 / (rows.last().unwrap()[0] - rows[0][0]);
+    assert!(rate > 90.0 && rate <= 100.0, "output rate {rate}");
+}
