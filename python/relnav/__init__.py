@@ -1,0 +1,85 @@
+"""relnav: target-relative localization of a drone from UWB ranging fused
+with IMU, optical flow and altimeters (Nguyen et al., ICRA 2018).
+
+The estimator is the native engine ``relnav._core`` (Rust), re-exported here
+by name: ``ESTIMATE_COLUMNS``, ``STREAMS``, ``run_batch``, ``Estimator``,
+``simulate_flight`` (docs/engine-api.md). It is imported on first use, so
+that the pure-Python front end — :mod:`relnav.logio` (log files),
+:mod:`relnav.config` (rig and engine settings), :mod:`relnav.evaluate`
+(accuracy, NEES), :mod:`relnav.plots`, :mod:`relnav.cli` — works, and its
+errors are readable, before the engine is built.
+
+Frames (DESIGN.md): ``w`` world z-up, ``b`` MAV body x-forward y-left z-up,
+``t`` target body. Quaternions are Hamilton, stored w-first.
+"""
+
+from __future__ import annotations
+
+import importlib
+from importlib import metadata as _metadata
+from typing import Any
+
+from relnav import config, errors, evaluate, logio
+from relnav.errors import RelnavError
+
+try:
+    __version__ = _metadata.version("relnav")
+except _metadata.PackageNotFoundError:  # running from a source tree
+    __version__ = "0+unknown"
+
+_CORE_NAMES = ("ESTIMATE_COLUMNS", "STREAMS", "run_batch", "Estimator", "simulate_flight")
+_LAZY_MODULES = ("cli", "plots")  # matplotlib is slow to import; load on use
+
+__all__ = [
+    "ESTIMATE_COLUMNS",
+    "STREAMS",
+    "Estimator",
+    "RelnavError",
+    "__version__",
+    "cli",
+    "config",
+    "errors",
+    "evaluate",
+    "logio",
+    "plots",
+    "run_batch",
+    "simulate_flight",
+]
+
+
+def _load_core() -> dict[str, Any]:
+    """Import the native engine's names, or explain how to build it."""
+    try:
+        from relnav._core import (
+            ESTIMATE_COLUMNS,
+            STREAMS,
+            Estimator,
+            run_batch,
+            simulate_flight,
+        )
+    except ImportError as exc:
+        raise ImportError(
+            f"relnav's native engine (relnav._core) is not available ({exc}); "
+            "build and install it with `pip install .` from the repository root"
+        ) from exc
+    names = {
+        "ESTIMATE_COLUMNS": ESTIMATE_COLUMNS,
+        "STREAMS": STREAMS,
+        "run_batch": run_batch,
+        "Estimator": Estimator,
+        "simulate_flight": simulate_flight,
+    }
+    globals().update(names)
+    return names
+
+
+def __getattr__(name: str) -> Any:
+    if name in _CORE_NAMES:
+        return _load_core()[name]
+    if name in _LAZY_MODULES:
+        return importlib.import_module(f"relnav.{name}")
+    raise AttributeError(f"module 'relnav' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

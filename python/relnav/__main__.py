@@ -1,0 +1,5 @@
+"""``python -m relnav``: the same command line as the ``relnav`` program."""
+
+from relnav.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Packaged data: engine configurations for known datasets (``icra2018.yaml``)."""

@@ -1,0 +1,308 @@
+"""Accuracy of an estimate against motion capture, as the paper reports it.
+
+The paper's tables give, per axis of the relative position p_tb_w (the MAV
+relative to the target, world frame, m), the RMSE and the standard deviation
+of the error ``truth − estimate``. Here the estimate is linearly
+interpolated to each truth row's time; truth rows outside the estimate's
+time span are dropped, and a window ``[a, b]`` in seconds from the first
+truth row's time (the convention of the paper's scripts and of
+``shared/data/icra2018/MANIFEST.yaml``) selects the rows evaluated.
+
+When the estimate carries its position covariance (``var_px, var_py,
+var_pz`` and, if present, ``cov_pxpy, cov_pxpz, cov_pypz``) the normalized
+estimation error squared ``NEES = eᵀ P⁻¹ e`` (3 degrees of freedom) tests
+whether the filter's claimed uncertainty is honest. Errors of a filter are
+strongly correlated over a fraction of a second, so averaging every 35 Hz
+sample and comparing with the band for that many *independent* samples
+would reject every real filter. The test therefore decimates to one sample
+per second and compares the mean of those ``n_ind`` samples with the
+two-sided 95% band of the mean of ``n_ind`` independent χ²(3) variables,
+``[χ²⁻¹(0.025; 3 n_ind), χ²⁻¹(0.975; 3 n_ind)] / n_ind``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from statistics import NormalDist
+from typing import Any
+
+import numpy as np
+
+from relnav.errors import RelnavError
+
+__all__ = [
+    "NEES_BAND_PROBABILITY",
+    "NEES_SPACING_S",
+    "chi2_ppf",
+    "evaluate",
+    "format_table",
+    "regularized_gamma_p",
+]
+
+NEES_SPACING_S = 1.0
+"""Seconds between the NEES samples averaged (decimation for independence)."""
+
+NEES_BAND_PROBABILITY = 0.95
+"""Two-sided probability of the NEES consistency band."""
+
+_POSITION = ("px", "py", "pz")
+_VARIANCE = ("var_px", "var_py", "var_pz")
+# (row, column) of the 3x3 position covariance each off-diagonal column fills
+_COVARIANCE = {"cov_pxpy": (0, 1), "cov_pxpz": (0, 2), "cov_pypz": (1, 2)}
+_WILSON_HILFERTY_MIN_DOF = 30.0
+
+
+# --------------------------------------------------------------------------
+# Chi-square quantiles without scipy
+# --------------------------------------------------------------------------
+
+
+def regularized_gamma_p(a: float, x: float) -> float:
+    """Lower regularized incomplete gamma ``P(a, x) = γ(a, x) / Γ(a)``.
+
+    By its power series ``P = xᵃ e⁻ˣ / Γ(a+1) · Σₙ xⁿ / ((a+1)…(a+n))``,
+    whose terms are all positive (no cancellation); it converges for every
+    x, in about ``x`` terms, which is cheap for the small ``a`` it is used for.
+    """
+    if a <= 0:
+        raise ValueError(f"a must be > 0, got {a}")
+    if x <= 0:
+        return 0.0
+    term = total = 1.0
+    n = 0
+    while term > total * 1e-17:
+        n += 1
+        term *= x / (a + n)
+        total += term
+        if n > 100_000:
+            raise ArithmeticError(f"gamma series did not converge for a={a}, x={x}")
+    log_prefix = a * math.log(x) - x - math.lgamma(a + 1.0)
+    return min(1.0, math.exp(log_prefix + math.log(total)))
+
+
+def chi2_ppf(probability: float, dof: float) -> float:
+    """Quantile of the chi-square distribution with ``dof`` degrees of freedom.
+
+    Wilson–Hilferty's cube-root normal approximation for ``dof >= 30``
+    (relative error below 1e-3 there), else bisection on
+    ``P(dof/2, x/2) = probability`` to 1e-12 relative.
+    """
+    if not 0.0 < probability < 1.0:
+        raise ValueError(f"probability must be in (0, 1), got {probability}")
+    if dof <= 0:
+        raise ValueError(f"dof must be > 0, got {dof}")
+    if dof >= _WILSON_HILFERTY_MIN_DOF:
+        z = NormalDist().inv_cdf(probability)
+        spread = 2.0 / (9.0 * dof)
+        return dof * (1.0 - spread + z * math.sqrt(spread)) ** 3
+
+    half_dof = 0.5 * dof
+    low, high = 0.0, dof + 10.0 * math.sqrt(2.0 * dof) + 10.0
+    while regularized_gamma_p(half_dof, 0.5 * high) < probability:
+        low, high = high, 2.0 * high
+    for _ in range(200):
+        middle = 0.5 * (low + high)
+        if regularized_gamma_p(half_dof, 0.5 * middle) < probability:
+            low = middle
+        else:
+            high = middle
+        if high - low <= 1e-12 * high:
+            break
+    return 0.5 * (low + high)
+
+
+def _nees_band(count: int) -> tuple[float, float]:
+    """Band holding the mean of ``count`` independent χ²(3) samples w.p. 95%."""
+    tail = 0.5 * (1.0 - NEES_BAND_PROBABILITY)
+    dof = 3.0 * count
+    return chi2_ppf(tail, dof) / count, chi2_ppf(1.0 - tail, dof) / count
+
+
+def _one_per_interval(t: np.ndarray, spacing: float) -> np.ndarray:
+    """Indices of samples at least ``spacing`` apart: the first, then greedily."""
+    picks = []
+    index = 0
+    while index < len(t):
+        picks.append(index)
+        index = int(np.searchsorted(t, t[index] + spacing, side="left"))
+    return np.asarray(picks, dtype=np.intp)
+
+
+# --------------------------------------------------------------------------
+# Evaluation
+# --------------------------------------------------------------------------
+
+
+def evaluate(
+    est: np.ndarray,
+    est_columns: Sequence[str],
+    truth: np.ndarray,
+    window: Sequence[float] | None = None,
+) -> dict[str, Any]:
+    """Compare an estimate's relative position with motion capture.
+
+    Args:
+        est: (m, k) estimate rows; ``t`` strictly increasing (s).
+        est_columns: the k names; must hold ``t, px, py, pz`` (p_tb_w, m);
+            ``var_px, var_py, var_pz`` (m²) enable NEES, with
+            ``cov_pxpy, cov_pxpz, cov_pypz`` (m²) if present, else diagonal.
+        truth: (n, >= 4) truth rows ``t, px, py, pz, ...`` (``truth.csv``).
+        window: ``[a, b]``, seconds from the first truth row's time; the
+            default is the whole overlap of truth and estimate.
+
+    Returns:
+        A JSON-ready dict: ``rmse``, ``sd`` (population, ddof = 0), ``mean``
+        — per axis [x, y, z], m; ``rmse_3d = sqrt(mean |e|²)`` (m); ``n``
+        (truth rows used); ``window`` [a, b] (s from the first truth row);
+        ``nees_mean``, ``nees_band`` [low, high], ``nees_in_band``,
+        ``nees_n`` (one-per-second samples), ``nees_mean_all`` (every
+        sample, for reference) and ``nees_covariance`` ("full" or
+        "diagonal") — all None when the estimate has no variances. A
+        covariance that is not positive definite also gives None, with
+        ``nees_note`` saying where.
+
+    Raises:
+        ValueError: missing position columns or wrongly shaped arrays.
+        RelnavError: an empty or reversed window, or no truth row inside
+            both the estimate's time span and the window.
+    """
+    est = np.asarray(est, dtype=np.float64)
+    truth = np.asarray(truth, dtype=np.float64)
+    columns = {str(name): index for index, name in enumerate(est_columns)}
+    if est.ndim != 2 or est.shape[1] != len(columns) or len(est) == 0:
+        raise ValueError(
+            f"estimate: expected ({len(columns)} named columns) x rows, got shape {est.shape}"
+        )
+    missing = [name for name in ("t", *_POSITION) if name not in columns]
+    if missing:
+        raise ValueError(f"estimate: missing columns {missing}")
+    if truth.ndim != 2 or truth.shape[1] < 4 or len(truth) == 0:
+        raise ValueError(f"truth: expected rows of t, px, py, pz, ..., got shape {truth.shape}")
+
+    t_est = est[:, columns["t"]]
+    if np.any(np.diff(t_est) <= 0):
+        raise ValueError("estimate: t must strictly increase")
+    t_truth = truth[:, 0]
+    t_zero = float(t_truth[0])
+
+    keep = (t_truth >= t_est[0]) & (t_truth <= t_est[-1])
+    if window is not None:
+        start, end = (float(value) for value in window)
+        if not start < end:
+            raise RelnavError(f"window [{start:g}, {end:g}]: the start must be before the end")
+        since = t_truth - t_zero
+        keep &= (since >= start) & (since <= end)
+    rows = np.flatnonzero(keep)
+    if rows.size == 0:
+        where = "" if window is None else f" and the window [{start:g}, {end:g}] s"
+        raise RelnavError(
+            "no truth rows inside the estimate's time span "
+            f"[{t_est[0] - t_zero:.3f}, {t_est[-1] - t_zero:.3f}] s{where} "
+            "(times from the first truth row)"
+        )
+
+    t = t_truth[rows]
+    p_tb_w_est = np.column_stack([np.interp(t, t_est, est[:, columns[name]]) for name in _POSITION])
+    error_w = truth[rows, 1:4] - p_tb_w_est
+
+    result: dict[str, Any] = {
+        "rmse": np.sqrt(np.mean(error_w**2, axis=0)).tolist(),
+        "sd": np.std(error_w, axis=0, ddof=0).tolist(),
+        "mean": np.mean(error_w, axis=0).tolist(),
+        "rmse_3d": float(np.sqrt(np.mean(np.sum(error_w**2, axis=1)))),
+        "n": int(rows.size),
+        "window": (
+            [float(start), float(end)]
+            if window is not None
+            else [float(t[0] - t_zero), float(t[-1] - t_zero)]
+        ),
+    }
+    result.update(_nees(est, columns, t, t_est, error_w, t_zero))
+    return result
+
+
+def _nees(
+    est: np.ndarray,
+    columns: Mapping[str, int],
+    t: np.ndarray,
+    t_est: np.ndarray,
+    error_w: np.ndarray,
+    t_zero: float,
+) -> dict[str, Any]:
+    empty: dict[str, Any] = {
+        "nees_mean": None,
+        "nees_band": None,
+        "nees_in_band": None,
+        "nees_n": None,
+        "nees_mean_all": None,
+        "nees_covariance": None,
+    }
+    if not all(name in columns for name in _VARIANCE):
+        return empty
+    full = all(name in columns for name in _COVARIANCE)
+
+    # Element-wise interpolation is a convex combination of the two
+    # neighbouring covariances, so it stays positive definite.
+    p_w = np.zeros((len(t), 3, 3))
+    for axis, name in enumerate(_VARIANCE):
+        p_w[:, axis, axis] = np.interp(t, t_est, est[:, columns[name]])
+    if full:
+        for name, (i, j) in _COVARIANCE.items():
+            p_w[:, i, j] = p_w[:, j, i] = np.interp(t, t_est, est[:, columns[name]])
+
+    smallest = np.linalg.eigvalsh(p_w)[:, 0]
+    if np.any(smallest <= 0):
+        bad = int(np.flatnonzero(smallest <= 0)[0])
+        return empty | {
+            "nees_note": "position covariance not positive definite at "
+            f"t = {t[bad] - t_zero:.3f} s from the first truth row",
+        }
+
+    nees = np.einsum("ni,ni->n", error_w, np.linalg.solve(p_w, error_w[:, :, None])[:, :, 0])
+    picks = _one_per_interval(t, NEES_SPACING_S)
+    nees_mean = float(np.mean(nees[picks]))
+    low, high = _nees_band(len(picks))
+    return {
+        "nees_mean": nees_mean,
+        "nees_band": [low, high],
+        "nees_in_band": bool(low <= nees_mean <= high),
+        "nees_n": len(picks),
+        "nees_mean_all": float(np.mean(nees)),
+        "nees_covariance": "full" if full else "diagonal",
+    }
+
+
+def format_table(result: Mapping[str, Any]) -> str:
+    """The paper's table row for an :func:`evaluate` result, as text.
+
+    RMSE ``e_x e_y e_z`` and SD ``sigma_x sigma_y sigma_z`` in metres with 3
+    decimals, then the 3D RMSE, the number of rows and the window, and a line
+    on NEES (or why there is none).
+    """
+    rmse, sd = result["rmse"], result["sd"]
+    start, end = result["window"]
+    names = ["e_x", "e_y", "e_z", "sigma_x", "sigma_y", "sigma_z", "rmse_3d"]
+    values = [*rmse, *sd, result["rmse_3d"]]
+    head = "  ".join(f"{name:>7}" for name in names) + f"  {'n':>7}  window [s]"
+    row = "  ".join(f"{value:7.3f}" for value in values) + (
+        f"  {result['n']:7d}  {start:.2f} .. {end:.2f}"
+    )
+    lines = [
+        "relative position error p_tb_w, truth - estimate [m]",
+        head,
+        row,
+    ]
+    if result.get("nees_mean") is not None:
+        low, high = result["nees_band"]
+        verdict = "in band" if result["nees_in_band"] else "OUT of band"
+        lines.append(
+            f"NEES (3 dof, {result['nees_covariance']} covariance) "
+            f"{result['nees_mean']:.2f} over {result['nees_n']} samples 1 s apart; "
+            f"95% band of a consistent filter [{low:.2f}, {high:.2f}]: {verdict}"
+        )
+    elif result.get("nees_note"):
+        lines.append(f"NEES: not computed, {result['nees_note']}")
+    else:
+        lines.append("NEES: not computed, the estimate has no var_px, var_py, var_pz")
+    return "\n".join(lines)

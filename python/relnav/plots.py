@@ -1,0 +1,203 @@
+"""Figures of a flight in the style of the paper's Fig. 5: the 3D path, and
+position, velocity and Euler angles against motion capture over time.
+
+Figures are drawn with matplotlib's Agg renderer on ``Figure`` objects, not
+through pyplot, so that importing this module never changes the backend of
+the caller's session (a notebook, a GUI) and nothing is left open.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = ["euler_zyx_from_quaternion", "plot_flight"]
+
+_TRUTH_STYLE = {"color": "black", "linewidth": 1.0, "label": "truth"}
+_ESTIMATE_STYLE = {"color": "tab:red", "linewidth": 1.0, "label": "estimate"}
+_BAND_SIGMAS = 3.0
+_DPI = 120
+
+
+def euler_zyx_from_quaternion(q_wb: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (rad) of ``R_wb = Rz(yaw) · Ry(pitch) · Rx(roll)``.
+
+    Args:
+        q_wb: (n, 4) Hamilton quaternions, **w-first** (qw, qx, qy, qz),
+            taking body vectors to world; normalised here.
+
+    Returns:
+        (n, 3): roll and yaw in (-π, π], pitch in [-π/2, π/2]. At pitch
+        ±π/2 (gimbal lock) roll and yaw are not separable; the formulas
+        still return finite angles.
+    """
+    q = np.asarray(q_wb, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    qw, qx, qy, qz = q.T
+    roll = np.arctan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx**2 + qy**2))
+    pitch = np.arcsin(np.clip(2.0 * (qw * qy - qz * qx), -1.0, 1.0))
+    yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy**2 + qz**2))
+    return np.column_stack([roll, pitch, yaw])
+
+
+def plot_flight(
+    est: np.ndarray,
+    columns: Sequence[str],
+    truth: np.ndarray | None,
+    out_dir: str | os.PathLike[str],
+) -> list[Path]:
+    """Draw a flight's estimate against truth and save the figures as PNG.
+
+    Args:
+        est: (m, k) estimate rows; columns named by ``columns``, holding at
+            least ``t, px, py, pz, vx, vy, vz, qw, qx, qy, qz`` (p_tb_w m,
+            v_tb_w m/s, q_wb w-first); ``var_p*``/``var_v*`` (m², (m/s)²)
+            add ±3σ bands.
+        columns: the k names.
+        truth: (n, 11) ``truth.csv`` rows, or None to draw the estimate only.
+        out_dir: folder for the PNG files (created if needed).
+
+    Returns:
+        The files written: ``path_3d.png``, ``position.png``,
+        ``velocity.png``, ``euler.png``. Time axes are seconds from the first
+        truth row (or the first estimate row without truth), as ``eval
+        --window`` counts them.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    est = np.asarray(est, dtype=np.float64)
+    index = {str(name): i for i, name in enumerate(columns)}
+
+    def column(name: str) -> np.ndarray:
+        return est[:, index[name]]
+
+    t_zero = float(truth[0, 0]) if truth is not None else float(column("t")[0])
+    t_est = column("t") - t_zero
+    t_truth = truth[:, 0] - t_zero if truth is not None else None
+
+    written = [_plot_path_3d(est, index, truth, out_dir / "path_3d.png")]
+    for name, labels, first, variance_prefix, unit in (
+        ("position", ("px", "py", "pz"), 1, "var_p", "m"),
+        ("velocity", ("vx", "vy", "vz"), 4, "var_v", "m/s"),
+    ):
+        series_est = [column(label) for label in labels]
+        bands = [
+            np.sqrt(np.maximum(column(variance_prefix + label[1]), 0.0))
+            if variance_prefix + label[1] in index
+            else None
+            for label in labels
+        ]
+        series_truth = [truth[:, first + axis] for axis in range(3)] if truth is not None else None
+        written.append(
+            _plot_three(
+                out_dir / f"{name}.png",
+                f"{name} of the MAV relative to the target, world frame",
+                [f"{label} [{unit}]" for label in labels],
+                t_est,
+                series_est,
+                bands,
+                t_truth,
+                series_truth,
+            )
+        )
+
+    q_wb_est = est[:, [index[name] for name in ("qw", "qx", "qy", "qz")]]
+    euler_est = np.degrees(np.unwrap(euler_zyx_from_quaternion(q_wb_est), axis=0))
+    euler_truth = None
+    if truth is not None:
+        euler_truth = np.degrees(np.unwrap(euler_zyx_from_quaternion(truth[:, 7:11]), axis=0))
+        # Unwrapped separately, the two curves may start a turn apart (yaw at
+        # +179 deg vs -179 deg); shift the estimate by whole turns onto truth.
+        for axis in range(3):
+            truth_at_start = np.interp(t_est[0], t_truth, euler_truth[:, axis])
+            turns = np.round((truth_at_start - euler_est[0, axis]) / 360.0)
+            euler_est[:, axis] += 360.0 * turns
+    written.append(
+        _plot_three(
+            out_dir / "euler.png",
+            "attitude of the MAV, q_wb as ZYX Euler angles",
+            ["roll [deg]", "pitch [deg]", "yaw [deg]"],
+            t_est,
+            list(euler_est.T),
+            [None, None, None],
+            t_truth,
+            list(euler_truth.T) if euler_truth is not None else None,
+        )
+    )
+    return written
+
+
+def _save(figure: Figure, path: Path) -> Path:
+    FigureCanvasAgg(figure)
+    figure.savefig(path, dpi=_DPI)
+    return path
+
+
+def _plot_path_3d(
+    est: np.ndarray, index: dict[str, int], truth: np.ndarray | None, path: Path
+) -> Path:
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
+
+    figure = Figure(figsize=(6.4, 5.6), layout="constrained")
+    axes = figure.add_subplot(projection="3d")
+    if truth is not None:
+        axes.plot(truth[:, 1], truth[:, 2], truth[:, 3], **_TRUTH_STYLE)
+    axes.plot(est[:, index["px"]], est[:, index["py"]], est[:, index["pz"]], **_ESTIMATE_STYLE)
+    axes.set_xlabel("x [m]")
+    axes.set_ylabel("y [m]")
+    axes.set_zlabel("z [m]")
+    # A cube of data: metres are metres on every axis, and a level flight
+    # is not blown up to fill the height.
+    points = [est[:, [index["px"], index["py"], index["pz"]]]]
+    if truth is not None:
+        points.append(truth[:, 1:4])
+    stacked = np.vstack(points)
+    low, high = stacked.min(axis=0), stacked.max(axis=0)
+    centre, half = 0.5 * (low + high), max(0.5 * float(np.max(high - low)), 0.25)
+    axes.set_xlim(centre[0] - half, centre[0] + half)
+    axes.set_ylim(centre[1] - half, centre[1] + half)
+    axes.set_zlim(centre[2] - half, centre[2] + half)
+    axes.set_box_aspect((1.0, 1.0, 1.0))
+    axes.set_title("path of the MAV relative to the target (p_tb_w)")
+    axes.legend()
+    return _save(figure, path)
+
+
+def _plot_three(
+    path: Path,
+    title: str,
+    labels: Sequence[str],
+    t_est: np.ndarray,
+    series_est: Sequence[np.ndarray],
+    bands: Sequence[np.ndarray | None],
+    t_truth: np.ndarray | None,
+    series_truth: Sequence[np.ndarray] | None,
+) -> Path:
+    figure = Figure(figsize=(8.0, 6.4), layout="constrained")
+    axes_list = figure.subplots(3, 1, sharex=True)
+    for axis, axes in enumerate(axes_list):
+        if series_truth is not None and t_truth is not None:
+            axes.plot(t_truth, series_truth[axis], **_TRUTH_STYLE)
+        axes.plot(t_est, series_est[axis], **_ESTIMATE_STYLE)
+        band = bands[axis]
+        if band is not None:
+            axes.fill_between(
+                t_est,
+                series_est[axis] - _BAND_SIGMAS * band,
+                series_est[axis] + _BAND_SIGMAS * band,
+                color=_ESTIMATE_STYLE["color"],
+                alpha=0.15,
+                linewidth=0,
+                label=f"±{_BAND_SIGMAS:g}σ",
+            )
+        axes.set_ylabel(labels[axis])
+        axes.grid(True, alpha=0.3)
+    axes_list[0].set_title(title)
+    axes_list[0].legend(loc="upper right", fontsize="small")
+    axes_list[-1].set_xlabel("time [s]")
+    return _save(figure, path)
