@@ -88,7 +88,36 @@ CONFIG_RESOURCE = "icra2018.yaml"
 ONBOARD_FILE = "onboard.csv"
 """The onboard estimator's estimate, written into the log folder."""
 
-_HEADER_28 = ["t", "viconX", "viconY", "viconZ", "viconXd", "viconYd", "viconZd", "viconRo", "viconPi", "viconYa", "px4X", "px4Y", "px4Z", "px4Xd", "px4Yd", "px4Zd", "px4Ro", "px4Pi", "px4Ya", "px4Lidar", "flowX", "flowY", "flowZ", "flowPsr", "uwbD", "uwbAntId", "uwbRspdrId", "uwbRqstrId"]
+_HEADER_28 = [
+    "t",
+    "viconX",
+    "viconY",
+    "viconZ",
+    "viconXd",
+    "viconYd",
+    "viconZd",
+    "viconRo",
+    "viconPi",
+    "viconYa",
+    "px4X",
+    "px4Y",
+    "px4Z",
+    "px4Xd",
+    "px4Yd",
+    "px4Zd",
+    "px4Ro",
+    "px4Pi",
+    "px4Ya",
+    "px4Lidar",
+    "flowX",
+    "flowY",
+    "flowZ",
+    "flowPsr",
+    "uwbD",
+    "uwbAntId",
+    "uwbRspdrId",
+    "uwbRqstrId",
+]
 _LAYOUTS = (28, 38)
 _RADIO_IDS = (2, 3)  # uwbRqstrId of the two MAV radios
 _ANTENNAS_PER_RADIO = 2
@@ -316,13 +345,13 @@ def read_table(path: str | os.PathLike[str]) -> DatasetTable:
             if width is None:
                 if len(fields) not in _LAYOUTS:
                     raise RelnavError(
-                        f"{len(fields)} fields; expected 28 (with a header) or 38", path, line_number
+                        f"{len(fields)} fields; expected 28 (with a header) or 38",
+                        path,
+                        line_number,
                     )
                 width = len(fields)
             if len(fields) != width:
-                raise RelnavError(
-                    f"{len(fields)} fields, expected {width}", path, line_number
-                )
+                raise RelnavError(f"{len(fields)} fields, expected {width}", path, line_number)
             try:
                 values = [float(item) for item in fields]
             except ValueError:
@@ -391,7 +420,9 @@ def quat_from_euler_xyz(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) ->
     ``R_wb`` from its roll, pitch and yaw columns.
     """
     q = _quat_multiply(
-        _quat_multiply(_axis_quat(np.asarray(roll, float), 0), _axis_quat(np.asarray(pitch, float), 1)),
+        _quat_multiply(
+            _axis_quat(np.asarray(roll, float), 0), _axis_quat(np.asarray(pitch, float), 1)
+        ),
         _axis_quat(np.asarray(yaw, float), 2),
     )
     return np.where(q[:, :1] < 0, -q, q)
@@ -538,9 +569,7 @@ def convert(
         rows = np.flatnonzero(bad & new_range)
         if rows.size:
             row = int(rows[0])
-            raise RelnavError(
-                f"{name} = {values[row]:g}: {why}", path, source.line_of(row)
-            )
+            raise RelnavError(f"{name} = {values[row]:g}: {why}", path, source.line_of(row))
     uwb = np.column_stack([t, requester, responder_id, range_m])[new_range]
 
     streams: dict[str, np.ndarray] = {"uwb": uwb}
@@ -550,9 +579,9 @@ def convert(
     psr = table[:, _Col.FLOW_PSR]
     new_flow = _strictly_later(t, _changed(flow_raw) & (psr > FLOW_MIN_PSR))
     if new_flow.any():
-        streams["flow"] = np.column_stack(
-            [t, 0.0 - flow_raw[:, 1], 0.0 - flow_raw[:, 0], psr]
-        )[new_flow]
+        streams["flow"] = np.column_stack([t, 0.0 - flow_raw[:, 1], 0.0 - flow_raw[:, 0], psr])[
+            new_flow
+        ]
 
     # Rangefinder where it changed
     lidar = table[:, _Col.LIDAR]

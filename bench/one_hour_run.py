@@ -1,0 +1,61 @@
+"""Wall time of ``relnav run`` on a one-hour log, reading and writing included.
+
+Simulates a one-hour flight with the paper's sensor mix (IMU 100 Hz, UWB
+69 Hz, flow 30 Hz, rangefinder 40 Hz, target attitude 10 Hz), writes it in the
+log format, then times the command a user would type.
+
+    python bench/one_hour_run.py [--duration 3600]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from relnav import _core
+from relnav.logio import write_log
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=3600.0, help="flight length, s")
+    args = parser.parse_args()
+    sim = {
+        "duration": args.duration,
+        "sensors": {"baro": False, "mag": False, "target": True},
+    }
+    streams, config_json = _core.simulate_flight(json.dumps(sim), 1)
+    truth = streams.pop("truth")
+    events = sum(len(v) for v in streams.values())
+    with tempfile.TemporaryDirectory() as tmp:
+        log_dir = Path(tmp) / "log"
+        write_log(log_dir, json.loads(config_json), streams, truth)
+        size_mb = sum(f.stat().st_size for f in log_dir.iterdir()) / 1e6
+        start = time.perf_counter()
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "relnav",
+                "run",
+                str(log_dir),
+                "--out",
+                str(Path(tmp) / "est.csv"),
+            ],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        seconds = time.perf_counter() - start
+    print(
+        f"relnav run on a {args.duration:.0f} s log ({events} events, {size_mb:.0f} MB of CSV): "
+        f"{seconds:.2f} s wall, reading and writing included"
+    )
+
+
+if __name__ == "__main__":
+    main()

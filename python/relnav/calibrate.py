@@ -1,0 +1,397 @@
+"""Calibrate a rig against motion capture: ``relnav calibrate LOG --out RIG.yaml``.
+
+With the truth of a log (``truth.csv``: ``p_tb_w``, ``q_wb``) and, for a
+moving target, its attitude (``target.csv``), every measurement can be
+predicted; the calibration fits what the models leave as parameters:
+
+- ``range_offsets`` (m), one per antenna pair: the UWB model is
+  ``d_ij = ‖p_tb_w + R_wb a_i_b − R_wt a_j_t‖ + offset_ij`` (paper eq. 7),
+  so each offset is a robust location estimate of ``d_meas − d_truth``;
+- ``target_height`` (m, optional): the altimeters see ``p_tb_w.z +
+  target_height``; from the rangefinder, ``l cos(tilt) − p_tb_w.z``;
+- ``flow_scale`` (optional): ``measured = s · model`` with the model flow
+  ``[I₂ 0] R_wbᵀ v / h`` from truth (``v`` over ground: truth is relative,
+  so this needs a static target); least squares through the origin.
+
+Every fit is robust: Huber M-estimation by iteratively reweighted least
+squares (IRLS), the scale re-estimated each iteration from the median
+absolute deviation, so a few gross outliers (multipath, a dropped mocap
+frame) cannot move the result. numpy only.
+
+Truth is interpolated to each measurement's time: positions linearly,
+attitudes by normalised linear interpolation of the quaternion components
+(the truth rate, ≈ 35–69 Hz, makes the difference to slerp negligible).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from relnav.errors import RelnavError
+from relnav.logio import Log, read_log
+
+__all__ = [
+    "HUBER_K",
+    "Calibration",
+    "calibrate_log",
+    "huber_location",
+    "huber_scale_fit",
+    "range_residuals",
+]
+
+HUBER_K = 1.345
+"""Huber threshold in robust standard deviations (95% efficiency under Gaussian noise)."""
+
+_MAD_TO_SIGMA = 1.4826
+_MIN_SAMPLES = 20
+_IRLS_ITERATIONS = 50
+_IRLS_TOLERANCE = 1e-9
+
+
+def _robust_sigma(residual: np.ndarray) -> float:
+    mad = float(np.median(np.abs(residual - np.median(residual))))
+    return max(_MAD_TO_SIGMA * mad, 1e-9)
+
+
+def huber_location(samples: np.ndarray, k: float = HUBER_K) -> tuple[float, float]:
+    """Huber M-estimate of location of ``samples`` by IRLS.
+
+    Returns:
+        (location, robust standard deviation of the samples about it), in the
+        samples' unit.
+    """
+    samples = np.asarray(samples, dtype=np.float64)
+    if samples.size == 0:
+        raise ValueError("no samples")
+    location = float(np.median(samples))
+    sigma = _robust_sigma(samples)
+    for _ in range(_IRLS_ITERATIONS):
+        residual = samples - location
+        sigma = _robust_sigma(residual)
+        scaled = np.abs(residual) / (k * sigma)
+        weight = np.where(scaled <= 1.0, 1.0, 1.0 / np.maximum(scaled, 1e-12))
+        new = float(np.sum(weight * samples) / np.sum(weight))
+        if abs(new - location) < _IRLS_TOLERANCE:
+            location = new
+            break
+        location = new
+    return location, sigma
+
+
+def huber_scale_fit(model: np.ndarray, measured: np.ndarray, k: float = HUBER_K) -> float:
+    """Huber M-estimate of ``s`` in ``measured ≈ s · model`` (through the origin), by IRLS."""
+    model = np.asarray(model, dtype=np.float64).ravel()
+    measured = np.asarray(measured, dtype=np.float64).ravel()
+    denominator = float(np.dot(model, model))
+    if denominator <= 0:
+        raise ValueError("the model is zero: nothing to scale")
+    scale = float(np.dot(model, measured)) / denominator
+    for _ in range(_IRLS_ITERATIONS):
+        residual = measured - scale * model
+        sigma = _robust_sigma(residual)
+        scaled = np.abs(residual) / (k * sigma)
+        weight = np.where(scaled <= 1.0, 1.0, 1.0 / np.maximum(scaled, 1e-12))
+        new = float(np.sum(weight * model * measured) / np.sum(weight * model * model))
+        if abs(new - scale) < _IRLS_TOLERANCE:
+            return new
+        scale = new
+    return scale
+
+
+# --------------------------------------------------------------------------
+# Truth at measurement times
+# --------------------------------------------------------------------------
+
+
+def _rotation_matrices(q_wxyz: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices of (n, 4) w-first quaternions (normalised here)."""
+    q = q_wxyz / np.linalg.norm(q_wxyz, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def _interp_quat(t: np.ndarray, t_q: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """w-first quaternions at times ``t``: sign-continuous, component-wise linear, normalised."""
+    q = q.copy()
+    flips = np.cumsum(np.r_[False, np.sum(q[1:] * q[:-1], axis=1) < 0]) % 2 == 1
+    q[flips] *= -1
+    out = np.column_stack([np.interp(t, t_q, q[:, k]) for k in range(4)])
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+@dataclass
+class _TruthAt:
+    p_tb_w: np.ndarray
+    v_tb_w: np.ndarray
+    r_wb: np.ndarray
+    r_wt: np.ndarray
+    inside: np.ndarray
+
+
+def _truth_at(log: Log, t: np.ndarray) -> _TruthAt:
+    truth = log.truth
+    if truth is None:
+        raise RelnavError("the log has no truth.csv: calibration needs motion capture", log.path)
+    t_truth = truth[:, 0]
+    inside = (t >= t_truth[0]) & (t <= t_truth[-1])
+    p = np.column_stack([np.interp(t, t_truth, truth[:, 1 + k]) for k in range(3)])
+    v = np.column_stack([np.interp(t, t_truth, truth[:, 4 + k]) for k in range(3)])
+    r_wb = _rotation_matrices(_interp_quat(t, t_truth, truth[:, 7:11]))
+    target = log.streams.get("target")
+    if target is None:
+        r_wt = np.broadcast_to(np.eye(3), (len(t), 3, 3))
+    else:
+        # the last message received, as the engine holds it
+        last = np.clip(np.searchsorted(target[:, 0], t, side="right") - 1, 0, len(target) - 1)
+        r_wt = _rotation_matrices(target[last, 1:5])
+    return _TruthAt(p, v, r_wb, r_wt, inside)
+
+
+def range_residuals(log: Log, window: tuple[float, float] | None = None) -> np.ndarray:
+    """``d_meas − d_truth`` (m) of every UWB range inside the truth's span
+    (and ``window``, s from the first truth row), with no offsets applied.
+
+    Returns:
+        (n, 4): t, requester, responder, residual.
+    """
+    uwb = log.streams["uwb"]
+    t = uwb[:, 0]
+    at = _truth_at(log, t)
+    keep = at.inside
+    if window is not None and log.truth is not None:
+        since = t - log.truth[0, 0]
+        keep &= (since >= window[0]) & (since <= window[1])
+    requesters_b = np.asarray(log.rig["requesters_b"], dtype=np.float64)
+    responders_t = np.asarray(log.rig["responders_t"], dtype=np.float64)
+    i = uwb[:, 1].astype(int)
+    j = uwb[:, 2].astype(int)
+    a_i_w = np.einsum("nab,nb->na", at.r_wb, requesters_b[i])
+    a_j_w = np.einsum("nab,nb->na", at.r_wt, responders_t[j])
+    d_truth = np.linalg.norm(at.p_tb_w + a_i_w - a_j_w, axis=1)
+    return np.column_stack([t, i, j, uwb[:, 3] - d_truth])[keep]
+
+
+# --------------------------------------------------------------------------
+# The calibration
+# --------------------------------------------------------------------------
+
+
+@dataclass
+class Calibration:
+    """What :func:`calibrate_log` fitted, with how well.
+
+    Attributes:
+        range_offsets: n_requesters × n_responders, m (0 for a pair with too
+            few ranges, listed in ``missing_pairs``).
+        range_sigma: same shape, robust SD of each pair's residual, m (NaN
+            where missing).
+        range_count: ranges per pair.
+        target_height: m, or None when not fitted.
+        flow_scale: or None when not fitted.
+        notes: human-readable lines on what was fitted and what not.
+    """
+
+    range_offsets: list[list[float]]
+    range_sigma: list[list[float]]
+    range_count: list[list[int]]
+    missing_pairs: list[tuple[int, int]] = field(default_factory=list)
+    target_height: float | None = None
+    flow_scale: float | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def rig_keys(self) -> dict[str, Any]:
+        """The fitted engine keys, for ``rig.yaml`` or a ``--config`` file."""
+        keys: dict[str, Any] = {"range_offsets": self.range_offsets}
+        if self.target_height is not None:
+            keys["target_height"] = self.target_height
+        if self.flow_scale is not None:
+            keys["flow_scale"] = self.flow_scale
+        return keys
+
+
+def calibrate_log(
+    log: Log | str | os.PathLike[str],
+    *,
+    window: tuple[float, float] | None = None,
+    fit_target_height: bool = False,
+    fit_flow_scale: bool = False,
+) -> Calibration:
+    """Fit per-pair range offsets (and optionally the altimeter height and
+    the flow scale) of a log against its motion capture.
+
+    Args:
+        log: a :class:`~relnav.logio.Log` or its folder.
+        window: only measurements ``[a, b]`` s after the first truth row.
+        fit_target_height: fit ``target_height`` from the rangefinder.
+        fit_flow_scale: fit ``flow_scale`` from the flow (static target only).
+
+    Raises:
+        RelnavError: no truth, or no rangefinder / flow when asked to fit it.
+    """
+    if not isinstance(log, Log):
+        log = read_log(log)
+    residuals = range_residuals(log, window)
+    n_req, n_resp = len(log.rig["requesters_b"]), len(log.rig["responders_t"])
+    offsets = [[0.0] * n_resp for _ in range(n_req)]
+    sigmas = [[float("nan")] * n_resp for _ in range(n_req)]
+    counts = [[0] * n_resp for _ in range(n_req)]
+    calibration = Calibration(offsets, sigmas, counts)
+    for i in range(n_req):
+        for j in range(n_resp):
+            pair = residuals[(residuals[:, 1] == i) & (residuals[:, 2] == j), 3]
+            counts[i][j] = int(pair.size)
+            if pair.size < _MIN_SAMPLES:
+                calibration.missing_pairs.append((i, j))
+                continue
+            offsets[i][j], sigmas[i][j] = huber_location(pair)
+    calibration.notes.append(
+        f"range offsets from {len(residuals)} ranges, Huber k={HUBER_K}; "
+        + (
+            f"pairs with fewer than {_MIN_SAMPLES} ranges left at 0: {calibration.missing_pairs}"
+            if calibration.missing_pairs
+            else "every pair fitted"
+        )
+    )
+    if fit_target_height:
+        calibration.target_height = _fit_target_height(log, window)
+        calibration.notes.append(
+            f"target_height {calibration.target_height:+.4f} m from the rangefinder"
+        )
+    if fit_flow_scale:
+        calibration.flow_scale = _fit_flow_scale(log, window)
+        calibration.notes.append(f"flow_scale {calibration.flow_scale:.4f} from the flow")
+    return calibration
+
+
+def _window_mask(log: Log, t: np.ndarray, window: tuple[float, float] | None) -> np.ndarray:
+    if window is None or log.truth is None:
+        return np.ones(len(t), dtype=bool)
+    since = t - log.truth[0, 0]
+    return (since >= window[0]) & (since <= window[1])
+
+
+def _fit_target_height(log: Log, window: tuple[float, float] | None) -> float:
+    rangefinder = log.streams.get("rangefinder")
+    if rangefinder is None:
+        raise RelnavError("no rangefinder.csv: cannot fit target_height", log.path)
+    t = rangefinder[:, 0]
+    at = _truth_at(log, t)
+    keep = at.inside & _window_mask(log, t, window)
+    cos_tilt = at.r_wb[:, 2, 2]
+    keep &= cos_tilt > 0.9
+    if keep.sum() < _MIN_SAMPLES:
+        raise RelnavError("too few rangefinder readings inside the truth's span", log.path)
+    height_seen = rangefinder[keep, 1] * cos_tilt[keep]
+    return huber_location(height_seen - at.p_tb_w[keep, 2])[0]
+
+
+def _fit_flow_scale(log: Log, window: tuple[float, float] | None) -> float:
+    flow = log.streams.get("flow")
+    if flow is None:
+        raise RelnavError("no flow.csv: cannot fit flow_scale", log.path)
+    if "target" in log.streams:
+        raise RelnavError(
+            "flow_scale needs the velocity over ground; with a moving target the truth "
+            "is relative: calibrate it on a static-target log",
+            log.path,
+        )
+    t = flow[:, 0]
+    at = _truth_at(log, t)
+    height = at.p_tb_w[:, 2] + float(log.rig.get("target_height", 0.0))
+    keep = at.inside & _window_mask(log, t, window) & (height > 0.2)
+    if keep.sum() < _MIN_SAMPLES:
+        raise RelnavError("too few flow rows inside the truth's span", log.path)
+    u_b = np.einsum("nba,nb->na", at.r_wb[keep], at.v_tb_w[keep])
+    model = u_b[:, :2] / height[keep, None]
+    return huber_scale_fit(model, flow[keep, 1:3])
+
+
+def calibrated_rig(log: Log, calibration: Calibration) -> dict[str, Any]:
+    """The log's rig with the calibration's keys replacing its own."""
+    rig: dict[str, Any] = dict(log.rig)
+    rig.update(calibration.rig_keys())
+    return rig
+
+
+def format_calibration(calibration: Calibration) -> str:
+    """A small table of the fitted offsets (cm) and their scatter, then the notes."""
+    lines = ["range offsets [m] (robust SD) per requester x responder"]
+    for i, row in enumerate(calibration.range_offsets):
+        cells = []
+        for j, offset in enumerate(row):
+            if (i, j) in calibration.missing_pairs:
+                cells.append(f"{'-':>16}")
+            else:
+                cells.append(f"{offset:+8.4f} ({calibration.range_sigma[i][j]:.3f})")
+        lines.append(f"  requester {i}: " + "  ".join(cells))
+    lines.extend(calibration.notes)
+    return "\n".join(lines)
+
+
+def merge_calibrations(calibrations: list[Calibration]) -> Calibration:
+    """Pool several logs' calibrations of the same rig: per pair, the mean of
+    the logs that fitted it, weighted by their range counts (targets/scales
+    likewise, unweighted)."""
+    if not calibrations:
+        raise ValueError("nothing to merge")
+    first = calibrations[0]
+    n_req, n_resp = len(first.range_offsets), len(first.range_offsets[0])
+    offsets = [[0.0] * n_resp for _ in range(n_req)]
+    sigmas = [[float("nan")] * n_resp for _ in range(n_req)]
+    counts = [[0] * n_resp for _ in range(n_req)]
+    missing = []
+    for i in range(n_req):
+        for j in range(n_resp):
+            used = [c for c in calibrations if (i, j) not in c.missing_pairs]
+            total = sum(c.range_count[i][j] for c in used)
+            counts[i][j] = total
+            if not used:
+                missing.append((i, j))
+                continue
+            offsets[i][j] = sum(c.range_offsets[i][j] * c.range_count[i][j] for c in used) / total
+            sigmas[i][j] = float(np.nanmean([c.range_sigma[i][j] for c in used]))
+    heights = [c.target_height for c in calibrations if c.target_height is not None]
+    scales = [c.flow_scale for c in calibrations if c.flow_scale is not None]
+    return Calibration(
+        offsets,
+        sigmas,
+        counts,
+        missing,
+        float(np.mean(heights)) if heights else None,
+        float(np.mean(scales)) if scales else None,
+        [f"pooled from {len(calibrations)} logs"],
+    )
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return round(float(value), 6)
+    return value
+
+
+def write_rig(path: str | os.PathLike[str], rig: Mapping[str, Any]) -> Path:
+    """Write a rig (or a partial one, for ``--config``) as YAML."""
+    import yaml
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", encoding="utf-8") as stream:
+        yaml.safe_dump(_plain(dict(rig)), stream, sort_keys=False, default_flow_style=None)
+    return path
