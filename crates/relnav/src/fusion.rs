@@ -800,3 +800,32 @@ pub fn estimate_row(t: f64, ekf: &Ekf) -> EstimateRow {
         p[(pi + 1, pi + 2)],
     ]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn target_attitude_is_held_or_extrapolated() {
+        let yaw = |a: f64| yaw_rotation(a);
+        let mut target = TargetAttitude {
+            latest: None,
+            previous: None,
+        };
+        assert_eq!(target.at(1.0, true), UnitQuaternion::identity());
+        target.latest = Some((0.0, yaw(0.0)));
+        target.previous = None;
+        assert!(target.at(0.05, true).angle_to(&yaw(0.0)) < 1e-12);
+        // Turning at 0.5 rad/s: messages at 0 and 0.1 s.
+        target.previous = target.latest;
+        target.latest = Some((0.1, yaw(0.05)));
+        assert!(target.at(0.15, false).angle_to(&yaw(0.05)) < 1e-12, "held");
+        assert!(
+            target.at(0.15, true).angle_to(&yaw(0.075)) < 1e-12,
+            "extrapolated"
+        );
+        // Never further than the limit past the last message.
+        let far = target.at(10.0, true);
+        assert!(far.angle_to(&yaw(0.05 + 0.5 * TARGET_EXTRAPOLATION_LIMIT)) < 1e-12);
+    }
+}

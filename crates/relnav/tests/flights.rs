@@ -290,3 +290,60 @@ fn batch_rows_strictly_increase_in_time_at_the_output_rate() {
     let rate = (rows.len() - 1) as f64 / (rows.last().unwrap()[0] - rows[0][0]);
     assert!(rate > 90.0 && rate <= 100.0, "output rate {rate}");
 }
+
+#[test]
+fn kinematic_model_with_external_attitude_and_yaw_offset() {
+    // A log with no raw IMU (like the paper's published logs): attitude from
+    // an AHRS whose yaw reference is 0.3 rad off w, fused with UWB,
+    // rangefinder and flow through the kinematic model.
+    let mut sim = SimConfig {
+        duration: 60.0,
+        ..SimConfig::default()
+    };
+    sim.sensors.imu = false;
+    sim.sensors.baro = false;
+    sim.sensors.mag = false;
+    let log = simulate(&sim, 11);
+    let yaw_offset = 0.3;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+    let mut events = synthetic::events(&log);
+    for row in &log.truth {
+        let q_wb = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            row[7], row[8], row[9], row[10],
+        ));
+        let noise = Vector3::new(
+            rng.gen_range(-0.01..0.01),
+            rng.gen_range(-0.01..0.01),
+            rng.gen_range(-0.02..0.02),
+        );
+        let q_ahrs = relnav::math::yaw_rotation(yaw_offset) * q_wb * relnav::math::exp_so3(&noise);
+        events.push(Event::new(
+            row[0],
+            Measurement::Attitude {
+                q_wb: relnav::math::quat_to_wxyz(&q_ahrs),
+            },
+        ));
+    }
+    let mut config = synthetic::estimator_config(&sim);
+    assert_eq!(config.motion_model, relnav::config::MotionModel::Kinematic);
+    config.noise.kinematic_accel = 1.0;
+    let mut engine = Engine::new(config.clone()).unwrap();
+    events.sort_by(|a, b| a.order_key().partial_cmp(&b.order_key()).unwrap());
+    let mut rows = Vec::new();
+    for e in &events {
+        engine.push_observed(*e, |t, ekf| rows.push(estimate_row(t, ekf)));
+    }
+    engine.flush();
+    let s = score(&rows, &log.truth, SETTLE, sim.duration).unwrap();
+    assert!(
+        s.rmse.iter().all(|&e| e < 0.10),
+        "kinematic RMSE {:?}",
+        s.rmse
+    );
+    let estimated_offset = engine.filter().x.yaw_offset;
+    assert!(
+        (estimated_offset - yaw_offset).abs() < 0.05,
+        "yaw offset {estimated_offset}"
+    );
+    assert!(engine.counters().get(Sensor::Attitude).fused > 1000);
+}
