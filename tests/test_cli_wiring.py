@@ -55,6 +55,26 @@ class StandInEngine(types.ModuleType):
         imu = np.column_stack([t, np.zeros((len(t), 5)), np.full(len(t), 9.81)])
         return {"uwb": uwb, "imu": imu, "truth": truth}, json.dumps(config)
 
+    def list_scenarios(self) -> list[dict]:
+        return [
+            {
+                "name": "static-square-0.9",
+                "table": "I",
+                "row": "0.9 m",
+                "setpoint_file": None,
+                "description": "stand-in: the circle of simulate_flight",
+            }
+        ]
+
+    def simulate_scenario(
+        self, name: str, seed: int, setpoints=None, closed_loop=True, duration=None
+    ) -> tuple[dict, str]:
+        flight, config = self.simulate_flight(json.dumps({"duration": 60.0}), seed)
+        t = flight["truth"][:, 0]
+        flight["reference"] = flight["truth"][:, :4]
+        flight["target_path"] = np.column_stack([t, np.zeros((len(t), 4))])
+        return flight, config
+
     def run_batch(self, config_json: str, streams: dict) -> tuple[np.ndarray, dict]:
         config = json.loads(config_json)
         self.calls.append((config, streams))

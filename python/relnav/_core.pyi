@@ -25,6 +25,14 @@ def run_batch(
     {sensor: {"fused", "gated", "late", "invalid", ...}}). Raises ValueError
     on a bad configuration or a wrongly shaped array."""
 
+def run_batch_smoothed(
+    config_json: str, streams: dict[str, npt.NDArray[np.float64]]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], dict[str, dict[str, int]]]:
+    """Run a whole log through the filter and the RTS smoother (kinematic
+    motion model only): (filtered rows (m, 20), smoothed rows (m, 20) at the
+    same times, counters). Raises ValueError on a bad configuration, an
+    inertial motion model, or a wrongly shaped array."""
+
 class Estimator:
     """Streaming engine, fed one event at a time."""
 
@@ -44,3 +52,71 @@ def simulate_flight(sim_json: str, seed: int) -> tuple[dict[str, npt.NDArray[np.
     px, py, pz, vx, vy, vz, qw, qx, qy, qz — and the estimator configuration
     JSON for the simulated rig, noise matched to the simulation). sim_json
     is relnav::sim::SimConfig as JSON, every key optional."""
+
+def simulate_scenario(
+    name: str,
+    seed: int,
+    setpoints: npt.NDArray[np.float64] | None = None,
+    closed_loop: bool = True,
+    duration: float | None = None,
+) -> tuple[dict[str, npt.NDArray[np.float64]], str]:
+    """Fly scenario ``name`` of the paper's experiments (relnav::sim::scenarios),
+    closed loop on relnav's estimate unless ``closed_loop`` is False;
+    ``setpoints`` (n, 3) are the rows of its setpoint file (None: the generated
+    equivalent). Returns the streams plus "truth", "reference" (t, p_ref_tb_w)
+    and "target_path" (t, p_wt_w, yaw), and the estimator configuration JSON.
+    Raises ValueError on an unknown name or bad setpoints."""
+
+def list_scenarios() -> list[dict[str, str | None]]:
+    """The scenario registry: name, table, row, setpoint_file, description."""
+
+# Correlation flow (docs/flow.md)
+
+FLOW_OUTPUT_COLUMNS: list[str]
+"""t, shift_x, shift_y, psr, flow_x, flow_y, quality (``relnav flow``'s output)."""
+
+ROTATION_SCALE_COLUMNS: list[str]
+"""rotation, scale, rs_psr, yaw_rate, vz_over_h (appended with rotation_scale on)."""
+
+PSR_VALID: float
+"""Peak-to-sidelobe ratio above which a shift is valid (40, the paper's data)."""
+
+class CorrelationFlow:
+    """Correlation flow of a frame sequence, one frame at a time.
+
+    ``options_json``: ``{"flow": {crop, sigma, lambda, label_sigma, window,
+    subpixel, rotation_scale}, "camera": {"focal_px", "q_bc"}}``, flow keys
+    optional. ``gyro``: (n, >= 4) rows t, gyro_x, gyro_y, gyro_z (rad/s,
+    body) to de-rotate with. Raises ValueError on bad options."""
+
+    def __init__(
+        self,
+        options_json: str,
+        width: int,
+        height: int,
+        gyro: npt.NDArray[np.float64] | None = None,
+    ) -> None: ...
+    @property
+    def columns(self) -> list[str]: ...
+    @property
+    def crop(self) -> tuple[int, int, int, int]:
+        """(x, y, width, height) of the matched crop, px."""
+    def push(
+        self, t: float, frame: npt.NDArray[np.float32]
+    ) -> tuple[npt.NDArray[np.float64], bool] | None:
+        """Match a (height, width) C-contiguous float32 frame (intensities in
+        [0, 1]) taken at t (s) against the previous one: None for the first
+        frame, else (row in ``columns`` order, whether it was de-rotated)."""
+
+def render_camera_frames(
+    sim_json: str, camera_json: str, seed: int
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float32]]:
+    """The simulated downward camera's frames along the flight sim_json
+    describes: (t (n,), frames (n, height, width) in [0, 1]). camera_json is
+    relnav::sim::camera::CameraConfig as JSON, every key optional."""
+
+def simulate_flight_camera(
+    sim_json: str, camera_json: str, seed: int
+) -> tuple[dict[str, npt.NDArray[np.float64]], str]:
+    """simulate_flight with the flow stream from the rendered camera frames
+    through the correlation flow (de-rotated with the simulated gyro)."""

@@ -43,7 +43,6 @@ EXIT_INTERRUPTED = 130
 DEFAULT_DEMO_DIR = "out/demo"
 
 DEMO_SEED = 1
-DEMO_DURATION_S = 60.0
 
 
 class _Parser(argparse.ArgumentParser):
@@ -132,6 +131,22 @@ def _build_parser() -> _Parser:
         help=f"folder for the log, estimate, results and figures (default: {DEFAULT_DEMO_DIR})",
     )
     demo.set_defaults(handler=_cmd_demo)
+
+    from relnav import cli_data  # import, calibrate, reproduce; run --smooth
+
+    cli_data.register(commands)
+
+    from relnav import cli_sim  # simulate (issue 3)
+
+    cli_sim.register(commands)
+
+    from relnav import cli_flow  # flow (issue 5)
+
+    cli_flow.register(commands)
+
+    from relnav import faults  # faults: the robustness study (issue 6)
+
+    faults.register(commands)
     return parser
 
 
@@ -182,12 +197,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from relnav.cli_sim import DEMO_SCENARIO
     from relnav.plots import plot_flight
+    from relnav.scenarios import SETTLE_S
 
     out: Path = args.out
     log_dir, estimate_path, json_path = out / "log", out / "estimate.csv", out / "eval.json"
 
-    print(f"[1/4] simulating a {DEMO_DURATION_S:g} s flight (seed {DEMO_SEED})")
+    print(
+        f"[1/4] simulating {DEMO_SCENARIO} (the paper's Fig. 5 / Table I flight), "
+        f"closed loop on relnav's own estimate (seed {DEMO_SEED})"
+    )
     rig, streams, truth = _demo_flight()
     write_log(log_dir, rig, streams, truth)
     log = read_log(log_dir)
@@ -201,7 +221,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print("[3/4] evaluating against the simulated truth")
     if log.truth is None:
         raise RelnavError("the simulated log has no truth.csv", log_dir)
-    result = evaluate(est, columns, log.truth)
+    # Scored after the estimator's convergence, as `relnav reproduce` scores.
+    window = [SETTLE_S, float(log.truth[-1, 0] - log.truth[0, 0])]
+    result = evaluate(est, columns, log.truth, window)
     print(format_table(result))
     _write_json(json_path, result)
 
@@ -214,7 +236,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     print(f"figures:  {', '.join(str(path) for path in figures)}")
     print(
         f"again by hand: relnav run {log_dir} --out {estimate_path} && "
-        f"relnav eval {estimate_path} --truth {log_dir}"
+        f"relnav eval {estimate_path} --truth {log_dir} --window {window[0]:g} {window[1]:g}"
     )
     return 0
 
@@ -227,26 +249,21 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _demo_flight() -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray]:
     """DEMO HOOK — the one place the demo meets the simulator.
 
-    Wired to docs/engine-api.md's ``simulate_flight(sim_json, seed) ->
-    (flight, config_json)``: ``sim_json`` is a partial simulation config
-    (relnav::sim::SimConfig; its defaults fly the paper's square with the
-    paper's rig: four MAV antennas at the corners of a 0.55 m square, two
-    responders 1 m apart at 1.75 m height), ``flight`` maps the log's
-    streams and ``"truth"`` to arrays, and ``config_json`` is the engine
-    configuration matched to the simulation (it becomes the log's
-    ``rig.yaml``). Change the scenario here, and only here.
+    Flies ``relnav.cli_sim.DEMO_SCENARIO`` closed loop (the controller fed by
+    relnav's own estimate, docs/engine-api.md ``simulate_scenario``) with
+    seed ``DEMO_SEED`` through :func:`relnav.scenarios.simulate`, on the
+    dataset's setpoint file when found. Change the scenario there, and only
+    there.
 
     Returns:
         (rig for ``rig.yaml``, streams by name, truth rows (n, 11)).
     """
-    core = _core()
-    sim_json = json.dumps({"duration": DEMO_DURATION_S})
-    flight, config_json = core.simulate_flight(sim_json, DEMO_SEED)
-    streams = dict(flight)
-    truth = streams.pop("truth", None)
-    if truth is None:
-        raise RelnavError("simulate_flight returned no 'truth' to evaluate against")
-    return json.loads(config_json), streams, truth
+    from relnav.cli_sim import DEMO_SCENARIO
+    from relnav.scenarios import simulate
+
+    flight = simulate(DEMO_SCENARIO, DEMO_SEED, closed_loop=True)
+    print(f"setpoints: {flight.setpoints}")
+    return flight.rig, flight.streams, flight.truth
 
 
 def _core() -> ModuleType:

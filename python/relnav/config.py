@@ -84,7 +84,10 @@ def _as_number(value: Any) -> float:
     # bool is an int in Python; YAML's true/yes must not pass as 1.
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise _Invalid(f"expected a number, got {_describe(value)}")
-    number = float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise _Invalid(f"expected a finite number, got {value:.3e}") from None
     if not math.isfinite(number):
         raise _Invalid(f"expected a finite number, got {value!r}")
     return number
@@ -107,6 +110,21 @@ class _Number:
         if self.high is not None and number > self.high:
             raise _Invalid(f"must be <= {self.high:g}, got {number:g}")
         return number
+
+
+@dataclass(frozen=True)
+class _Count:
+    """A whole number in [low, high]."""
+
+    low: int
+    high: int
+
+    def check(self, value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _Invalid(f"expected a whole number, got {_describe(value)}")
+        if not self.low <= value <= self.high:
+            raise _Invalid(f"must be in [{self.low}, {self.high}], got {value}")
+        return value
 
 
 @dataclass(frozen=True)
@@ -241,6 +259,9 @@ ENGINE_KEYS: dict[str, Any] = {
         "rangefinder_max_tilt": _POSITIVE,
         "rangefinder_max_range": _POSITIVE,
         "target_extrapolate": _Bool(),
+        "robust": _Choice(("none", "huber", "geman_mcclure")),
+        "robust_threshold": _POSITIVE,
+        "restart_after": _Count(0, 64),
     },
     "initial": {
         # the last four are the engine's (config.rs), not yet in engine-api.md
@@ -296,18 +317,31 @@ def load_yaml(path: str | os.PathLike[str]) -> YamlFile:
     """
     path = os.fspath(path)
     try:
-        with open(path, encoding="utf-8") as stream:
-            text = stream.read()
+        with open(path, "rb") as stream:
+            raw = stream.read()
     except FileNotFoundError:
         raise RelnavError("file not found", path) from None
     except IsADirectoryError:
         raise RelnavError("is a folder, expected a YAML file", path) from None
-    except UnicodeDecodeError as exc:
-        raise RelnavError(f"not UTF-8 text ({exc.reason})", path) from None
     except OSError as exc:
         raise RelnavError(f"cannot read: {exc.strerror}", path) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise RelnavError(
+            f"not UTF-8 text (byte {raw[exc.start]:#04x}: {exc.reason})", path, line
+        ) from None
 
-    loader = yaml.SafeLoader(text)
+    try:
+        # A str is checked for control characters here, before any parsing.
+        loader = yaml.SafeLoader(text)
+    except yaml.reader.ReaderError as exc:
+        raise RelnavError(
+            f"invalid YAML: character {exc.character:#04x} is not allowed in YAML",
+            path,
+            text.count("\n", 0, exc.position) + 1,
+        ) from None
     try:
         node = loader.get_single_node()
         data = None if node is None else loader.construct_document(node)
@@ -498,8 +532,17 @@ def load_rig(path: str | os.PathLike[str]) -> dict[str, Any]:
     Raises:
         RelnavError: see :func:`load_yaml` and :func:`validate`.
     """
-    rig = load_yaml(path)
+    rig = _load_nonempty(path, "a rig needs requesters_b and responders_t")
     return validate(rig.data, rig.sources(), default_path=rig.path)
+
+
+def _load_nonempty(path: str | os.PathLike[str], why: str) -> YamlFile:
+    """:func:`load_yaml`, but a file with no keys (empty, or only comments)
+    is an error: it is a truncated or wrongly chosen file, not a setting."""
+    loaded = load_yaml(path)
+    if not loaded.data:
+        raise RelnavError(f"no keys in the file (empty, or only comments): {why}", loaded.path)
+    return loaded
 
 
 def engine_config(
@@ -519,13 +562,14 @@ def engine_config(
             ``"kinematic"`` without one.
 
     Raises:
-        RelnavError: a bad key or value (naming the file it came from), or
-            ``motion_model: inertial`` for a log without ``imu.csv``.
+        RelnavError: a bad key or value (naming the file it came from), a
+            rig or override with no keys at all, or ``motion_model:
+            inertial`` for a log without ``imu.csv``.
     """
-    rig = load_yaml(rig_path)
+    rig = _load_nonempty(rig_path, "a rig needs requesters_b and responders_t")
     data, sources = rig.data, rig.sources()
     if override_path is not None:
-        override = load_yaml(override_path)
+        override = _load_nonempty(override_path, "an override changes nothing; leave it out")
         sources = _merge_sources(sources, override.sources(), data, override.data)
         data = merge(data, override.data)
     config = validate(data, sources, default_path=rig.path)

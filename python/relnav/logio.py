@@ -37,6 +37,7 @@ __all__ = [
     "ESTIMATE_COVARIANCE_COLUMNS",
     "ESTIMATE_VARIANCE_COLUMNS",
     "STREAM_COLUMNS",
+    "MAX_RANGE_M",
     "TRUTH_COLUMNS",
     "Log",
     "read_estimate",
@@ -95,6 +96,9 @@ ESTIMATE_COVARIANCE_COLUMNS: tuple[str, ...] = ("cov_pxpy", "cov_pxpz", "cov_pyp
 """Position covariance off-diagonal of an estimate file, m^2, world frame."""
 
 _UWB_INDEX_COLUMNS = {"requester": "requesters_b", "responder": "responders_t"}
+MAX_RANGE_M = 1000.0
+"""Largest UWB range accepted, m: the engine counts longer ones as invalid
+(docs/models.md); in a file they are a corrupt value, not a measurement."""
 _QUATERNION_COLUMNS = ("qw", "qx", "qy", "qz")
 _TIME_FORMAT = "%.6f"
 _VALUE_FORMAT = "%.9g"
@@ -135,7 +139,8 @@ def read_log(folder: str | os.PathLike[str]) -> Log:
             number belongs; no data rows; time going backwards (``uwb.csv``
             may repeat a time, the other files must strictly increase); an
             antenna index that is not an integer or not in ``rig.yaml``; a
-            negative range; a zero quaternion.
+            negative range or one beyond ``MAX_RANGE_M``; the same antenna
+            pair twice at the same time in ``uwb.csv``; a zero quaternion.
     """
     folder = Path(folder)
     if not folder.exists():
@@ -221,12 +226,32 @@ def _read_header(path: Path) -> list[str]:
     except IsADirectoryError:
         raise RelnavError("is a folder, expected a CSV file", path) from None
     except UnicodeDecodeError as exc:
-        raise RelnavError(f"not UTF-8 text ({exc.reason})", path, 1) from None
+        raise _not_utf8(path, exc) from None
     except OSError as exc:
         raise RelnavError(f"cannot read: {exc.strerror}", path) from None
     if not first:
         raise RelnavError("empty file (expected a header row)", path, 1)
     return [name.strip().strip('"').strip() for name in first.rstrip("\r\n").split(",")]
+
+
+def _not_utf8(path: Path, exc: UnicodeDecodeError) -> RelnavError:
+    """The error for a file that is not UTF-8, at the line of the first bad byte.
+
+    ``exc`` may come from a decoder fed one buffer of the file, so the line
+    is found by decoding the file's lines in turn.
+    """
+    with open(path, "rb") as stream:
+        for line_number, raw in enumerate(stream, start=1):
+            try:
+                raw.decode("utf-8")
+            except UnicodeDecodeError as bad:
+                column = bad.start + 1
+                return RelnavError(
+                    f"not UTF-8 text (byte {raw[bad.start]:#04x} at column {column}: {bad.reason})",
+                    path,
+                    line_number,
+                )
+    return RelnavError(f"not UTF-8 text ({exc.reason})", path)
 
 
 def _check_header(path: Path, header: Sequence[str], columns: Sequence[str]) -> None:
@@ -268,7 +293,7 @@ def _read_table(
     except pd.errors.ParserError as exc:
         raise RelnavError(f"not valid CSV: {_first_line(exc)}", path) from None
     except UnicodeDecodeError as exc:
-        raise RelnavError(f"not UTF-8 text ({exc.reason})", path) from None
+        raise _not_utf8(path, exc) from None
     except ValueError:  # text where a number belongs; located below
         values, clean = None, False
     if not clean:
@@ -303,8 +328,15 @@ def _raise_first_bad_value(path: Path, names: Sequence[str]) -> None:
 
     raw_value = text.iat[first_row, first_column]
     name = names[first_column]
+    line = _FileLines(path)(first_row)
     if not isinstance(raw_value, str) or not raw_value.strip():
-        problem = f"column '{name}': missing value"
+        fields = _field_count(path, line)
+        short = (
+            f" (the row has {fields} of the {len(names)} columns: cut short?)"
+            if fields < len(names)
+            else ""
+        )
+        problem = f"column '{name}': missing value{short}"
     else:
         shown = raw_value.strip()
         try:
@@ -315,7 +347,17 @@ def _raise_first_bad_value(path: Path, names: Sequence[str]) -> None:
             spelled_out = shown.lower().lstrip("+-") in ("nan", "inf", "infinity")
             reads_as = "" if spelled_out else f" (reads as {number})"
             problem = f"column '{name}': {shown!r} is not finite{reads_as}"
-    raise RelnavError(problem, path, _FileLines(path)(first_row))
+    raise RelnavError(problem, path, line)
+
+
+def _field_count(path: Path, line: int | None) -> int:
+    """How many comma-separated fields line ``line`` of ``path`` has (0: unknown)."""
+    if line is not None:
+        with open(path, encoding="utf-8-sig", errors="replace") as stream:
+            for line_number, text in enumerate(stream, start=1):
+                if line_number == line:
+                    return len(text.rstrip("\r\n").split(","))
+    return 0
 
 
 def _first_line(exc: BaseException) -> str:
@@ -381,6 +423,16 @@ def _check_rows(
         if negative.size:
             row = int(negative[0])
             raise RelnavError(f"negative range {values[row, 3]:g} m", path, line_of(row))
+        absurd = np.flatnonzero(values[:, 3] > MAX_RANGE_M)
+        if absurd.size:
+            row = int(absurd[0])
+            raise RelnavError(
+                f"range {values[row, 3]:g} m is beyond {MAX_RANGE_M:g} m (a corrupt value, "
+                "not a UWB range)",
+                path,
+                line_of(row),
+            )
+        _check_duplicate_pairs(values, path, line_of)
 
     if name in ("attitude", "target", "truth", "estimate"):
         start = 7 if name in ("truth", "estimate") else 1
@@ -388,6 +440,30 @@ def _check_rows(
         zero = np.flatnonzero(norm < 1e-12)
         if zero.size:
             raise RelnavError("quaternion (qw, qx, qy, qz) is zero", path, line_of(int(zero[0])))
+
+
+def _check_duplicate_pairs(
+    values: np.ndarray, path: Path, line_of: Callable[[int], int | None]
+) -> None:
+    """One antenna pair ranges once per instant: a repeat is a duplicated row."""
+    if not (np.diff(values[:, 0]) == 0).any():  # the usual case: no shared instant
+        return
+    t, pair = values[:, 0], values[:, 1] * (values[:, 2].max() + 1) + values[:, 2]
+    # rows sorted by (t, pair), stable, so each repeat follows its first row
+    order = np.lexsort((pair, t))
+    same = (np.diff(t[order]) == 0) & (np.diff(pair[order]) == 0)
+    if not same.any():
+        return
+    repeats = order[1:][same]
+    firsts = order[:-1][same]
+    at = int(np.argmin(repeats))
+    row, first = int(repeats[at]), int(firsts[at])
+    raise RelnavError(
+        f"requester {values[row, 1]:g} -> responder {values[row, 2]:g} at t = "
+        f"{float(t[row])!r} s again (first on line {line_of(first)}): a duplicated row",
+        path,
+        line_of(row),
+    )
 
 
 # --------------------------------------------------------------------------

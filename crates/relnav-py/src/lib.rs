@@ -4,6 +4,8 @@
 // The pyo3 0.22 macros expand to a conversion newer clippy calls useless.
 #![allow(clippy::useless_conversion)]
 
+mod flow;
+
 use std::collections::HashMap;
 
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -103,6 +105,57 @@ fn run_batch<'py>(
     let flat: Vec<f64> = result.rows.iter().flatten().copied().collect();
     let rows = PyArray1::from_vec_bound(py, flat).reshape([m, ESTIMATE_COLUMNS.len()])?;
     Ok((rows.into_any(), counters_dict(py, &result.counters)?))
+}
+
+/// Engine events of the log streams (`name -> (n, k)` float64 arrays).
+fn events_of_streams(streams: &HashMap<String, PyReadonlyArray2<'_, f64>>) -> PyResult<Vec<Event>> {
+    let mut events = Vec::new();
+    for (name, array) in streams {
+        let sensor = sensor_of(name)?;
+        let width = sensor.columns().len();
+        let shape = array.shape();
+        if shape[1] != width {
+            return Err(PyValueError::new_err(format!(
+                "{name}: expected {width} columns ({}), got {}",
+                sensor.columns().join(", "),
+                shape[1]
+            )));
+        }
+        events.reserve(shape[0]);
+        for r in array.as_array().rows() {
+            let row: Vec<f64> = r.iter().copied().collect();
+            events.push(Event::from_row(sensor, &row).expect("width checked"));
+        }
+    }
+    Ok(events)
+}
+
+fn rows_array<'py>(py: Python<'py>, rows: &[relnav::EstimateRow]) -> PyResult<Bound<'py, PyAny>> {
+    let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+    Ok(PyArray1::from_vec_bound(py, flat)
+        .reshape([rows.len(), ESTIMATE_COLUMNS.len()])?
+        .into_any())
+}
+
+/// Runs a whole log forward through the filter and backward through the RTS
+/// smoother (kinematic motion model only; `relnav::smoother`). Returns
+/// (filtered rows (m, 20), smoothed rows (m, 20) at the same times, counters).
+#[pyfunction]
+fn run_batch_smoothed<'py>(
+    py: Python<'py>,
+    config_json: &str,
+    streams: HashMap<String, PyReadonlyArray2<'py, f64>>,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyDict>)> {
+    let config = parse_config(config_json)?;
+    let events = events_of_streams(&streams)?;
+    let result = py
+        .allow_threads(|| relnav::smoother::run(config, events))
+        .map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
+    Ok((
+        rows_array(py, &result.filtered)?,
+        rows_array(py, &result.smoothed)?,
+        counters_dict(py, &result.counters)?,
+    ))
 }
 
 /// Streaming estimator: one event at a time.
@@ -212,6 +265,168 @@ fn simulate_flight<'py>(
     Ok((out, config_json))
 }
 
+// ---------------------------------------------------------------- scenarios
+// (issue 3: the paper's experiments, flown open or closed loop)
+
+/// Rows as an (n, K) float64 array in `out[name]`; nothing when empty.
+fn add_rows<'py, const K: usize>(
+    py: Python<'py>,
+    out: &Bound<'py, PyDict>,
+    name: &str,
+    rows: &[[f64; K]],
+) -> PyResult<()> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+    out.set_item(
+        name,
+        PyArray1::from_vec_bound(py, flat).reshape([rows.len(), K])?,
+    )
+}
+
+/// Flies scenario `name` of `relnav::sim::scenarios` with noise from
+/// `seed`: closed loop on relnav's estimate unless `closed_loop` is false.
+/// `setpoints` are the rows (x, y, z in w, m, at 20 Hz) of the scenario's
+/// setpoint file; None flies the generated equivalent. `duration` (s) cuts
+/// the flight short. Returns the streams plus "truth", "reference" (t, the
+/// setpoint p_ref_tb_w) and "target_path" (t, p_wt_w, yaw), and the
+/// estimator configuration JSON for replaying the log.
+#[pyfunction]
+#[pyo3(signature = (name, seed, setpoints=None, closed_loop=true, duration=None))]
+fn simulate_scenario<'py>(
+    py: Python<'py>,
+    name: &str,
+    seed: u64,
+    setpoints: Option<PyReadonlyArray2<'py, f64>>,
+    closed_loop: bool,
+    duration: Option<f64>,
+) -> PyResult<(Bound<'py, PyDict>, String)> {
+    use relnav::sim::{fly, scenario, FeedbackSource};
+    let points: Option<Vec<[f64; 3]>> = match &setpoints {
+        None => None,
+        Some(array) => {
+            let shape = array.shape();
+            if shape.len() != 2 || shape[1] != 3 {
+                return Err(PyValueError::new_err(format!(
+                    "setpoints: expected (n, 3) rows of x, y, z, got shape {shape:?}"
+                )));
+            }
+            let view = array.as_array();
+            Some(
+                view.rows()
+                    .into_iter()
+                    .map(|r| [r[0], r[1], r[2]])
+                    .collect(),
+            )
+        }
+    };
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "duration: must be > 0, got {d}"
+            )));
+        }
+    }
+    let feedback = if closed_loop {
+        FeedbackSource::Estimate
+    } else {
+        FeedbackSource::Truth
+    };
+    let built = scenario(name, points.as_deref(), feedback, duration)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let flight = py
+        .allow_threads(|| fly(&built.flight, seed))
+        .map_err(|e| PyValueError::new_err(format!("scenario {name}: {e}")))?;
+    let out = PyDict::new_bound(py);
+    let log = &flight.log;
+    add_rows(py, &out, "uwb", &log.uwb)?;
+    add_rows(py, &out, "imu", &log.imu)?;
+    add_rows(py, &out, "flow", &log.flow)?;
+    add_rows(py, &out, "rangefinder", &log.rangefinder)?;
+    add_rows(py, &out, "baro", &log.baro)?;
+    add_rows(py, &out, "mag", &log.mag)?;
+    add_rows(py, &out, "target", &log.target)?;
+    add_rows(py, &out, "truth", &log.truth)?;
+    add_rows(py, &out, "reference", &flight.reference)?;
+    add_rows(py, &out, "target_path", &flight.target_path)?;
+    let config_json = serde_json::to_string(&built.estimator).expect("a config serialises");
+    Ok((out, config_json))
+}
+
+/// The scenario registry: one dict per scenario with "name", "table"
+/// ("I", "II", "III"), "row", "setpoint_file" (or None) and "description".
+#[pyfunction]
+fn list_scenarios<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    relnav::sim::SCENARIOS
+        .iter()
+        .map(|info| {
+            let d = PyDict::new_bound(py);
+            d.set_item("name", info.name)?;
+            d.set_item("table", info.table)?;
+            d.set_item("row", info.row)?;
+            d.set_item("setpoint_file", info.setpoint_file)?;
+            d.set_item("description", info.description)?;
+            Ok(d)
+        })
+        .collect()
+}
+
+/// The fault scenarios of the robustness study (relnav::robustness):
+/// a list of {"name", "description"}.
+#[pyfunction]
+fn fault_scenarios<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    relnav::robustness::scenarios()
+        .iter()
+        .map(|s| {
+            let d = PyDict::new_bound(py);
+            d.set_item("name", s.name)?;
+            d.set_item("description", s.description)?;
+            d.set_item("duration", s.sim.duration)?;
+            Ok(d)
+        })
+        .collect()
+}
+
+/// Simulates fault scenario `name` with `seed`, runs the estimator on its
+/// events in arrival order; returns (estimate rows (m, 20), truth (n, 11),
+/// counters, restarts).
+/// (estimate rows, truth rows, counters, restarts) of a fault run.
+type FaultRun<'py> = (
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyDict>,
+    u32,
+);
+
+#[pyfunction]
+fn run_fault_scenario<'py>(py: Python<'py>, name: &str, seed: u64) -> PyResult<FaultRun<'py>> {
+    let scenario = relnav::robustness::scenarios()
+        .into_iter()
+        .find(|s| s.name == name)
+        .ok_or_else(|| {
+            let known: Vec<&str> = relnav::robustness::scenarios()
+                .iter()
+                .map(|s| s.name)
+                .collect();
+            PyValueError::new_err(format!(
+                "unknown fault scenario '{name}' (known: {})",
+                known.join(", ")
+            ))
+        })?;
+    let (log, result, restarts) =
+        py.allow_threads(|| relnav::robustness::run_with_restarts(&scenario, seed));
+    let rows = rows_array(py, &result.rows)?;
+    let flat: Vec<f64> = log.truth.iter().flatten().copied().collect();
+    let truth = PyArray1::from_vec_bound(py, flat).reshape([log.truth.len(), 11])?;
+    Ok((
+        rows,
+        truth.into_any(),
+        counters_dict(py, &result.counters)?,
+        restarts,
+    ))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ESTIMATE_COLUMNS", ESTIMATE_COLUMNS.to_vec())?;
@@ -222,7 +437,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("STREAMS", streams)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(run_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(fault_scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(run_fault_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(run_batch_smoothed, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_flight, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(list_scenarios, m)?)?;
     m.add_class::<Estimator>()?;
+    flow::register(m)?;
     Ok(())
 }

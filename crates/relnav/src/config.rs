@@ -49,6 +49,19 @@ pub enum FlowModel {
     Augmented,
 }
 
+/// The robust loss of the UWB update.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum RobustKind {
+    /// Least squares: only the χ² gate protects against outliers.
+    None,
+    /// Huber: linear influence beyond the threshold.
+    #[default]
+    Huber,
+    /// Geman–McClure: redescending influence.
+    GemanMcclure,
+}
+
 /// The whole configuration.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -209,6 +222,15 @@ pub struct FilterSettings {
     pub rangefinder_max_range: f64,
     /// Extrapolate the target's attitude from its last two messages.
     pub target_extrapolate: bool,
+    /// Robust loss of the UWB update (iteratively reweighted).
+    pub robust: RobustKind,
+    /// Threshold (Huber) or scale (Geman–McClure) of the robust loss, in
+    /// units of the innovation's standard deviation.
+    pub robust_threshold: f64,
+    /// Restart from multilateration when this many of the last 64 UWB
+    /// ranges were rejected by the gate (the estimate has diverged, or
+    /// started wrong); 0 never restarts. At most 64.
+    pub restart_after: u32,
 }
 
 impl Default for FilterSettings {
@@ -225,6 +247,9 @@ impl Default for FilterSettings {
             rangefinder_max_tilt: 0.5,
             rangefinder_max_range: 20.0,
             target_extrapolate: false,
+            robust: RobustKind::Huber,
+            robust_threshold: 2.5,
+            restart_after: 48,
         }
     }
 }
@@ -410,6 +435,12 @@ impl Config {
             check_positive(key, value)?;
         }
         let f = &self.filter;
+        if f.restart_after > 64 {
+            return Err(error(
+                "filter.restart_after",
+                "counts the last 64 ranges: at most 64",
+            ));
+        }
         if !(f.lag.is_finite() && f.lag >= 0.0) {
             return Err(error("filter.lag", "must be a non-negative number"));
         }

@@ -26,6 +26,45 @@ pub enum Outcome {
     Skipped,
 }
 
+/// A robust loss for the measurement update: iteratively reweighted least
+/// squares on the normalised innovation, inflating `R` by `1/w`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RobustLoss {
+    /// Plain least squares (weight 1).
+    None,
+    /// Huber with threshold `k` (normalised units): `w = min(1, k/|e|)`.
+    Huber(f64),
+    /// Geman–McClure with scale `c`: `w = 1 / (1 + e²/c²)²`, redescending, so
+    /// gross outliers lose almost all influence.
+    GemanMcClure(f64),
+}
+
+impl RobustLoss {
+    /// The IRLS weight of a normalised innovation magnitude `e`.
+    pub fn weight(&self, e: f64) -> f64 {
+        match *self {
+            RobustLoss::None => 1.0,
+            RobustLoss::Huber(k) => {
+                if e <= k {
+                    1.0
+                } else {
+                    k / e
+                }
+            }
+            RobustLoss::GemanMcClure(c) => {
+                let q = 1.0 + (e * e) / (c * c);
+                1.0 / (q * q)
+            }
+        }
+    }
+}
+
+/// Reweighting iterations of the robust update.
+const IRLS_ITERATIONS: usize = 4;
+/// Smallest weight: `R` is inflated at most this many times (keeps `S`
+/// finite and the update well conditioned).
+const MIN_ROBUST_WEIGHT: f64 = 1e-4;
+
 /// A transition `F = I + Σ_k E_{r_k} B_k E_{c_k}ᵀ`: identity plus 3×3 blocks
 /// `B_k` at (row block `r_k`, column block `c_k`). Propagating with it costs
 /// O(blocks · n) instead of the O(n³) of a dense product.
@@ -156,6 +195,22 @@ impl Ekf {
         r: &SMatrix<f64, M, M>,
         gate: f64,
     ) -> Outcome {
+        self.update_robust(innovation, h, r, gate, RobustLoss::None)
+    }
+
+    /// As [`Ekf::update`] with a robust loss: after the χ² gate (on the
+    /// unweighted innovation), the weight `w` is iterated to the fixed point
+    /// `w = ψ(√(νᵀ S_w⁻¹ ν))`, `S_w = H P Hᵀ + R/w`, and the update made with
+    /// `R/w`. Inliers keep `w = 1`; an outlier that passes the gate moves the
+    /// state as if its noise were `1/√w` times larger.
+    pub fn update_robust<const M: usize>(
+        &mut self,
+        innovation: &SVector<f64, M>,
+        h: &ErrJac<M>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+        loss: RobustLoss,
+    ) -> Outcome {
         if !innovation.iter().all(|v| v.is_finite()) || !h.iter().all(|v| v.is_finite()) {
             return Outcome::Invalid;
         }
@@ -171,17 +226,33 @@ impl Ekf {
                 }
             }
         }
-        let s: SMatrix<f64, M, M> = h * u + r;
-        let Some(chol) = s.cholesky() else {
+        let hph: SMatrix<f64, M, M> = h * u;
+        let mut s: SMatrix<f64, M, M> = hph + r;
+        let Some(mut chol) = s.cholesky() else {
             return Outcome::Invalid;
         };
-        let s_inv_nu = chol.solve(innovation);
-        let nis = innovation.dot(&s_inv_nu);
+        let nis = innovation.dot(&chol.solve(innovation));
         if !nis.is_finite() {
             return Outcome::Invalid;
         }
         if nis > gate {
             return Outcome::Gated(nis);
+        }
+        if loss != RobustLoss::None {
+            let mut weight = loss.weight(nis.sqrt()).max(MIN_ROBUST_WEIGHT);
+            for _ in 0..IRLS_ITERATIONS {
+                let s_w = hph + r / weight;
+                let Some(c) = s_w.cholesky() else {
+                    return Outcome::Invalid;
+                };
+                let nis_w = innovation.dot(&c.solve(innovation));
+                weight = loss.weight(nis_w.max(0.0).sqrt()).max(MIN_ROBUST_WEIGHT);
+            }
+            s = hph + r / weight;
+            let Some(c) = s.cholesky() else {
+                return Outcome::Invalid;
+            };
+            chol = c;
         }
         // K = U S⁻¹, computed as (S⁻¹ Uᵀ)ᵀ since S is symmetric.
         let k: SMatrix<f64, ERR_DIM, M> = chol.solve(&u.transpose()).transpose();
@@ -295,6 +366,33 @@ mod tests {
         let nu = SVector::<f64, 1>::new(10.0);
         assert!(matches!(ekf.update(&nu, &h, &r, 9.0), Outcome::Gated(_)));
         assert_eq!(ekf.x, NominalState::default());
+    }
+
+    #[test]
+    fn robust_update_moves_less_on_an_outlier_and_equally_on_an_inlier() {
+        let p0 = ErrCov::identity() * 0.01;
+        let mut h = ErrJac::<1>::zeros();
+        h[(0, 6)] = 1.0;
+        let r = SMatrix::<f64, 1, 1>::new(0.01);
+        let step = |nu: f64, loss: RobustLoss| {
+            let mut ekf = Ekf::new(NominalState::default(), p0);
+            ekf.update_robust(&SVector::<f64, 1>::new(nu), &h, &r, f64::INFINITY, loss);
+            ekf.x.p_tb_w.x
+        };
+        // Inlier (0.5σ of S): identical to least squares.
+        assert_eq!(
+            step(0.07, RobustLoss::Huber(1.5)),
+            step(0.07, RobustLoss::None)
+        );
+        // Outlier (10σ): Huber moves less, Geman–McClure far less.
+        let ls = step(1.4, RobustLoss::None);
+        let huber = step(1.4, RobustLoss::Huber(1.5));
+        let gm = step(1.4, RobustLoss::GemanMcClure(2.0));
+        assert!(
+            huber < 0.5 * ls && gm < 0.1 * ls,
+            "ls {ls} huber {huber} gm {gm}"
+        );
+        assert!(gm > 0.0);
     }
 
     #[test]

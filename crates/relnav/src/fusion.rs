@@ -18,9 +18,9 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
-use crate::config::{Config, ConfigError, FlowModel, MotionModel};
+use crate::config::{Config, ConfigError, FlowModel, MotionModel, RobustKind};
 use crate::event::{Event, Measurement, Sensor};
-use crate::filter::{Ekf, Outcome};
+use crate::filter::{Ekf, Outcome, RobustLoss};
 use crate::gating::chi2_threshold;
 use crate::init::{multilaterate, BurstRange, HeightPrior, BURST_CAPACITY};
 use crate::math::{exp_so3, log_so3, quat_from_wxyz, yaw_rotation};
@@ -49,12 +49,38 @@ pub type EstimateRow = [f64; 20];
 pub const MAX_RANGE: f64 = 1000.0;
 /// The multilateration burst spans at most this long, s.
 const INIT_WINDOW: f64 = 0.3;
-/// A start whose range residual is larger than this is not accepted, m.
-const INIT_MAX_RMS: f64 = 0.3;
+/// A start whose inlier range residual is larger than this is not accepted, m.
+const INIT_MAX_RMS: f64 = 0.25;
+/// A start must explain at least this fraction of its burst's ranges.
+const INIT_MIN_INLIERS: f64 = 0.6;
+/// The start's covariance is inflated by this factor for the motion during
+/// its burst.
+const START_COVARIANCE_INFLATION: f64 = 4.0;
+/// Position σ of a start is at least this, m (the MAV moves during the
+/// 0.3 s burst at a velocity not yet known).
+const START_POSITION_SIGMA_FLOOR: f64 = 0.1;
+/// Largest start position variance when range biases are estimated, m².
+const START_UNBOUNDED_VARIANCE: f64 = 25.0;
+/// Yaw σ of a start is at least this, rad.
+const START_YAW_SIGMA_FLOOR: f64 = 0.02;
 /// σ of the rangefinder-derived height used by the start, m.
 const INIT_HEIGHT_SIGMA: f64 = 0.05;
 /// Target attitude is not extrapolated further than this past its last message, s.
 const TARGET_EXTRAPOLATION_LIMIT: f64 = 0.5;
+/// Gyro readings beyond this are not a multirotor's, rad/s (≈ 5700°/s).
+const MAX_GYRO_RATE: f64 = 100.0;
+/// Specific force beyond this is not a flight's, m/s² (≈ 100 g).
+const MAX_SPECIFIC_FORCE: f64 = 1000.0;
+/// Flow beyond this is not a camera's, 1/s.
+const MAX_FLOW: f64 = 1000.0;
+/// Barometric altitude beyond this is not the Earth's, m.
+const MAX_ALTITUDE: f64 = 1.0e5;
+/// A gap with no event longer than this restarts the filter, s.
+const MAX_COAST: f64 = 10.0;
+/// A variance beyond this means the filter has lost the state (m², ...).
+const MAX_VARIANCE: f64 = 1.0e12;
+/// The reorder window's front is the median time of this many latest arrivals.
+const RECENT_TIMES: usize = 15;
 /// The IMU is not held longer than this over a gap; the prediction waits, s.
 const IMU_HOLD_LIMIT: f64 = 0.1;
 
@@ -109,6 +135,8 @@ struct Settings {
     gate_1d: [f64; Sensor::COUNT],
     gate_2d: [f64; Sensor::COUNT],
     gate_3d: [f64; Sensor::COUNT],
+    uwb_loss: RobustLoss,
+    restart_after: u32,
 }
 
 /// Received target attitude messages.
@@ -156,6 +184,16 @@ pub struct Engine {
     baro_started: bool,
     yaw_offset_active: bool,
     counters: Counters,
+    recent_times: [f64; RECENT_TIMES],
+    recent_next: usize,
+    recent_count: usize,
+    /// Bit k set: the k-th latest UWB range offered to the filter was gated.
+    uwb_gated_history: u64,
+    restarts: u32,
+    carried: Option<Ekf>,
+    /// Keep [`Engine::last_prior`] up to date (for smoothers; off by default).
+    record_priors: bool,
+    last_prior: Option<(f64, Ekf)>,
 }
 
 fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
@@ -213,6 +251,12 @@ impl Engine {
             gate_1d: gates(&config, 1),
             gate_2d: gates(&config, 2),
             gate_3d: gates(&config, 3),
+            uwb_loss: match f.robust {
+                RobustKind::None => RobustLoss::None,
+                RobustKind::Huber => RobustLoss::Huber(f.robust_threshold),
+                RobustKind::GemanMcclure => RobustLoss::GemanMcClure(f.robust_threshold),
+            },
+            restart_after: f.restart_after,
         };
         let rig = Rig::from_config(&config);
         let capacity = 64 + (f.lag * 2000.0).min(1.0e6) as usize;
@@ -249,6 +293,14 @@ impl Engine {
             baro_started: false,
             yaw_offset_active: false,
             counters: Counters::default(),
+            recent_times: [0.0; RECENT_TIMES],
+            recent_next: 0,
+            recent_count: 0,
+            uwb_gated_history: 0,
+            restarts: 0,
+            carried: None,
+            record_priors: false,
+            last_prior: None,
         })
     }
 
@@ -277,6 +329,35 @@ impl Engine {
         &self.counters
     }
 
+    /// How often the filter has restarted from multilateration after its
+    /// ranges kept failing the gate.
+    pub fn restarts(&self) -> u32 {
+        self.restarts
+    }
+
+    /// The nominal state, for an embedding that must correct it from outside
+    /// (and for tests that make the filter diverge on purpose).
+    pub fn state_mut(&mut self) -> &mut NominalState {
+        &mut self.ekf.x
+    }
+
+    /// Switches on (or off) keeping a copy of the filter right after each
+    /// prediction, [`Engine::last_prior`]: the prior of the updates that
+    /// follow at that time, which a smoother needs ([`crate::smoother`]).
+    /// Costs one copy of the filter per prediction; off by default.
+    pub fn record_priors(&mut self, on: bool) {
+        self.record_priors = on;
+        if !on {
+            self.last_prior = None;
+        }
+    }
+
+    /// With [`Engine::record_priors`]: the time (s) of the latest prediction
+    /// and the filter right after it, before any update at that time.
+    pub fn last_prior(&self) -> Option<&(f64, Ekf)> {
+        self.last_prior.as_ref()
+    }
+
     /// Offers an event; fuses every buffered event that has left the lag window.
     pub fn push(&mut self, event: Event) {
         self.push_observed(event, |_, _| {});
@@ -295,7 +376,20 @@ impl Engine {
             return;
         }
         self.insert_sorted(event);
-        self.newest_t = self.newest_t.max(event.t);
+        // The window's front is the median of the latest arrivals' times, so
+        // a timestamp far ahead of the rest (a clock glitch) cannot make
+        // every later event late: it waits in the buffer for its time.
+        self.recent_times[self.recent_next] = event.t;
+        self.recent_next = (self.recent_next + 1) % RECENT_TIMES;
+        self.recent_count = (self.recent_count + 1).min(RECENT_TIMES);
+        let mut recent = self.recent_times;
+        let recent = &mut recent[..self.recent_count];
+        // Until that window is full the front does not move (events wait).
+        if self.recent_count == RECENT_TIMES {
+            let (_, front, _) =
+                recent.select_nth_unstable_by(RECENT_TIMES / 2, |a, b| a.total_cmp(b));
+            self.newest_t = self.newest_t.max(*front);
+        }
         let release_before = self.newest_t - self.settings.lag;
         while let Some((_, front)) = self.buffer.front() {
             if front.t > release_before {
@@ -343,8 +437,20 @@ impl Engine {
 
     fn process(&mut self, event: Event, observer: &mut impl FnMut(f64, &Ekf)) {
         self.fused_until = event.t;
+        if self.initialized && event.t - self.t_state > MAX_COAST {
+            // Nothing for longer than any motion model can bridge: start
+            // afresh rather than predict across the gap.
+            self.restart();
+        }
         let sensor = event.measurement.sensor();
         let outcome = self.dispatch(&event);
+        if self.initialized && !self.filter_is_sane() {
+            // The last resort behind every input check: a state or
+            // covariance that is no longer finite is thrown away and the
+            // filter restarts from the next burst of ranges.
+            self.restart();
+            self.carried = None;
+        }
         let counter = self.counters.get_mut(sensor);
         match outcome {
             Outcome::Fused(_) => counter.fused += 1,
@@ -355,6 +461,15 @@ impl Engine {
         if self.initialized && matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
             observer(self.t_state, &self.ekf);
         }
+    }
+
+    fn filter_is_sane(&self) -> bool {
+        let dim = self.ekf.active_dim;
+        self.ekf.x.is_finite()
+            && (0..dim).all(|i| {
+                let v = self.ekf.p[(i, i)];
+                (0.0..MAX_VARIANCE).contains(&v)
+            })
     }
 
     /// One past the last error state in use: the optional blocks sit at the
@@ -419,22 +534,38 @@ impl Engine {
                 self.t_state = t;
             }
             MotionModel::Inertial => {
+                let mut from = self.t_state;
                 if let Some((t_imu, gyro_b, accel_b)) = self.last_imu {
                     // Hold the last sample over at most IMU_HOLD_LIMIT past it.
                     let until = t.min(t_imu + IMU_HOLD_LIMIT);
-                    if until > self.t_state {
+                    if until > from {
                         imu::propagate(
                             &mut self.ekf,
                             &gyro_b,
                             &accel_b,
-                            until - self.t_state,
+                            until - from,
                             &self.settings.imu_noise,
                             &walks,
                         );
+                        from = until;
                     }
+                }
+                if t > from {
+                    // An IMU gap (lost or late samples): coast at constant
+                    // velocity, the covariance growing as the kinematic
+                    // model's, so the estimate stays honest until it returns.
+                    kinematic::propagate(
+                        &mut self.ekf,
+                        t - from,
+                        &self.settings.kinematic_noise,
+                        &walks,
+                    );
                 }
                 self.t_state = t;
             }
+        }
+        if self.record_priors {
+            self.last_prior = Some((t, self.ekf.clone()));
         }
     }
 
@@ -450,7 +581,11 @@ impl Engine {
                 Outcome::Fused(0.0)
             }
             Measurement::Imu { gyro_b, accel_b } => {
-                if !is_finite3(&gyro_b) || !is_finite3(&accel_b) {
+                if !is_finite3(&gyro_b)
+                    || !is_finite3(&accel_b)
+                    || gyro_b.amax() > MAX_GYRO_RATE
+                    || accel_b.amax() > MAX_SPECIFIC_FORCE
+                {
                     return Outcome::Invalid;
                 }
                 if self.settings.motion_model == MotionModel::Kinematic {
@@ -466,7 +601,9 @@ impl Engine {
                 range,
             } => self.fuse_range(t, requester, responder, range),
             Measurement::Flow { flow_b, quality } => {
-                if !flow_b.iter().all(|c| c.is_finite()) || !quality.is_finite() {
+                if !flow_b.iter().all(|c| c.is_finite() && c.abs() <= MAX_FLOW)
+                    || !quality.is_finite()
+                {
                     return Outcome::Invalid;
                 }
                 if quality < self.settings.flow_min_quality {
@@ -529,7 +666,7 @@ impl Engine {
                 }
             }
             Measurement::Baro { altitude } => {
-                if !altitude.is_finite() {
+                if !altitude.is_finite() || altitude.abs() > MAX_ALTITUDE {
                     return Outcome::Invalid;
                 }
                 if !self.initialized {
@@ -628,15 +765,36 @@ impl Engine {
             return Outcome::Skipped;
         }
         self.predict_to(t);
-        match uwb_range::innovation(&self.ekf.x, &geometry, range) {
+        let outcome = match uwb_range::innovation(&self.ekf.x, &geometry, range) {
             Some((nu, h)) => {
                 let sigma = self.config.noise.uwb_range;
                 let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let gate = self.settings.gate_1d[Sensor::Uwb.index()];
                 self.ekf
-                    .update(&nu, &h, &r, self.settings.gate_1d[Sensor::Uwb.index()])
+                    .update_robust(&nu, &h, &r, gate, self.settings.uwb_loss)
             }
             None => Outcome::Invalid,
+        };
+        if matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
+            let gated = matches!(outcome, Outcome::Gated(_));
+            self.uwb_gated_history = (self.uwb_gated_history << 1) | u64::from(gated);
+            let limit = self.settings.restart_after;
+            if limit > 0 && self.uwb_gated_history.count_ones() >= limit {
+                self.restart();
+            }
         }
+        outcome
+    }
+
+    /// Drops the diverged position, velocity and attitude and starts again
+    /// from multilateration on the next burst of ranges; sensor biases and
+    /// offsets are carried over (they change slowly and are still good).
+    fn restart(&mut self) {
+        self.restarts += 1;
+        self.uwb_gated_history = 0;
+        self.carried = Some(self.ekf.clone());
+        self.initialized = false;
+        self.burst_len = 0;
     }
 
     /// Reference attitude for the start: the AHRS in the kinematic model,
@@ -721,7 +879,7 @@ impl Engine {
         let Some(start) = multilaterate(&ranges, &q_ref, height) else {
             return;
         };
-        if start.rms_residual > INIT_MAX_RMS {
+        if start.rms_residual > INIT_MAX_RMS || start.inlier_fraction < INIT_MIN_INLIERS {
             return;
         }
         self.start(t, &start, q_ref);
@@ -739,9 +897,31 @@ impl Engine {
         set(&mut p, idx::ATT, s.attitude_sigma);
         set(&mut p, idx::ATT + 1, s.attitude_sigma);
         set(&mut p, idx::ATT + 2, s.yaw_sigma);
+        // Position and yaw as certain as the burst made them (inflated for
+        // the motion during the burst), never more uncertain than the
+        // configured start.
+        let mut inflated = start.covariance * START_COVARIANCE_INFLATION;
+        let (mut position_cap, mut yaw_cap) = (s.position_sigma.powi(2), s.yaw_sigma.powi(2));
+        let mut bias_coupling = None;
+        if self.settings.estimate_range_bias {
+            // Unknown per-pair biases moved the start by A Δ: its error is
+            // −A Δ, correlated with the bias states (Cov = −A Σ_Δ), and its
+            // variance grows by A Σ_Δ Aᵀ.
+            let a = start.bias_sensitivity;
+            let var_bias = s.range_bias_sigma.powi(2);
+            inflated += a * a.transpose() * var_bias;
+            bias_coupling = Some(-a * var_bias);
+            position_cap = START_UNBOUNDED_VARIANCE;
+            yaw_cap = std::f64::consts::PI.powi(2);
+        }
+        for k in 0..3 {
+            let var = inflated[(k, k)].clamp(START_POSITION_SIGMA_FLOOR.powi(2), position_cap);
+            p[(idx::POS + k, idx::POS + k)] = var;
+        }
+        let yaw_var = inflated[(3, 3)].clamp(START_YAW_SIGMA_FLOOR.powi(2), yaw_cap);
+        p[(idx::ATT + 2, idx::ATT + 2)] = yaw_var;
         for k in 0..3 {
             set(&mut p, idx::VEL + k, s.velocity_sigma);
-            set(&mut p, idx::POS + k, s.position_sigma);
             if self.settings.motion_model == MotionModel::Inertial {
                 set(&mut p, idx::GYRO_BIAS + k, s.gyro_bias_sigma);
                 set(&mut p, idx::ACCEL_BIAS + k, s.accel_bias_sigma);
@@ -755,11 +935,45 @@ impl Engine {
                 set(&mut p, idx::RANGE_BIAS + k, s.range_bias_sigma);
             }
         }
+        if let Some(coupling) = bias_coupling {
+            // Rows: p_x, p_y, p_z, yaw of the start; columns: bias slots.
+            let rows = [idx::POS, idx::POS + 1, idx::POS + 2, idx::ATT + 2];
+            for (r, &i) in rows.iter().enumerate() {
+                for k in 0..self.rig.pair_count() {
+                    let j = idx::RANGE_BIAS + k;
+                    p[(i, j)] = coupling[(r, k)];
+                    p[(j, i)] = coupling[(r, k)];
+                }
+            }
+            // And the (p, yaw) block itself, off-diagonals included.
+            for (r, &i) in rows.iter().enumerate() {
+                for (c, &j) in rows.iter().enumerate() {
+                    if r != c {
+                        p[(i, j)] = inflated[(r, c)];
+                    }
+                }
+            }
+        }
         if self.settings.motion_model == MotionModel::Kinematic && self.latest_attitude.is_some() {
             // q_ahrs = Rz(ψ_off) q_wb and q_wb = Rz(yaw) q_ahrs give ψ_off = −yaw.
             x.yaw_offset = -start.yaw;
             set(&mut p, idx::YAW_OFFSET, s.yaw_sigma);
             self.yaw_offset_active = true;
+        }
+        if let Some(previous) = self.carried.take() {
+            x.b_g = previous.x.b_g;
+            x.b_a = previous.x.b_a;
+            x.b0 = previous.x.b0;
+            x.range_bias = previous.x.range_bias;
+            let slow = [
+                idx::GYRO_BIAS..idx::BARO_OFFSET + 1,
+                idx::RANGE_BIAS..crate::state::ERR_DIM,
+            ];
+            for range in slow {
+                for k in range {
+                    p[(k, k)] = previous.p[(k, k)];
+                }
+            }
         }
         self.ekf = Ekf::new(x, p);
         self.ekf.active_dim = self.active_dim();

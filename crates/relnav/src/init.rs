@@ -11,7 +11,9 @@
 //! grid of starts around the responders, keeping the best, with Huber
 //! weights so a few outliers in the burst do not decide the start.
 
-use nalgebra::{Matrix4, UnitQuaternion, Vector3, Vector4};
+use nalgebra::{Matrix4, SMatrix, UnitQuaternion, Vector3, Vector4};
+
+use crate::state::MAX_BIAS_PAIRS;
 
 use crate::math::yaw_rotation;
 use crate::models::uwb_range::PairGeometry;
@@ -28,6 +30,15 @@ const START_AZIMUTHS: usize = 12;
 const START_ELEVATIONS: [f64; 3] = [-0.6, 0.0, 0.6];
 /// Yaws of the starting grid.
 const START_YAWS: usize = 4;
+/// A range whose residual exceeds this is an outlier of the start (NLOS,
+/// a corrupted sample), m: the starts are ranked by how many ranges they
+/// explain within it (truncated least squares, a consensus measure).
+pub const INLIER_THRESHOLD: f64 = 0.5;
+/// Smallest range σ used to scale the start's covariance, m (a burst that
+/// fits too well must not make the start over-confident).
+const MIN_RANGE_SIGMA: f64 = 0.03;
+/// Variance reported for a direction the burst does not determine.
+const UNKNOWN_VARIANCE: f64 = 1.0e4;
 
 /// One range of the burst.
 #[derive(Clone, Copy, Debug)]
@@ -54,8 +65,18 @@ pub struct Start {
     pub p_tb_w: Vector3<f64>,
     /// Yaw to apply to the reference attitude, rad.
     pub yaw: f64,
-    /// Root-mean-square range residual, m.
+    /// Root-mean-square residual of the inlier ranges, m.
     pub rms_residual: f64,
+    /// Fraction of the burst's ranges within [`INLIER_THRESHOLD`].
+    pub inlier_fraction: f64,
+    /// Covariance of (p_tb_w x, y, z, yaw) from the inliers' normal
+    /// equations, scaled by their residual variance (m², rad²).
+    pub covariance: Matrix4<f64>,
+    /// Sensitivity of (p_tb_w, yaw) to a bias on each pair's ranges,
+    /// `∂(p̂, ψ̂)/∂Δ_k` (column k is bias slot k; zero for ranges without a
+    /// slot): a biased burst moves the start by `A Δ`, so its error is
+    /// correlated with the biases, `Cov[δp, δΔ] = −A Σ_Δ`.
+    pub bias_sensitivity: SMatrix<f64, 4, MAX_BIAS_PAIRS>,
 }
 
 fn residual_and_gradient<'a>(
@@ -191,14 +212,67 @@ pub fn multilaterate(
             }
         }
     }
-    let (_, p, yaw) = best?;
-    let sum_sq: f64 = residual_and_gradient(burst, q_ref, &p, yaw)
-        .map(|(r, _)| r * r)
-        .sum();
+    let (_, mut p, mut yaw) = best?;
+    // Refine on the inliers of the best start alone.
+    for _ in 0..ITERATIONS {
+        let mut normal = Matrix4::<f64>::zeros();
+        let mut rhs = Vector4::<f64>::zeros();
+        for (r, g) in residual_and_gradient(burst, q_ref, &p, yaw) {
+            if r.abs() <= INLIER_THRESHOLD {
+                normal += g * g.transpose();
+                rhs += g * r;
+            }
+        }
+        if let Some(h) = height {
+            let w = (HUBER_THRESHOLD / h.sigma).powi(2);
+            normal[(2, 2)] += w;
+            rhs[2] += (h.z - p.z) * w;
+        }
+        for k in 0..4 {
+            normal[(k, k)] += 1e-6 + 1e-3 * normal[(k, k)];
+        }
+        let Some(step) = normal.cholesky().map(|c| c.solve(&rhs)) else {
+            break;
+        };
+        p += step.fixed_rows::<3>(0);
+        yaw += step[3];
+        if step.norm() < 1e-7 {
+            break;
+        }
+    }
+    let (mut sum_sq, mut inliers) = (0.0, 0usize);
+    let mut information = Matrix4::<f64>::zeros();
+    let mut bias_gradient = SMatrix::<f64, 4, MAX_BIAS_PAIRS>::zeros();
+    for ((r, g), b) in residual_and_gradient(burst, q_ref, &p, yaw).zip(burst) {
+        if r.abs() <= INLIER_THRESHOLD {
+            sum_sq += r * r;
+            inliers += 1;
+            information += g * g.transpose();
+            if let Some(k) = b.pair.bias_slot.filter(|&k| k < MAX_BIAS_PAIRS) {
+                let mut column = bias_gradient.column_mut(k);
+                column += g;
+            }
+        }
+    }
+    let rms = (sum_sq / inliers.max(1) as f64).sqrt();
+    let sigma = rms.max(MIN_RANGE_SIGMA);
+    let mut information = information / (sigma * sigma);
+    if let Some(h) = height {
+        information[(2, 2)] += 1.0 / (h.sigma * h.sigma);
+    }
+    let inverse = information
+        .try_inverse()
+        .filter(|c| c.iter().all(|v| v.is_finite()));
+    let covariance = inverse.unwrap_or_else(|| Matrix4::identity() * UNKNOWN_VARIANCE);
+    let bias_sensitivity =
+        inverse.map_or_else(SMatrix::zeros, |inv| inv * bias_gradient / (sigma * sigma));
     let yaw = (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     Some(Start {
         p_tb_w: p,
         yaw,
-        rms_residual: (sum_sq / n).sqrt(),
+        rms_residual: rms,
+        inlier_fraction: inliers as f64 / n,
+        covariance,
+        bias_sensitivity,
     })
 }

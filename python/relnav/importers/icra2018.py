@@ -49,6 +49,7 @@ B: ``roll_w = +px4Pi``, ``pitch_w = px4Ro``, ``yaw_w = −px4Ya`` (+ offsets).
 
 from __future__ import annotations
 
+import io
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -60,8 +61,9 @@ from typing import Any
 import numpy as np
 import yaml
 
+from relnav.config import load_yaml
 from relnav.errors import RelnavError
-from relnav.logio import TRUTH_COLUMNS, write_estimate, write_log
+from relnav.logio import MAX_RANGE_M, TRUTH_COLUMNS, write_estimate, write_log
 
 __all__ = [
     "CONFIG_RESOURCE",
@@ -195,16 +197,7 @@ class Manifest:
 
 
 def _vectors(value: Any, where: str, path: Path) -> list[list[float]]:
-    if (
-        not isinstance(value, list)
-        or not value
-        or not all(
-            isinstance(row, list)
-            and len(row) == 3
-            and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in row)
-            for row in value
-        )
-    ):
+    if not isinstance(value, list) or not value or not all(_numbers(row, 3) for row in value):
         raise RelnavError(f"{where}: expected a non-empty list of [x, y, z] in metres", path)
     return [[float(c) for c in row] for row in value]
 
@@ -219,13 +212,12 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
     path = Path(path)
     if not path.is_file():
         raise RelnavError("manifest not found", path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        line = getattr(getattr(exc, "problem_mark", None), "line", None)
-        raise RelnavError(f"not valid YAML: {exc}", path, None if line is None else line + 1)
-    if not isinstance(data, Mapping) or not isinstance(data.get("rig"), Mapping):
+    # one-line errors with the line for bad text or YAML, as for rig files
+    data = load_yaml(path).data
+    if not isinstance(data.get("rig"), Mapping):
         raise RelnavError("expected a mapping with 'rig' and 'logs'", path)
+    if not isinstance(data.get("logs") or {}, Mapping):
+        raise RelnavError("logs: expected a mapping of log names to entries", path)
     rig = data["rig"]
     requesters_b = _vectors(rig.get("requesters_b"), "rig.requesters_b", path)
     sets = rig.get("responder_sets")
@@ -244,13 +236,19 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
             raise RelnavError(f"logs.{name}.attitude_convention: expected A or B", path)
         window = entry.get("window")
         if window is not None:
-            if not (isinstance(window, list) and len(window) == 2 and window[0] < window[1]):
+            if not (
+                _numbers(window, 2) and math.isfinite(window[0]) and window[0] < window[1]
+            ):
                 raise RelnavError(f"logs.{name}.window: expected [start, end] in seconds", path)
             window = (float(window[0]), float(window[1]))
 
         def triple(key: str, entry: Mapping[str, Any] = entry) -> tuple[float, float, float] | None:
             value = entry.get(key)
-            return None if value is None else tuple(float(v) for v in value)  # type: ignore[return-value]
+            if value is None:
+                return None
+            if not _numbers(value, 3):
+                raise RelnavError(f"logs.{name}.{key}: expected [x, y, z] in metres", path)
+            return (float(value[0]), float(value[1]), float(value[2]))
 
         logs[str(name)] = LogEntry(
             name=str(name),
@@ -266,13 +264,29 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
     return Manifest(path, requesters_b, responder_sets, logs)
 
 
+def _numbers(value: Any, count: int) -> bool:
+    """Whether ``value`` is a list of ``count`` numbers that are floats (booleans
+    are not numbers; an integer too large for a float is not one either)."""
+    return isinstance(value, list) and len(value) == count and all(map(_is_float, value))
+
+
+def _is_float(value: Any) -> bool:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        float(value)
+    except OverflowError:
+        return False
+    return True
+
+
 def _responder_set_of(
     entry: Mapping[str, Any], sets: Mapping[str, Any], where: str, path: Path
 ) -> str:
     """The responder set of a log: its ``responders`` key, else named in ``kind``."""
     explicit = entry.get("responders")
     if explicit is not None:
-        if explicit not in sets:
+        if not isinstance(explicit, str) or explicit not in sets:
             raise RelnavError(f"{where}.responders: unknown set {explicit!r}", path)
         return str(explicit)
     kind = str(entry.get("kind", ""))
@@ -323,10 +337,18 @@ def read_table(path: str | os.PathLike[str]) -> DatasetTable:
     path = Path(path)
     if not path.is_file():
         raise RelnavError("file not found", path)
+    raw = path.read_bytes()
+    try:
+        text_of_file = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise RelnavError(
+            f"not UTF-8 text (byte {raw[exc.start]:#04x}: {exc.reason})", path, line
+        ) from None
     rows: list[list[float]] = []
     lines: list[int] = []
     width: int | None = None
-    with open(path, encoding="utf-8-sig") as stream:
+    with io.StringIO(text_of_file, newline=None) as stream:
         for line_number, line in enumerate(stream, start=1):
             text = line.strip()
             if not text:
@@ -529,7 +551,7 @@ def convert(
 
     Raises:
         RelnavError: a UWB radio, antenna or responder id outside the rig,
-            or a non-positive range (naming the file line).
+            or a range not in (0, ``MAX_RANGE_M``] (naming the file line).
     """
     table, path = source.values, source.path
     width = table.shape[1]
@@ -564,6 +586,7 @@ def convert(
             f"the rig has {len(responders_t)} responders",
         ),
         (range_m <= 0, "uwbD", range_m, "a range must be > 0 m"),
+        (range_m > MAX_RANGE_M, "uwbD", range_m, f"a range must be <= {MAX_RANGE_M:g} m"),
     ]
     for bad, name, values, why in checks:
         rows = np.flatnonzero(bad & new_range)

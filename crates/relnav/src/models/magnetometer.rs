@@ -23,7 +23,7 @@ pub fn innovation(
     mag_b: &Vector3<f64>,
 ) -> Option<(SVector<f64, 3>, ErrJac<3>)> {
     let norm = mag_b.norm();
-    if norm.is_nan() || norm <= MIN_FIELD_NORM {
+    if !norm.is_finite() || norm <= MIN_FIELD_NORM {
         return None;
     }
     let predicted = predict(x, m_w);

@@ -10,6 +10,7 @@
 //! each field's documentation, not in its name, as in that file.
 
 use super::trajectory::HarmonicTrajectory;
+use crate::ranging::TwoWayRanging;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -403,6 +404,47 @@ pub struct SimConfig {
     pub systematic: SystematicErrors,
     /// Streams written.
     pub sensors: SensorSwitches,
+    /// Two-way time-of-flight timing of the UWB radios (paper eq. (6)).
+    pub ranging: TwoWayRanging,
+    /// Occasional faults: UWB dropouts and NLOS outliers, flow dropouts.
+    pub sample_faults: SampleFaults,
+    /// Latency of the target attitude messages, s: the row received at `t`
+    /// holds `q_wt(t − target_latency)`. Default 0.
+    pub target_latency: f64,
+}
+
+/// Random faults of the radio link and the flow camera. All off by default.
+///
+/// Kept deliberately simple (independent per sample): richer fault models
+/// (bursts, per-pair blockage) extend this struct.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SampleFaults {
+    /// Probability that a scheduled range is lost (no row), in [0, 1].
+    pub uwb_dropout: f64,
+    /// Probability that a range is non-line-of-sight: it reads long by an
+    /// exponentially distributed excess, in [0, 1].
+    pub uwb_nlos: f64,
+    /// Mean of that excess, m. Default 0.5.
+    pub uwb_nlos_excess: f64,
+    /// Probability that a flow sample is garbage (texture lost): its value
+    /// is noise of σ = 1/s and its quality [`FAULT_FLOW_QUALITY`], in [0, 1].
+    pub flow_dropout: f64,
+}
+
+/// Quality reported with a faulty flow sample (the paper's usable samples
+/// have a peak-to-sidelobe ratio above 40).
+pub const FAULT_FLOW_QUALITY: f64 = 5.0;
+
+impl Default for SampleFaults {
+    fn default() -> Self {
+        Self {
+            uwb_dropout: 0.0,
+            uwb_nlos: 0.0,
+            uwb_nlos_excess: 0.5,
+            flow_dropout: 0.0,
+        }
+    }
 }
 
 /// Default flight duration, s.
@@ -419,6 +461,9 @@ impl Default for SimConfig {
             noise: NoiseConfig::default(),
             systematic: SystematicErrors::default(),
             sensors: SensorSwitches::default(),
+            ranging: TwoWayRanging::default(),
+            sample_faults: SampleFaults::default(),
+            target_latency: 0.0,
         }
     }
 }
@@ -487,7 +532,38 @@ impl SimConfig {
         self.validate_rates()?;
         self.validate_schedule()?;
         self.validate_noise()?;
-        self.validate_systematic()
+        self.validate_systematic()?;
+        self.validate_faults()
+    }
+
+    fn validate_faults(&self) -> Result<(), SimConfigError> {
+        let faults = &self.sample_faults;
+        for (key, probability) in [
+            ("sample_faults.uwb_dropout", faults.uwb_dropout),
+            ("sample_faults.uwb_nlos", faults.uwb_nlos),
+            ("sample_faults.flow_dropout", faults.flow_dropout),
+        ] {
+            if !(0.0..=1.0).contains(&probability) {
+                return Err(error(key, format!("must be in [0, 1], got {probability}")));
+            }
+        }
+        require_non_negative("sample_faults.uwb_nlos_excess", faults.uwb_nlos_excess)?;
+        require_non_negative("target_latency", self.target_latency)?;
+        let ranging = &self.ranging;
+        require_non_negative("ranging.reply_delay", ranging.reply_delay)?;
+        require_finite("ranging.delay_correction", &[ranging.delay_correction])?;
+        for (key, drifts) in [
+            ("ranging.requester_drift", &ranging.requester_drift),
+            ("ranging.responder_drift", &ranging.responder_drift),
+        ] {
+            if drifts.iter().any(|d| !d.is_finite() || d.abs() >= 1e-3) {
+                return Err(error(
+                    key,
+                    "drifts must be finite and below 1e-3 (1000 ppm)",
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn validate_rig(&self) -> Result<(), SimConfigError> {

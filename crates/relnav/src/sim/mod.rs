@@ -21,24 +21,42 @@
 //! assert_eq!(log, simulate(&config, 7)); // deterministic per seed
 //! ```
 
+pub mod camera;
 mod config;
+pub mod controller;
+pub mod faults;
+pub mod flight;
+pub mod quadrotor;
+pub mod scenarios;
 mod sensors;
+pub mod streaming;
+pub mod target;
 mod trajectory;
 
+pub use camera::{simulate_trajectory_with_camera, simulate_with_camera, CameraConfig};
 pub use config::{
-    NoiseConfig, PathShape, RateConfig, RigConfig, SensorSwitches, SimConfig, SimConfigError,
-    SystematicErrors, TrajectoryConfig, UwbSchedule, UwbStep, PAPER_UWB_CYCLE,
-    PAPER_UWB_STEP_SPACING,
+    NoiseConfig, PathShape, RateConfig, RigConfig, SampleFaults, SensorSwitches, SimConfig,
+    SimConfigError, SystematicErrors, TrajectoryConfig, UwbSchedule, UwbStep, FAULT_FLOW_QUALITY,
+    PAPER_UWB_CYCLE, PAPER_UWB_STEP_SPACING,
 };
+pub use controller::{ControllerGains, Feedback, PositionController, SetpointFrame, Setpoints};
+pub use flight::{fly, FeedbackSource, Flight, FlightConfig};
+pub use quadrotor::{Command, Quadrotor, QuadrotorParams};
+pub use scenarios::{scenario, Scenario, ScenarioError, ScenarioInfo, SCENARIOS};
 pub use sensors::{
     height_above_ground, magnetic_field_b, noise_rng, optical_flow, rangefinder_range,
     specific_force_b, uwb_range, NoiseStream, SimRng, FLOW_MIN_HEIGHT, FLOW_QUALITY,
     RANGEFINDER_MIN_COS_TILT,
 };
+pub use target::{PathTerm, TargetMotion, TargetState};
 pub use trajectory::{
     multirotor_attitude, Harmonic, HarmonicTrajectory, StartRamp, Trajectory, TrueState,
     YawProfile, GRAVITY_W,
 };
+
+/// Mixed into the seed of the flow's fault generator, so that it differs
+/// from the UWB's.
+const FLOW_FAULT_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
 
 /// Column names of `uwb.csv`, in order.
 pub const UWB_COLUMNS: [&str; 4] = ["t", "requester", "responder", "range"];
@@ -129,11 +147,24 @@ pub fn simulate_trajectory(config: &SimConfig, trajectory: &dyn Trajectory, seed
     };
     SimLog {
         uwb: when(on.uwb, || {
-            sensors::uwb_rows(trajectory, config, &mut rng(NoiseStream::Uwb))
+            sensors::uwb_rows(
+                trajectory,
+                config,
+                &mut rng(NoiseStream::Uwb),
+                &mut rng(NoiseStream::Faults),
+            )
         }),
         imu,
         flow: when(on.flow, || {
-            sensors::flow_rows(trajectory, config, &mut rng(NoiseStream::Flow))
+            // Flow faults draw from a generator of their own (the UWB's
+            // would shift with the number of ranges).
+            let mut fault_rng = noise_rng(seed ^ FLOW_FAULT_SEED, NoiseStream::Faults);
+            sensors::flow_rows(
+                trajectory,
+                config,
+                &mut rng(NoiseStream::Flow),
+                &mut fault_rng,
+            )
         }),
         rangefinder: when(on.rangefinder, || {
             sensors::rangefinder_rows(trajectory, config, &mut rng(NoiseStream::Rangefinder))

@@ -8,11 +8,12 @@
 //! the run's seed and the stream's identity: switching one sensor off or
 //! changing its rate leaves the noise of every other stream unchanged.
 
-use super::config::SimConfig;
+use super::config::{SimConfig, FAULT_FLOW_QUALITY};
 use super::trajectory::{Trajectory, TrueState, GRAVITY_W};
+use crate::ranging::TwoWayRanging;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{rngs::StdRng, Rng, SeedableRng};
-use rand_distr::StandardNormal;
+use rand_distr::{Exp1, StandardNormal};
 
 /// The generator behind every noise sample.
 ///
@@ -51,6 +52,9 @@ pub enum NoiseStream {
     Baro = 5,
     /// Magnetometer noise.
     Mag = 6,
+    /// Fault draws (UWB dropouts and NLOS, flow dropouts): a stream of its
+    /// own, so switching faults on leaves every noise sample unchanged.
+    Faults = 7,
 }
 
 /// The generator of one noise stream of run `seed`: the ChaCha key is the
@@ -65,12 +69,12 @@ pub fn noise_rng(seed: u64, stream: NoiseStream) -> SimRng {
 
 /// One N(0, σ²) sample. σ = 0 gives exactly 0 (the generator still
 /// advances, so noise-free and noisy runs stay aligned).
-fn gaussian(rng: &mut SimRng, sigma: f64) -> f64 {
+pub(super) fn gaussian(rng: &mut SimRng, sigma: f64) -> f64 {
     sigma * rng.sample::<f64, _>(StandardNormal)
 }
 
 /// Three independent N(0, σ²) samples.
-fn gaussian3(rng: &mut SimRng, sigma: f64) -> Vector3<f64> {
+pub(super) fn gaussian3(rng: &mut SimRng, sigma: f64) -> Vector3<f64> {
     Vector3::new(
         gaussian(rng, sigma),
         gaussian(rng, sigma),
@@ -80,14 +84,14 @@ fn gaussian3(rng: &mut SimRng, sigma: f64) -> Vector3<f64> {
 
 /// Sample times `k / rate`, s, of a periodic stream in `[0, duration)`.
 /// Computed from the index, not accumulated, so there is no drift.
-fn sample_times(rate: f64, duration: f64) -> impl Iterator<Item = f64> {
+pub(super) fn sample_times(rate: f64, duration: f64) -> impl Iterator<Item = f64> {
     (0_u32..)
         .map(move |k| f64::from(k) / rate)
         .take_while(move |&t| t < duration)
 }
 
 /// `[qw, qx, qy, qz]`: a quaternion written w-first, as the log format does.
-fn w_first(q: &UnitQuaternion<f64>) -> [f64; 4] {
+pub(super) fn w_first(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
 }
 
@@ -177,16 +181,56 @@ pub(super) fn imu_rows(
     (imu, biases)
 }
 
+/// One UWB range, m, through the two-way time-of-flight model (6)
+/// ([`crate::ranging`]): the exchange over the true antenna distance
+/// (eq. (7) without bias) with the pair's bias `Δ_ij` and stamp noise of
+/// σ `2 σ_range / c`, then, with `config.sample_faults`, a dropout (`None`) or an
+/// NLOS excess. The noise sample is drawn whatever the faults, so that the
+/// noise of a run does not depend on them.
+pub(super) fn uwb_measurement(
+    state: &TrueState,
+    config: &SimConfig,
+    requester: usize,
+    responder: usize,
+    noise_rng: &mut SimRng,
+    fault_rng: &mut SimRng,
+) -> Option<f64> {
+    let rig = &config.rig;
+    let a_i_b = Vector3::from(rig.requesters_b[requester]);
+    let a_j_t = Vector3::from(rig.responders_t[responder]);
+    let stamp_noise = gaussian(
+        noise_rng,
+        TwoWayRanging::stamp_sigma(config.noise.uwb_range),
+    );
+    let exchange = config.ranging.exchange(
+        requester,
+        responder,
+        uwb_range(state, &a_i_b, &a_j_t),
+        config.range_bias(requester, responder),
+        stamp_noise,
+    );
+    let mut range = config.ranging.range(&exchange);
+    let faults = &config.sample_faults;
+    if faults.uwb_dropout > 0.0 && fault_rng.gen_bool(faults.uwb_dropout) {
+        return None;
+    }
+    if faults.uwb_nlos > 0.0 && fault_rng.gen_bool(faults.uwb_nlos) {
+        range += faults.uwb_nlos_excess * fault_rng.sample::<f64, _>(Exp1);
+    }
+    Some(range)
+}
+
 /// UWB rows `[t, requester, responder, range (m)]` on the configured
-/// schedule: `range = d_ij + Δ_ij + n`, n ~ N(0, σ²). The pairs of one step
-/// share its timestamp (simultaneous ranging on separate channels).
+/// schedule, each from [`uwb_measurement`]: without drift or faults,
+/// `range = d_ij + Δ_ij + n`, n ~ N(0, σ²). The pairs of one step share its
+/// timestamp (simultaneous ranging on separate channels).
 pub(super) fn uwb_rows(
     trajectory: &dyn Trajectory,
     config: &SimConfig,
     rng: &mut SimRng,
+    fault_rng: &mut SimRng,
 ) -> Vec<[f64; 4]> {
     let schedule = &config.uwb_schedule;
-    let rig = &config.rig;
     let mut rows = Vec::new();
     for cycle in 0_u32.. {
         let cycle_start = f64::from(cycle) * schedule.cycle;
@@ -198,36 +242,57 @@ pub(super) fn uwb_rows(
             }
             let state = trajectory.state(t);
             for &[requester, responder] in &step.pairs {
-                let a_i_b = Vector3::from(rig.requesters_b[requester]);
-                let a_j_t = Vector3::from(rig.responders_t[responder]);
-                let range = uwb_range(&state, &a_i_b, &a_j_t)
-                    + config.range_bias(requester, responder)
-                    + gaussian(rng, config.noise.uwb_range);
-                rows.push([t, requester as f64, responder as f64, range]);
+                if let Some(range) =
+                    uwb_measurement(&state, config, requester, responder, rng, fault_rng)
+                {
+                    rows.push([t, requester as f64, responder as f64, range]);
+                }
             }
         }
     }
     rows
 }
 
-/// Flow rows `[t, flow_x, flow_y (1/s), quality]`: `flow_scale ·` eq. (8)
-/// plus N(0, σ²) per axis; quality [`FLOW_QUALITY`].
+/// One flow sample `[flow_x, flow_y (1/s), quality]`: `flow_scale ·` eq. (8)
+/// plus N(0, σ²) per axis, quality [`FLOW_QUALITY`]; with
+/// `faults.flow_dropout`, sometimes garbage (N(0, 1) 1/s) with quality
+/// [`FAULT_FLOW_QUALITY`]. `None` below [`FLOW_MIN_HEIGHT`].
+pub(super) fn flow_measurement(
+    state: &TrueState,
+    config: &SimConfig,
+    rng: &mut SimRng,
+    fault_rng: &mut SimRng,
+) -> Option<[f64; 3]> {
+    let [flow_x, flow_y] = optical_flow(state, config.rig.target_height)?;
+    let (scale, sigma) = (config.systematic.flow_scale, config.noise.flow);
+    let measured = [
+        scale * flow_x + gaussian(rng, sigma),
+        scale * flow_y + gaussian(rng, sigma),
+        FLOW_QUALITY,
+    ];
+    let dropout = config.sample_faults.flow_dropout;
+    if dropout > 0.0 && fault_rng.gen_bool(dropout) {
+        return Some([
+            gaussian(fault_rng, 1.0),
+            gaussian(fault_rng, 1.0),
+            FAULT_FLOW_QUALITY,
+        ]);
+    }
+    Some(measured)
+}
+
+/// Flow rows `[t, flow_x, flow_y (1/s), quality]` from [`flow_measurement`].
 pub(super) fn flow_rows(
     trajectory: &dyn Trajectory,
     config: &SimConfig,
     rng: &mut SimRng,
+    fault_rng: &mut SimRng,
 ) -> Vec<[f64; 4]> {
-    let scale = config.systematic.flow_scale;
-    let sigma = config.noise.flow;
     sample_times(config.rates.flow, config.duration)
         .filter_map(|t| {
-            let [flow_x, flow_y] = optical_flow(&trajectory.state(t), config.rig.target_height)?;
-            Some([
-                t,
-                scale * flow_x + gaussian(rng, sigma),
-                scale * flow_y + gaussian(rng, sigma),
-                FLOW_QUALITY,
-            ])
+            let [flow_x, flow_y, quality] =
+                flow_measurement(&trajectory.state(t), config, rng, fault_rng)?;
+            Some([t, flow_x, flow_y, quality])
         })
         .collect()
 }
@@ -284,11 +349,13 @@ pub(super) fn mag_rows(
 }
 
 /// Target attitude rows `[t, qw, qx, qy, qz]` of `q_wt`, w-first, exact (the
-/// target's own AHRS error is not modelled).
+/// target's own AHRS error is not modelled) but late: the message received
+/// at `t` was measured at `t − target_latency` (clamped at 0).
 pub(super) fn target_rows(trajectory: &dyn Trajectory, config: &SimConfig) -> Vec<[f64; 5]> {
     sample_times(config.rates.target, config.duration)
         .map(|t| {
-            let [qw, qx, qy, qz] = w_first(&trajectory.state(t).q_wt);
+            let measured_at = (t - config.target_latency).max(0.0);
+            let [qw, qx, qy, qz] = w_first(&trajectory.state(measured_at).q_wt);
             [t, qw, qx, qy, qz]
         })
         .collect()

@@ -1,0 +1,450 @@
+//! Rauch–Tung–Striebel (RTS) smoother for the kinematic motion model, in
+//! error-state form: a whole log is filtered forward, then every fused step
+//! is corrected backwards with the information of the measurements after it.
+//!
+//! The forward pass records, per filter step `k` (one prediction, then every
+//! update at that time): the time `t_k`, the prior `(x̂⁻_k, P⁻_k)` right after
+//! the prediction ([`Engine::last_prior`]) and the posterior `(x̂⁺_k, P⁺_k)`
+//! after the last update at `t_k`. For the kinematic model
+//! ([`crate::models::kinematic`]) the transition between two steps is known
+//! from `Δt = t_{k+1} − t_k` alone: `p ← p + v Δt`, everything else identity,
+//! so the error-state transition is `F_k = I + E_p E_vᵀ Δt` (several
+//! predictions between two recorded steps compose to the same form).
+//!
+//! Backward pass, from `x̂ˢ_N = x̂⁺_N`, `Pˢ_N = P⁺_N`, for `k = N−1 … 0`:
+//!
+//! ```text
+//! C_k   = P⁺_k F_kᵀ (P⁻_{k+1})⁻¹
+//! δ_k   = x̂ˢ_{k+1} ⊖ x̂⁻_{k+1}                (error-state difference)
+//! x̂ˢ_k  = x̂⁺_k ⊕ C_k δ_k
+//! Pˢ_k  = P⁺_k + C_k (Pˢ_{k+1} − P⁻_{k+1}) C_kᵀ
+//! ```
+//!
+//! `⊖` and `⊕` are those of the error state ([`crate::state`]): the attitude
+//! part of `δ` is the local rotation vector `Log(q̂⁻ᵀ ⊗ q̂ˢ)` (right-multiplied,
+//! as the filter injects it), every other block a plain difference. The
+//! inverse is taken on the error states whose prior variance is non-zero
+//! (switched-off blocks, e.g. the IMU biases in the kinematic model, have
+//! zero rows and columns and take no part). The reset Jacobian of the
+//! injection is taken as identity, as in the filter ([`crate::filter`]).
+//!
+//! Memory: two covariances of the active error states per step (≈ 2 kB for
+//! the 10–13 states of the kinematic model), so a 160 s log at ≈ 120
+//! steps/s needs ≈ 40 MB. This is an offline tool; the engine itself stays
+//! allocation-free.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::config::{Config, ConfigError, MotionModel};
+use crate::event::Event;
+use crate::filter::Ekf;
+use crate::fusion::{estimate_row, Counters, Engine, EstimateRow};
+use crate::math::log_so3;
+use crate::state::{idx, ErrCov, ErrVec, NominalState, ERR_DIM, MAX_BIAS_PAIRS};
+
+/// A prior variance at or below this marks an error state as switched off.
+const INACTIVE_VARIANCE: f64 = 1e-18;
+
+/// One filter step: prior and posterior at one time.
+#[derive(Clone, Debug)]
+struct Step {
+    t: f64,
+    x_prior: NominalState,
+    x_post: NominalState,
+    /// Error-state indices kept (non-zero variance in the prior or posterior).
+    active: Vec<usize>,
+    p_prior: DMatrix<f64>,
+    p_post: DMatrix<f64>,
+}
+
+fn active_indices(prior: &ErrCov, post: &ErrCov) -> Vec<usize> {
+    (0..ERR_DIM)
+        .filter(|&i| prior[(i, i)] > INACTIVE_VARIANCE || post[(i, i)] > INACTIVE_VARIANCE)
+        .collect()
+}
+
+fn compact(p: &ErrCov, active: &[usize]) -> DMatrix<f64> {
+    DMatrix::from_fn(active.len(), active.len(), |r, c| p[(active[r], active[c])])
+}
+
+fn expand(p: &DMatrix<f64>, active: &[usize]) -> ErrCov {
+    let mut out = ErrCov::zeros();
+    for (r, &i) in active.iter().enumerate() {
+        for (c, &j) in active.iter().enumerate() {
+            out[(i, j)] = p[(r, c)];
+        }
+    }
+    out
+}
+
+/// `a ⊖ b`: the error state that takes `b` to `a` (`a = b ⊕ δ`).
+pub fn difference(a: &NominalState, b: &NominalState) -> ErrVec {
+    let mut d = ErrVec::zeros();
+    let dtheta = log_so3(&(b.q_wb.inverse() * a.q_wb));
+    d.fixed_rows_mut::<3>(idx::ATT).copy_from(&dtheta);
+    d.fixed_rows_mut::<3>(idx::VEL)
+        .copy_from(&(a.v_tb_w - b.v_tb_w));
+    d.fixed_rows_mut::<3>(idx::POS)
+        .copy_from(&(a.p_tb_w - b.p_tb_w));
+    d.fixed_rows_mut::<3>(idx::GYRO_BIAS)
+        .copy_from(&(a.b_g - b.b_g));
+    d.fixed_rows_mut::<3>(idx::ACCEL_BIAS)
+        .copy_from(&(a.b_a - b.b_a));
+    d[idx::BARO_OFFSET] = a.b0 - b.b0;
+    d.fixed_rows_mut::<3>(idx::TARGET_VEL)
+        .copy_from(&(a.v_wt_w - b.v_wt_w));
+    d[idx::YAW_OFFSET] = a.yaw_offset - b.yaw_offset;
+    for k in 0..MAX_BIAS_PAIRS {
+        d[idx::RANGE_BIAS + k] = a.range_bias[k] - b.range_bias[k];
+    }
+    d
+}
+
+/// Records the filter steps of a forward run for the backward pass.
+#[derive(Clone, Debug, Default)]
+pub struct Recorder {
+    steps: Vec<Step>,
+}
+
+impl Recorder {
+    /// An empty recorder with room for `capacity` steps.
+    pub fn with_capacity(capacity: usize) -> Self {
+        Self {
+            steps: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// Number of steps recorded.
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// True when nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    /// Records the posterior `ekf` at time `t` after an update, with the
+    /// engine's latest prior: a new step when the prior is newer than the
+    /// last step, else the last step's posterior is replaced (a further
+    /// update at the same time).
+    pub fn observe(&mut self, t: f64, ekf: &Ekf, last_prior: Option<&(f64, Ekf)>) {
+        if let Some(last) = self.steps.last_mut() {
+            if t <= last.t {
+                last.x_post = ekf.x.clone();
+                let active = active_indices(&expand(&last.p_prior, &last.active), &ekf.p);
+                if active != last.active {
+                    last.p_prior = compact(&expand(&last.p_prior, &last.active), &active);
+                    last.active = active;
+                }
+                last.p_post = compact(&ekf.p, &last.active);
+                return;
+            }
+        }
+        // The first update after the start has no prediction before it: its
+        // prior is the start, taken as the posterior's own time.
+        let (x_prior, p_prior) = match last_prior {
+            Some((t_prior, prior)) if *t_prior == t => (prior.x.clone(), prior.p),
+            _ => (ekf.x.clone(), ekf.p),
+        };
+        let active = active_indices(&p_prior, &ekf.p);
+        self.steps.push(Step {
+            t,
+            p_prior: compact(&p_prior, &active),
+            p_post: compact(&ekf.p, &active),
+            active,
+            x_prior,
+            x_post: ekf.x.clone(),
+        });
+    }
+
+    /// Runs the backward pass; returns `(t, x̂ˢ, Pˢ)` per step, in time order.
+    pub fn smooth(self) -> Vec<(f64, NominalState, ErrCov)> {
+        let n = self.steps.len();
+        let mut out: Vec<(f64, NominalState, ErrCov)> = Vec::with_capacity(n);
+        let Some(last) = self.steps.last() else {
+            return out;
+        };
+        let mut x_next = last.x_post.clone();
+        let mut p_next = expand(&last.p_post, &last.active);
+        out.push((last.t, x_next.clone(), p_next));
+        for k in (0..n.saturating_sub(1)).rev() {
+            let step = &self.steps[k];
+            let next = &self.steps[k + 1];
+            let dt = next.t - step.t;
+            let (x_s, p_s) = backward_step(step, next, dt, &x_next, &p_next);
+            out.push((step.t, x_s.clone(), p_s));
+            x_next = x_s;
+            p_next = p_s;
+        }
+        out.reverse();
+        out
+    }
+}
+
+/// One RTS step: the smoothed state at `step` from the smoothed state of
+/// `next` (`x_next`, `p_next`), with the kinematic transition over `dt`.
+fn backward_step(
+    step: &Step,
+    next: &Step,
+    dt: f64,
+    x_next: &NominalState,
+    p_next: &ErrCov,
+) -> (NominalState, ErrCov) {
+    let p_post = expand(&step.p_post, &step.active);
+    // P⁺ Fᵀ with F = I + E_p E_vᵀ dt: column block POS gains column block VEL · dt.
+    let mut p_post_ft = p_post;
+    for r in 0..ERR_DIM {
+        for k in 0..3 {
+            p_post_ft[(r, idx::POS + k)] += p_post[(r, idx::VEL + k)] * dt;
+        }
+    }
+    let active = &next.active;
+    let m = active.len();
+    let p_prior_next = &next.p_prior;
+    // C = P⁺ Fᵀ (P⁻_{k+1})⁻¹ on the active states: solve P⁻ Cᵀ = (P⁺ Fᵀ)ᵀ.
+    let rhs = DMatrix::from_fn(m, ERR_DIM, |r, c| p_post_ft[(c, active[r])]);
+    let gain_t = match p_prior_next.clone().cholesky() {
+        Some(chol) => chol.solve(&rhs),
+        None => {
+            // A prior that is not positive definite: no smoothing at this step.
+            return (step.x_post.clone(), p_post);
+        }
+    };
+    // δ = x̂ˢ_{k+1} ⊖ x̂⁻_{k+1}, and Pˢ_{k+1} − P⁻_{k+1}, on the active states.
+    let delta_full = difference(x_next, &next.x_prior);
+    let delta = DVector::from_fn(m, |r, _| delta_full[active[r]]);
+    let p_diff = DMatrix::from_fn(m, m, |r, c| {
+        p_next[(active[r], active[c])] - p_prior_next[(r, c)]
+    });
+    let correction = gain_t.transpose() * &delta; // ERR_DIM
+    let mut dx = ErrVec::zeros();
+    for r in 0..ERR_DIM {
+        dx[r] = correction[r];
+    }
+    let mut x_s = step.x_post.clone();
+    x_s.inject(&dx);
+    let p_add = gain_t.transpose() * p_diff * &gain_t; // ERR_DIM × ERR_DIM
+    let mut p_s = p_post;
+    for r in 0..ERR_DIM {
+        for c in 0..ERR_DIM {
+            p_s[(r, c)] += 0.5 * (p_add[(r, c)] + p_add[(c, r)]);
+        }
+    }
+    if !x_s.is_finite() || !p_s.iter().all(|v| v.is_finite()) {
+        return (step.x_post.clone(), p_post);
+    }
+    (x_s, p_s)
+}
+
+/// The result of a smoothed batch run.
+#[derive(Clone, Debug)]
+pub struct SmoothedResult {
+    /// Causal filter estimate rows, sampled as [`crate::batch::run`] does.
+    pub filtered: Vec<EstimateRow>,
+    /// Smoothed estimate rows at the same times.
+    pub smoothed: Vec<EstimateRow>,
+    /// Per-sensor counters of the forward pass.
+    pub counters: Counters,
+}
+
+/// Why a smoothed run cannot be made.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SmootherError {
+    /// The configuration is invalid.
+    Config(ConfigError),
+    /// The smoother knows the transition of the kinematic model only.
+    NotKinematic,
+}
+
+impl std::fmt::Display for SmootherError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "{e}"),
+            Self::NotKinematic => write!(
+                f,
+                "motion_model: the smoother supports the kinematic motion model only"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SmootherError {}
+
+/// Runs `events` (any order; sorted here) through the filter, then the RTS
+/// backward pass; both estimates are sampled at `config.filter.output_rate`
+/// (the first step at or after each output time).
+///
+/// The events are sorted before the forward pass, so the reorder window is
+/// not needed: it is set to zero, which releases every event as it is pushed
+/// and lets the recorder pair each update with the prediction before it.
+pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult, SmootherError> {
+    if config.motion_model != MotionModel::Kinematic {
+        return Err(SmootherError::NotKinematic);
+    }
+    config.filter.lag = 0.0;
+    let period = 1.0 / config.filter.output_rate;
+    let mut engine = Engine::new(config).map_err(SmootherError::Config)?;
+    engine.record_priors(true);
+    events.sort_by(|a, b| {
+        a.order_key()
+            .partial_cmp(&b.order_key())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut recorder = Recorder::with_capacity(events.len());
+    let mut updates: Vec<(f64, Ekf)> = Vec::new();
+    for event in events {
+        engine.push_observed(event, |t, ekf| updates.push((t, ekf.clone())));
+        for (t, ekf) in updates.drain(..) {
+            recorder.observe(t, &ekf, engine.last_prior());
+        }
+    }
+    engine.flush_observed(|t, ekf| updates.push((t, ekf.clone())));
+    for (t, ekf) in updates.drain(..) {
+        recorder.observe(t, &ekf, engine.last_prior());
+    }
+
+    let counters = *engine.counters();
+    let filtered = sample(
+        recorder
+            .steps
+            .iter()
+            .map(|s| (s.t, s.x_post.clone(), expand(&s.p_post, &s.active))),
+        period,
+    );
+    let smoothed = sample(recorder.smooth().into_iter(), period);
+    Ok(SmoothedResult {
+        filtered,
+        smoothed,
+        counters,
+    })
+}
+
+/// Estimate rows of `steps` at one per `period` (s): the first step at or
+/// after each output time.
+fn sample(
+    steps: impl Iterator<Item = (f64, NominalState, ErrCov)>,
+    period: f64,
+) -> Vec<EstimateRow> {
+    let mut rows = Vec::new();
+    let mut next_output = f64::NEG_INFINITY;
+    for (t, x, p) in steps {
+        if t >= next_output {
+            rows.push(estimate_row(t, &Ekf::new(x, p)));
+            next_output = if next_output.is_finite() && t - next_output < period {
+                next_output + period
+            } else {
+                t + period
+            };
+        }
+    }
+    rows
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::event::{Event, Measurement};
+    use crate::metrics::score;
+    use crate::sim::{simulate, SimConfig};
+    use crate::synthetic;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// σ of the synthetic AHRS attitude, rad (roll, pitch and yaw).
+    const ATTITUDE_SIGMA: f64 = 0.01;
+    /// Yaw offset of the synthetic AHRS frame, rad.
+    const AHRS_YAW_OFFSET: f64 = 0.3;
+    /// Seconds not scored at the start (convergence).
+    const SETTLE: f64 = 5.0;
+
+    /// A simulated kinematic flight (no IMU) of the paper's square, with an
+    /// attitude stream made from truth: `q_ahrs = Rz(ψ_off) q_wb Exp(n)`,
+    /// n ~ N(0, σ²I), at the truth's rate (the simulator has no AHRS stream).
+    fn kinematic_flight(seed: u64) -> (SimConfig, Vec<Event>, Vec<[f64; 11]>) {
+        let mut sim = SimConfig {
+            duration: 40.0,
+            ..SimConfig::default()
+        };
+        sim.sensors.imu = false;
+        let log = simulate(&sim, seed);
+        let mut events = synthetic::events(&log);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x5eed);
+        let noise = Normal::new(0.0, ATTITUDE_SIGMA).unwrap();
+        let offset = crate::math::yaw_rotation(AHRS_YAW_OFFSET);
+        for row in log.truth.iter().step_by(2) {
+            let q_wb = crate::math::quat_from_wxyz([row[7], row[8], row[9], row[10]]).unwrap();
+            let n = nalgebra::Vector3::from_fn(|_, _| noise.sample(&mut rng));
+            let q_ahrs = offset * q_wb * crate::math::exp_so3(&n);
+            events.push(Event {
+                t: row[0],
+                measurement: Measurement::Attitude {
+                    q_wb: crate::math::quat_to_wxyz(&q_ahrs),
+                },
+            });
+        }
+        (sim, events, log.truth)
+    }
+
+    fn kinematic_config(sim: &SimConfig) -> Config {
+        let mut config = synthetic::estimator_config(sim);
+        config.motion_model = MotionModel::Kinematic;
+        config.noise.attitude_roll_pitch = ATTITUDE_SIGMA;
+        config.noise.attitude_yaw = ATTITUDE_SIGMA;
+        config
+    }
+
+    #[test]
+    fn smoothing_beats_filtering_on_a_simulated_kinematic_flight() {
+        for seed in [1, 2, 3] {
+            let (sim, events, truth) = kinematic_flight(seed);
+            let result = run(kinematic_config(&sim), events).unwrap();
+            let filtered = score(&result.filtered, &truth, SETTLE, sim.duration).unwrap();
+            let smoothed = score(&result.smoothed, &truth, SETTLE, sim.duration).unwrap();
+            let rmse_3d =
+                |s: &crate::metrics::Scores| s.rmse.iter().map(|e| e * e).sum::<f64>().sqrt();
+            let (f, s) = (rmse_3d(&filtered), rmse_3d(&smoothed));
+            assert!(f < 0.2, "seed {seed}: the filter itself works ({f:.3} m)");
+            assert!(
+                s < 0.8 * f,
+                "seed {seed}: smoothed {s:.4} m vs filtered {f:.4} m"
+            );
+            // The smoothed covariance is never larger than the filter's.
+            for (rf, rs) in result.filtered.iter().zip(&result.smoothed) {
+                assert_eq!(rf[0], rs[0]);
+                for k in 11..14 {
+                    assert!(rs[k] <= rf[k] * (1.0 + 1e-9) + 1e-15, "var at t={}", rf[0]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn difference_inverts_injection() {
+        let a = NominalState {
+            q_wb: crate::math::exp_so3(&nalgebra::Vector3::new(0.1, -0.2, 0.3)),
+            p_tb_w: nalgebra::Vector3::new(1.0, 2.0, 3.0),
+            yaw_offset: 0.4,
+            ..NominalState::default()
+        };
+        let mut dx = ErrVec::zeros();
+        dx[idx::ATT] = 0.01;
+        dx[idx::ATT + 2] = -0.02;
+        dx[idx::VEL + 1] = 0.5;
+        dx[idx::POS + 2] = -0.3;
+        dx[idx::YAW_OFFSET] = 0.05;
+        let mut b = a.clone();
+        b.inject(&dx);
+        assert!((difference(&b, &a) - dx).norm() < 1e-12);
+    }
+
+    #[test]
+    fn inertial_model_is_refused() {
+        let sim = SimConfig::default();
+        let config = synthetic::estimator_config(&sim);
+        assert_eq!(
+            run(config, Vec::new()).unwrap_err(),
+            SmootherError::NotKinematic
+        );
+    }
+}

@@ -1,0 +1,206 @@
+"""Command-line commands for recorded data: ``import``, ``calibrate``,
+``reproduce``, and the ``--smooth`` option of ``run`` (docs/cli.md).
+
+:func:`register` adds them to the ``relnav`` parser built in
+:mod:`relnav.cli`; errors are :class:`~relnav.errors.RelnavError` and are
+reported there as one line with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from relnav import config as _config
+from relnav.errors import RelnavError
+
+__all__ = ["register"]
+
+
+def register(commands: Any) -> None:
+    """Add ``import``, ``calibrate`` and ``reproduce`` to the sub-command
+    set ``commands``, and ``--smooth`` to its ``run`` command."""
+    from relnav.importers import IMPORTERS
+
+    importer = commands.add_parser(
+        "import",
+        help="convert another tool's recording into a relnav log",
+        description="Convert a recording into a relnav log folder (docs/log-format.md). "
+        "icra2018: a flight of the ICRA 2018 dataset (28- or 38-column CSV); the rig "
+        "comes from the dataset's MANIFEST.yaml, the engine settings from relnav's "
+        "packaged configuration for these logs; the onboard estimate is written as "
+        "LOG/onboard.csv.",
+    )
+    importer.add_argument("format", choices=sorted(IMPORTERS), help="recording format")
+    importer.add_argument("source", metavar="CSV", type=Path, help="the recording")
+    importer.add_argument(
+        "--out", metavar="LOG", type=Path, required=True, help="log folder to write"
+    )
+    importer.add_argument(
+        "--manifest",
+        metavar="FILE",
+        type=Path,
+        help="the dataset's MANIFEST.yaml (default: the one beside CSV)",
+    )
+    importer.set_defaults(handler=_cmd_import)
+
+    calibrate = commands.add_parser(
+        "calibrate",
+        help="fit range offsets (and more) of a rig against motion capture",
+        description="Fit per-pair UWB range offsets to a log's motion capture (Huber "
+        "IRLS) and write the log's rig with them. Use the result on other logs "
+        "(relnav run OTHER --config RIG.yaml with --keys-only), not on the log itself.",
+    )
+    calibrate.add_argument("log", metavar="LOG", type=Path, help="log folder with truth.csv")
+    calibrate.add_argument(
+        "--out", metavar="RIG.yaml", type=Path, required=True, help="file to write"
+    )
+    calibrate.add_argument(
+        "--window",
+        metavar=("A", "B"),
+        type=float,
+        nargs=2,
+        help="use measurements A..B s after the first truth row",
+    )
+    calibrate.add_argument(
+        "--target-height",
+        action="store_true",
+        help="also fit target_height (the rangefinder's offset) from the rangefinder",
+    )
+    calibrate.add_argument(
+        "--flow-scale", action="store_true", help="also fit flow_scale (static target only)"
+    )
+    calibrate.add_argument(
+        "--keys-only",
+        action="store_true",
+        help="write only the fitted keys (an override for --config), not the whole rig",
+    )
+    calibrate.set_defaults(handler=_cmd_calibrate)
+
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="replay every log of a dataset folder against its onboard estimator",
+        description="For every log in DIR/MANIFEST.yaml: import, calibrate on the other "
+        "logs, run the filter and the smoother, evaluate them and the onboard estimate "
+        "over the manifest's window; write results.json, report.md and figures.",
+    )
+    reproduce.add_argument(
+        "--data",
+        metavar="DIR",
+        type=Path,
+        default=Path("../shared/data/icra2018"),
+        help="folder with MANIFEST.yaml and the logs (default: ../shared/data/icra2018)",
+    )
+    reproduce.add_argument("--out", metavar="DIR", type=Path, required=True, help="output folder")
+    reproduce.add_argument(
+        "--config",
+        metavar="FILE",
+        type=Path,
+        help="engine settings instead of relnav's packaged icra2018.yaml",
+    )
+    reproduce.add_argument(
+        "--no-calibration", action="store_true", help="run without the leave-one-out calibration"
+    )
+    reproduce.add_argument("--no-figures", action="store_true", help="skip the figures")
+    reproduce.set_defaults(handler=_cmd_reproduce)
+
+    run = commands.choices.get("run")
+    if run is not None:
+        run.add_argument(
+            "--smooth",
+            action="store_true",
+            help="write the RTS-smoothed estimate (offline; kinematic motion model)",
+        )
+        run.set_defaults(handler=_smoothable(run.get_default("handler")))
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from relnav.importers import IMPORTERS
+
+    folder, log, entry = IMPORTERS[args.format].import_log(args.source, args.out, args.manifest)
+    rows = ", ".join(f"{name} {len(values)}" for name, values in log.streams.items())
+    where = f"manifest entry {entry.name}" if entry is not None else "not in the manifest"
+    print(f"{args.source}: {where}; attitude convention {log.convention}")
+    print(f"wrote {folder}: {rows}, truth {len(log.truth)}, onboard {len(log.onboard)}")
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from relnav.calibrate import calibrate_log, calibrated_rig, format_calibration, write_rig
+    from relnav.logio import read_log
+
+    log = read_log(args.log)
+    calibration = calibrate_log(
+        log,
+        window=None if args.window is None else tuple(args.window),
+        fit_target_height=args.target_height,
+        fit_flow_scale=args.flow_scale,
+    )
+    print(format_calibration(calibration))
+    rig = calibration.rig_keys() if args.keys_only else calibrated_rig(log, calibration)
+    write_rig(args.out, rig)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from relnav.reproduce import ESTIMATORS, reproduce
+
+    if not (args.data / "MANIFEST.yaml").is_file():
+        raise RelnavError("no MANIFEST.yaml in the data folder", args.data)
+    document = reproduce(
+        args.data,
+        args.out,
+        settings_path=args.config,
+        calibrate=not args.no_calibration,
+        figures=not args.no_figures,
+    )
+    print(
+        f"{'log':<18}"
+        + "".join(f"  {key:>9}" for key in ESTIMATORS)
+        + "   ratios (filter, smoother)"
+    )
+    for name, evals in document["logs"].items():
+        values = [evals[key]["rmse_3d"] for key in ESTIMATORS]
+        print(
+            f"{name:<18}"
+            + "".join(f"  {v:9.3f}" for v in values)
+            + f"   {values[1] / values[0]:.2f}, {values[2] / values[0]:.2f}"
+        )
+    print(
+        f"wrote {args.out / 'results.json'}, {args.out / 'report.md'}, figures in {args.out / 'figures'}"
+    )
+    return 0
+
+
+def _smoothable(
+    run_handler: Callable[[argparse.Namespace], int],
+) -> Callable[[argparse.Namespace], int]:
+    """``relnav run``'s handler, or the smoothed run when ``--smooth`` is given."""
+
+    def handler(args: argparse.Namespace) -> int:
+        if not getattr(args, "smooth", False):
+            return run_handler(args)
+        return _cmd_run_smoothed(args)
+
+    return handler
+
+
+def _cmd_run_smoothed(args: argparse.Namespace) -> int:
+    from relnav import cli
+    from relnav.logio import read_log, write_estimate
+
+    log = read_log(args.log)
+    print(cli._describe_log(log))
+    engine_config = _config.engine_config(
+        log.path / "rig.yaml", args.config, has_imu="imu" in log.streams
+    )
+    core = cli._core()
+    _, smoothed, counters = core.run_batch_smoothed(_config.to_json(engine_config), log.streams)
+    write_estimate(args.out, np.asarray(smoothed), list(core.ESTIMATE_COLUMNS))
+    print(cli._format_counters(counters))
+    print(f"wrote {args.out} ({len(smoothed)} rows, RTS-smoothed)")
+    return 0

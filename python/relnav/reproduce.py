@@ -1,0 +1,358 @@
+"""Replay a folder of recorded flights: ``relnav reproduce --data DIR --out DIR``.
+
+For every log listed in ``DIR/MANIFEST.yaml`` (the format of
+``shared/data/icra2018/``):
+
+1. import it (:mod:`relnav.importers.icra2018`) into ``OUT/logs/NAME``;
+2. calibrate the rig **without that log** (leave-one-out): per-pair range
+   offsets pooled over the other logs that use the same responder set
+   (when there is none, the mean offset of all pairs of the other logs),
+   and ``target_height`` (the rangefinder's offset) pooled over all other
+   logs — written to ``OUT/calibration/NAME.yaml``;
+3. run the causal filter (``run_batch``) and the RTS smoother
+   (``run_batch_smoothed``) with relnav's one configuration for these logs
+   (``relnav/data/icra2018.yaml``) plus that calibration;
+4. evaluate the onboard estimator (``onboard.csv``), the filter and the
+   smoother over the manifest's window with the paper's error definition
+   (:func:`relnav.evaluate.evaluate`: truth − estimate, the estimate
+   interpolated to every truth row);
+5. draw the 3D path with truth and the error per axis over time.
+
+It writes ``OUT/results.json`` (DESIGN.md: ``{"logs": {NAME: {"onboard":
+EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
+``OUT/report.md``, a Markdown table with the ratios to the onboard estimator.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from relnav import config as _config
+from relnav.calibrate import Calibration, calibrate_log, merge_calibrations, write_rig
+from relnav.errors import RelnavError
+from relnav.evaluate import evaluate
+from relnav.importers import icra2018
+from relnav.logio import Log, read_estimate, read_log, write_estimate
+
+__all__ = ["LogResult", "calibration_for", "reproduce", "run_log"]
+
+ESTIMATORS = ("onboard", "filter", "smoother")
+
+
+@dataclass
+class LogResult:
+    """One log's outcome: the three evaluations and the estimates behind them."""
+
+    name: str
+    log: Log
+    window: tuple[float, float] | None
+    evals: dict[str, dict[str, Any]]
+    estimates: dict[str, tuple[np.ndarray, list[str]]]
+    calibration_note: str
+
+
+def _core() -> Any:
+    import relnav
+
+    try:
+        relnav._load_core()
+    except ImportError as exc:
+        raise RelnavError(str(exc)) from None
+    import relnav._core as core
+
+    return core
+
+
+def calibration_for(
+    name: str,
+    logs: Mapping[str, Log],
+    calibrations: Mapping[str, Calibration],
+) -> tuple[dict[str, Any], str]:
+    """The leave-one-out calibration keys for log ``name`` and a note saying
+    which logs they come from (never ``name`` itself)."""
+    log = logs[name]
+    others = [other for other in logs if other != name]
+    if not others:
+        return {}, "no calibration (no other log)"
+    responders = log.rig["responders_t"]
+    same_rig = [
+        other
+        for other in others
+        if logs[other].rig["responders_t"] == responders
+        and len(logs[other].rig["requesters_b"]) == len(log.rig["requesters_b"])
+    ]
+    heights = [
+        calibrations[o].target_height for o in others if calibrations[o].target_height is not None
+    ]
+    keys: dict[str, Any] = {}
+    if heights:
+        keys["target_height"] = float(np.mean(heights))
+    if same_rig:
+        pooled = merge_calibrations([calibrations[o] for o in same_rig])
+        keys["range_offsets"] = pooled.range_offsets
+        note = f"range offsets per pair from {', '.join(same_rig)}"
+    else:
+        pooled = merge_calibrations([calibrations[o] for o in others])
+        fitted = [
+            pooled.range_offsets[i][j]
+            for i in range(len(pooled.range_offsets))
+            for j in range(len(pooled.range_offsets[i]))
+            if (i, j) not in pooled.missing_pairs
+        ]
+        common = float(np.mean(fitted))
+        keys["range_offsets"] = [
+            [common] * len(responders) for _ in range(len(log.rig["requesters_b"]))
+        ]
+        note = f"one common range offset ({common:+.4f} m) from {', '.join(others)} (no other log has this responder set)"
+    if heights:
+        note += f"; target_height {keys['target_height']:+.4f} m from {', '.join(others)}"
+    return keys, note
+
+
+def run_log(
+    log: Log, calibration_keys: Mapping[str, Any], settings_path: str | os.PathLike[str] | None
+) -> tuple[np.ndarray, np.ndarray, list[str], dict[str, Any]]:
+    """Filter and smoother on one imported log.
+
+    Returns:
+        (filter rows, smoother rows, their column names, the counters).
+    """
+    core = _core()
+    config = _config.engine_config(
+        log.path / "rig.yaml", settings_path, has_imu="imu" in log.streams
+    )
+    config.update(calibration_keys)
+    config = _config.validate(config, default_path=str(log.path / "rig.yaml"))
+    config_json = _config.to_json(config)
+    filtered, counters = core.run_batch(config_json, log.streams)
+    _, smoothed, _ = core.run_batch_smoothed(config_json, log.streams)
+    return np.asarray(filtered), np.asarray(smoothed), list(core.ESTIMATE_COLUMNS), counters
+
+
+def reproduce(
+    data: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    settings_path: str | os.PathLike[str] | None = None,
+    calibrate: bool = True,
+    figures: bool = True,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the whole replay (module docstring) and return ``results.json``'s content."""
+    from tqdm import tqdm
+
+    data, out = Path(data), Path(out)
+    manifest = icra2018.load_manifest(data / "MANIFEST.yaml")
+    if not manifest.logs:
+        raise RelnavError("the manifest lists no logs", manifest.path)
+    settings = icra2018.load_config(settings_path)
+    names = list(manifest.logs)
+
+    bar = tqdm(total=3 * len(names), desc="reproduce", unit="step", disable=not progress)
+    logs: dict[str, Log] = {}
+    for name in names:
+        entry = manifest.logs[name]
+        bar.set_postfix_str(f"import {name}")
+        folder, _, _ = icra2018.import_log(
+            data / entry.file, out / "logs" / name, manifest.path, settings=settings
+        )
+        logs[name] = read_log(folder)
+        bar.update()
+
+    calibrations: dict[str, Calibration] = {}
+    for name in names:
+        bar.set_postfix_str(f"calibrate {name}")
+        calibrations[name] = calibrate_log(
+            logs[name],
+            window=manifest.logs[name].window,
+            fit_target_height="rangefinder" in logs[name].streams,
+        )
+        bar.update(0)
+
+    results: dict[str, LogResult] = {}
+    for name in names:
+        entry = manifest.logs[name]
+        log = logs[name]
+        bar.set_postfix_str(f"run {name}")
+        keys, note = (
+            calibration_for(name, logs, calibrations) if calibrate else ({}, "no calibration")
+        )
+        write_rig(out / "calibration" / f"{name}.yaml", keys)
+        filtered, smoothed, columns, _ = run_log(log, keys, None)
+        estimates_dir = out / "estimates" / name
+        write_estimate(estimates_dir / "filter.csv", filtered, columns)
+        write_estimate(estimates_dir / "smoother.csv", smoothed, columns)
+        onboard, onboard_columns = read_estimate(log.path / icra2018.ONBOARD_FILE)
+        estimates = {
+            "onboard": (onboard, onboard_columns),
+            "filter": (filtered, columns),
+            "smoother": (smoothed, columns),
+        }
+        assert log.truth is not None
+        evals = {
+            key: evaluate(values, cols, log.truth, entry.window)
+            for key, (values, cols) in estimates.items()
+        }
+        results[name] = LogResult(name, log, entry.window, evals, estimates, note)
+        bar.update()
+        if figures:
+            bar.set_postfix_str(f"figures {name}")
+            _figures(results[name], out / "figures")
+        bar.update()
+    bar.close()
+
+    document = {
+        "logs": {name: {key: r.evals[key] for key in ESTIMATORS} for name, r in results.items()},
+        "scenarios": {},
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(
+        json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"
+    )
+    (out / "report.md").write_text(
+        _report(results, manifest, calibrate, data, out), encoding="utf-8"
+    )
+    return document
+
+
+def _rmse3(result: Mapping[str, Any]) -> str:
+    return f"{result['rmse_3d']:.3f}"
+
+
+def _axes(result: Mapping[str, Any]) -> str:
+    return " / ".join(f"{v:.3f}" for v in result["rmse"])
+
+
+def _report(
+    results: Mapping[str, LogResult],
+    manifest: icra2018.Manifest,
+    calibrate: bool,
+    data: Path,
+    out: Path,
+) -> str:
+    lines = [
+        "# Real flights: relnav against the estimator that flew",
+        "",
+        (
+            f"Logs: `{data}` ({manifest.path.name}). Error: motion capture − estimate of the "
+            "relative position p_tb_w, the estimate interpolated to every truth row in the "
+            "manifest's window (the paper's scripts). RMSE in metres."
+        ),
+        "",
+        (
+            "| log | window [s] | onboard x / y / z | onboard 3D | filter x / y / z | filter 3D | "
+            "ratio | smoother x / y / z | smoother 3D | ratio |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        onboard, filtered, smoothed = (r.evals[k] for k in ESTIMATORS)
+        window = r.evals["onboard"]["window"]
+        lines.append(
+            f"| {name} | {window[0]:g}–{window[1]:g} | {_axes(onboard)} | {_rmse3(onboard)} | "
+            f"{_axes(filtered)} | {_rmse3(filtered)} | "
+            f"{filtered['rmse_3d'] / onboard['rmse_3d']:.2f} | {_axes(smoothed)} | "
+            f"{_rmse3(smoothed)} | {smoothed['rmse_3d'] / onboard['rmse_3d']:.2f} |"
+        )
+    lines += [
+        "",
+        (
+            "One engine configuration for every log (`relnav/data/icra2018.yaml`); per log only "
+            "the manifest's facts differ (responder set, attitude convention, window)."
+        ),
+        "",
+        "Calibration (leave-one-out: never from the log it is evaluated on):"
+        if calibrate
+        else "Calibration: none (`--no-calibration`).",
+        "",
+    ]
+    if calibrate:
+        lines += [f"- {name}: {r.calibration_note}" for name, r in results.items()]
+        lines.append("")
+    lines += [
+        (
+            "Figures: `figures/NAME_path.png` (3D path with truth), `figures/NAME_error.png` "
+            "(error per axis over time). Estimates: `estimates/NAME/{filter,smoother}.csv`; "
+            "the onboard one: `logs/NAME/onboard.csv`."
+        ),
+        "",
+        f"Rerun: `relnav reproduce --data {data} --out {out}`",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _figures(result: LogResult, folder: Path) -> list[Path]:
+    """3D path with truth, and the error per axis over time, of one log."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    truth = result.log.truth
+    assert truth is not None
+    t0 = truth[0, 0]
+    window = result.evals["onboard"]["window"]
+    in_window = (truth[:, 0] - t0 >= window[0]) & (truth[:, 0] - t0 <= window[1])
+    styles = {
+        "onboard": ("tab:orange", 1.0),
+        "filter": ("tab:blue", 1.0),
+        "smoother": ("tab:green", 1.2),
+    }
+
+    path_png = folder / f"{result.name}_path.png"
+    figure = plt.figure(figsize=(7, 6))
+    axes = figure.add_subplot(projection="3d")
+    axes.plot(*truth[in_window, 1:4].T, color="black", lw=1.5, label="motion capture")
+    for key, (values, columns) in result.estimates.items():
+        t = values[:, 0] - t0
+        keep = (t >= window[0]) & (t <= window[1])
+        color, width = styles[key]
+        axes.plot(
+            *values[keep, 1:4].T,
+            color=color,
+            lw=width,
+            alpha=0.8,
+            label=f"{key} ({result.evals[key]['rmse_3d']:.3f} m)",
+        )
+    axes.set_xlabel("x [m]")
+    axes.set_ylabel("y [m]")
+    axes.set_zlabel("z [m]")
+    axes.set_title(f"{result.name}: p_tb_w")
+    axes.legend(loc="upper left", fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path_png, dpi=110)
+    plt.close(figure)
+
+    error_png = folder / f"{result.name}_error.png"
+    figure, axes_list = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    t_truth = truth[in_window, 0]
+    for key, (values, columns) in result.estimates.items():
+        color, width = styles[key]
+        for axis, ax in enumerate(axes_list):
+            estimate = np.interp(t_truth, values[:, 0], values[:, 1 + axis])
+            ax.plot(
+                t_truth - t0,
+                truth[in_window, 1 + axis] - estimate,
+                color=color,
+                lw=width,
+                label=f"{key} (RMSE {result.evals[key]['rmse'][axis]:.3f} m)",
+            )
+    for axis, ax in enumerate(axes_list):
+        ax.axhline(0.0, color="black", lw=0.5)
+        ax.set_ylabel(f"e_{'xyz'[axis]} [m]")
+        ax.legend(loc="upper right", fontsize=7)
+    axes_list[-1].set_xlabel("t from the first data row [s]")
+    axes_list[0].set_title(f"{result.name}: motion capture − estimate")
+    figure.tight_layout()
+    figure.savefig(error_png, dpi=110)
+    plt.close(figure)
+    return [path_png, error_png]

@@ -1,0 +1,203 @@
+"""The paper's experiments as simulation scenarios (``relnav simulate``).
+
+Each scenario (``relnav simulate --list``) flies the quadrotor of
+``relnav::sim`` closed loop on relnav's own estimate, as in the paper's
+feedback-controlled flights, or open loop on truth (``--open-loop``).
+Scenarios of Tables I and II fly the dataset's setpoint files when they are
+found (``$RELNAV_DATA/setpoints/``, default ``../shared/data``); without
+them they fly a generated equivalent (the file's path simplified to its
+vertices, at the file's speed) and say so. Deterministic per seed.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from relnav.errors import RelnavError
+from relnav.logio import write_log
+
+__all__ = [
+    "SETTLE_S",
+    "SimulatedFlight",
+    "data_dir",
+    "list_scenarios",
+    "load_setpoints",
+    "simulate",
+    "write_flight",
+]
+
+SETTLE_S = 5.0
+"""Seconds at the start that scoring skips (the estimator's convergence);
+the same as ``relnav::sim::scenarios::SETTLE``."""
+
+_DEFAULT_DATA = Path("..") / "shared" / "data"
+
+
+def _core() -> ModuleType:
+    import relnav
+
+    try:
+        relnav._load_core()
+    except ImportError as exc:
+        raise RelnavError(str(exc)) from None
+    return importlib.import_module("relnav._core")
+
+
+def data_dir() -> Path | None:
+    """The shared data folder: ``$RELNAV_DATA``, else ``../shared/data`` from
+    the working directory or from the source tree; None when none exists."""
+    env = os.environ.get("RELNAV_DATA")
+    if env:
+        path = Path(env)
+        return path if path.is_dir() else None
+    here = Path(__file__).resolve()
+    for candidate in (_DEFAULT_DATA, here.parents[3] / "shared" / "data"):
+        if candidate.is_dir():
+            return candidate
+    return None
+
+
+def list_scenarios() -> list[dict[str, Any]]:
+    """The registry: ``name``, ``table``, ``row``, ``setpoint_file``, ``description``."""
+    return [dict(entry) for entry in _core().list_scenarios()]
+
+
+def _info(name: str) -> dict[str, Any]:
+    scenarios = list_scenarios()
+    for entry in scenarios:
+        if entry["name"] == name:
+            return entry
+    known = ", ".join(entry["name"] for entry in scenarios)
+    raise RelnavError(f"unknown scenario {name!r}; known: {known} (see `relnav simulate --list`)")
+
+
+def load_setpoints(path: str | os.PathLike[str]) -> np.ndarray:
+    """A setpoint file: one ``x, y, z`` (m, world frame) per line, no header."""
+    path = Path(path)
+    try:
+        points = np.loadtxt(path, delimiter=",", dtype=np.float64, ndmin=2)
+    except ValueError as exc:
+        raise RelnavError(f"not a setpoint file (x, y, z per line): {exc}", path) from None
+    if points.shape[1] != 3 or len(points) < 2 or not np.all(np.isfinite(points)):
+        raise RelnavError(f"expected rows of x, y, z, got shape {points.shape}", path)
+    return points
+
+
+@dataclass
+class SimulatedFlight:
+    """One simulated flight, ready to write as a log."""
+
+    name: str
+    seed: int
+    closed_loop: bool
+    setpoints: str
+    """Where the setpoints came from: a file path, or ``"generated"``."""
+    rig: dict[str, Any]
+    """The estimator configuration matched to the simulation (``rig.yaml``)."""
+    streams: dict[str, np.ndarray]
+    truth: np.ndarray
+    reference: np.ndarray
+    """(n, 4) ``t, px, py, pz``: the setpoint ``p_ref_tb_w`` at each truth row."""
+    target_path: np.ndarray
+    """(n, 5) ``t, px, py, pz, yaw``: the target in the world at each truth row."""
+
+    @property
+    def window(self) -> list[float]:
+        """The scored window, s from the first truth row: after the settling."""
+        return [SETTLE_S, float(self.truth[-1, 0] - self.truth[0, 0])]
+
+
+def simulate(
+    name: str,
+    seed: int = 1,
+    *,
+    closed_loop: bool = True,
+    setpoints: str | os.PathLike[str] | None = None,
+    duration: float | None = None,
+) -> SimulatedFlight:
+    """Fly scenario ``name``.
+
+    Args:
+        name: a name of :func:`list_scenarios`.
+        seed: noise seed; the same seed gives the same flight.
+        closed_loop: feed the controller relnav's estimate (else truth).
+        setpoints: a setpoint file for a Table I/II scenario; None takes the
+            scenario's file from :func:`data_dir` when present, else flies the
+            generated equivalent; ``"generated"`` forces the latter.
+        duration: cut the flight short, s.
+
+    Raises:
+        RelnavError: an unknown scenario, a bad setpoint file, or a setpoint
+            file for a scenario that has none.
+    """
+    info = _info(name)
+    points = None
+    source = "generated"
+    if setpoints is not None and str(setpoints) != "generated":
+        if info["setpoint_file"] is None:
+            raise RelnavError(f"scenario {name} flies generated setpoints and takes no file")
+        points, source = load_setpoints(setpoints), str(setpoints)
+    elif setpoints is None and info["setpoint_file"] is not None:
+        root = data_dir()
+        if root is not None and (root / "setpoints" / info["setpoint_file"]).is_file():
+            path = root / "setpoints" / info["setpoint_file"]
+            points, source = load_setpoints(path), str(path)
+    flight, config_json = _core().simulate_scenario(name, seed, points, closed_loop, duration)
+    streams = {key: np.asarray(value) for key, value in dict(flight).items()}
+    truth = streams.pop("truth")
+    reference = streams.pop("reference")
+    target_path = streams.pop("target_path")
+    return SimulatedFlight(
+        name=name,
+        seed=seed,
+        closed_loop=closed_loop,
+        setpoints=source,
+        rig=json.loads(config_json),
+        streams=streams,
+        truth=truth,
+        reference=reference,
+        target_path=target_path,
+    )
+
+
+def write_flight(flight: SimulatedFlight, folder: str | os.PathLike[str]) -> Path:
+    """Write ``flight`` as a log folder, plus ``scenario/`` with what is not
+    part of the log format: ``reference.csv`` (the setpoints flown),
+    ``target_path.csv`` and ``scenario.json`` (name, seed, loop, setpoints)."""
+    folder = write_log(folder, flight.rig, flight.streams, flight.truth)
+    extra = folder / "scenario"
+    extra.mkdir(exist_ok=True)
+    np.savetxt(
+        extra / "reference.csv",
+        flight.reference,
+        delimiter=",",
+        header="t,px,py,pz",
+        comments="",
+        fmt="%.6f",
+    )
+    np.savetxt(
+        extra / "target_path.csv",
+        flight.target_path,
+        delimiter=",",
+        header="t,px,py,pz,yaw",
+        comments="",
+        fmt="%.6f",
+    )
+    meta: Mapping[str, Any] = {
+        "scenario": flight.name,
+        "seed": flight.seed,
+        "closed_loop": flight.closed_loop,
+        "setpoints": flight.setpoints,
+        "scored_window": flight.window,
+    }
+    (extra / "scenario.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    return folder

@@ -1,0 +1,3 @@
+filter:
+  gate:
+    uwb: 1.5

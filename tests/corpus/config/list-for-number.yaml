@@ -1,0 +1,2 @@
+noise:
+  uwb_range: [0.03]

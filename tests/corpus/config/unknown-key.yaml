@@ -1,0 +1,3 @@
+filter:
+  lag: 0.2
+  output_rat: 50

@@ -1,0 +1,2 @@
+filter:
+  lag: fast

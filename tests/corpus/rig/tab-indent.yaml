@@ -1,0 +1,6 @@
+requesters_b:
+- [0.2, 0.2, 0.0]
+responders_t:
+- [2.0, 0.0, 0.5]
+noise:
+	uwb_range: 0.03
