@@ -224,3 +224,16 @@ def test_validate_a_plain_dict() -> None:
     assert config == {"requesters_b": [[0.0, 0.0, 0.0]], "responders_t": [[1.0, 2.0, 3.0]]}
     with pytest.raises(RelnavError, match=r"^<config>: flow_scale: expected a number"):
         validate({"requesters_b": [[0, 0, 0]], "responders_t": [[1, 2, 3]], "flow_scale": "x"})
+
+
+def test_front_end_keys_stay_out_of_the_engine_configuration():
+    """A rig's ``camera:`` keys (relnav flow) pass the check, never reach the engine."""
+    from relnav import config as _config
+
+    rig = {
+        "requesters_b": [[0.2, 0.2, 0.0]],
+        "responders_t": [[0.5, 0.0, 1.75]],
+        "camera": {"focal_px": 300.0, "q_bc": [0.0, 1.0, 0.0, 0.0]},
+    }
+    checked = _config.validate(rig)
+    assert "camera" not in checked and "camera" not in _config.to_json(checked)

@@ -22,7 +22,6 @@ from typing import Any
 
 import pytest
 import yaml
-
 from conftest import _run_relnav
 
 CORPUS = Path(__file__).parent / "corpus"
@@ -56,9 +55,7 @@ def _feed(case: dict[str, Any], work: Path) -> tuple[Any, Path]:
         return _run_relnav("run", "base", "--config", case["file"], "--out", out, cwd=CORPUS), out
     if reader == "estimate":
         out = work / "eval.json"
-        return _run_relnav(
-            "eval", case["file"], "--truth", "base", "--json", out, cwd=CORPUS
-        ), out
+        return _run_relnav("eval", case["file"], "--truth", "base", "--json", out, cwd=CORPUS), out
     if reader == "icra2018":
         out = work / "imported"
         manifest = "icra2018/MANIFEST.yaml"

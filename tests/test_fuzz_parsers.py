@@ -9,7 +9,9 @@ swapped lines, a field replaced by a troublesome token: empty, nan, inf,
 (``read_log``, then ``run_batch`` on what it accepts), the rig file and the
 ``--config`` override (``engine_config``), estimate files
 (``read_estimate``), the icra2018 importer (``import_log``) and its
-manifest.
+manifest. Beyond the parsers: any override the configuration check passes
+(every engine key, values drawn up to their documented limits) runs in the
+engine without a panic.
 
 A short run is part of the suite. A longer one (docs/robustness.md):
 
@@ -24,6 +26,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
+import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -162,9 +165,7 @@ def test_read_log_returns_a_log_or_a_relnav_error(data: st.DataObject, name: str
         # (a configuration it refuses), never a panic (PanicException is a
         # BaseException and would escape this test).
         try:
-            config = _config.engine_config(
-                log_dir / "rig.yaml", None, has_imu="imu" in log.streams
-            )
+            config = _config.engine_config(log_dir / "rig.yaml", None, has_imu="imu" in log.streams)
         except RelnavError:
             return
         try:
@@ -269,3 +270,87 @@ def test_an_icra2018_manifest_loads_or_is_a_relnav_error(content: bytes) -> None
             icra2018.load_manifest(path)
         except RelnavError as error:
             assert "\n" not in str(error)
+
+
+# --------------------------------------------------------------------------
+# Configurations the check passes, into the engine
+# --------------------------------------------------------------------------
+
+# The engine starts from multilateration with position and yaw no less
+# uncertain than floors of its own (fusion.rs START_*_SIGMA_FLOOR); a
+# configured start sigma below them once panicked (test below). Every value
+# the check passes is drawn now; this map can pin keys to a lower bound.
+START_FLOORS: dict = {}
+
+
+def _leaf_strategy(at: tuple[str, ...], spec: object) -> st.SearchStrategy | None:
+    kind = type(spec).__name__
+    if kind == "_Bool":
+        return st.booleans()
+    if kind == "_Choice":
+        return st.sampled_from(spec.options)
+    if kind != "_Number":
+        return None  # antenna lists and matrices: the log's rig keeps its own
+    low = START_FLOORS.get(at, spec.low if spec.low is not None else -1e9)
+    high = spec.high if spec.high is not None else 1e9
+    extremes = [value for value in (low, high, 1e-300, 1e-9, 1e300) if low <= value <= high]
+    if spec.low_open and low in extremes and at not in START_FLOORS:
+        extremes.remove(low)
+    return st.one_of(
+        st.sampled_from(extremes),
+        st.floats(low, high, exclude_min=spec.low_open and at not in START_FLOORS),
+    )
+
+
+def _leaves(schema: dict, at: tuple[str, ...] = ()) -> list[tuple[tuple[str, ...], object]]:
+    out = []
+    for key, spec in schema.items():
+        if isinstance(spec, dict):
+            out.extend(_leaves(spec, (*at, key)))
+        else:
+            out.append(((*at, key), spec))
+    return out
+
+
+LEAVES = [
+    (at, strategy)
+    for at, spec in _leaves(_config.ENGINE_KEYS)
+    if (strategy := _leaf_strategy(at, spec)) is not None
+]
+
+
+@st.composite
+def overrides(draw: st.DrawFn) -> dict:
+    override: dict = {}
+    for at, strategy in draw(st.lists(st.sampled_from(LEAVES), min_size=1, max_size=6)):
+        node = override
+        for key in at[:-1]:
+            node = node.setdefault(key, {})
+        node[at[-1]] = draw(strategy)
+    return override
+
+
+@FUZZ
+@given(override=overrides())
+def test_any_configuration_the_check_passes_runs_without_a_panic(override: dict) -> None:
+    core = _engine()
+    log = read_log(BASE)
+    with tempfile.TemporaryDirectory() as work:
+        path = Path(work) / "override.yaml"
+        path.write_text(yaml.safe_dump(override), encoding="utf-8")
+        try:
+            config = _config.engine_config(BASE / "rig.yaml", path, has_imu=False)
+        except RelnavError:
+            return  # e.g. motion_model: inertial without imu.csv
+    try:
+        core.run_batch(_config.to_json(config), log.streams)
+    except ValueError:
+        pass  # refused with a reason: fine; a PanicException is not
+
+
+@pytest.mark.parametrize("key, sigma", [("position_sigma", 0.05), ("yaw_sigma", 0.01)])
+def test_a_start_sigma_below_the_floor_does_not_panic(key: str, sigma: float) -> None:
+    core = _engine()
+    log = read_log(BASE)
+    config = _config.validate({**log.rig, "motion_model": "kinematic", "initial": {key: sigma}})
+    core.run_batch(_config.to_json(config), log.streams)

@@ -119,7 +119,8 @@ def test_import_decodes_the_logs_as_the_readme_says(tmp_path):
     calibration = calibrate_log(folder, window=entry.window, fit_flow_scale=True)
     assert 0.8 < calibration.flow_scale < 1.1
     # the onboard attitude, converted (convention B), matches motion capture:
-    # the body z axes agree, the yaw differs by the README's offset of ≈ 1.58 rad
+    # the body z axes agree; the importer applies the onboard frame's 90° yaw,
+    # so of the README's offset of ≈ 1.58 rad only ≈ 0.01 rad remains
     from relnav.calibrate import _rotation_matrices
 
     truth = log.truth
@@ -133,7 +134,7 @@ def test_import_decodes_the_logs_as_the_readme_says(tmp_path):
     assert np.median(z_angle) < 0.06
     yaw = lambda r: np.arctan2(r[:, 1, 0], r[:, 0, 0])
     yaw_offset = np.angle(np.exp(1j * (yaw(r_truth) - yaw(r_onboard))))
-    assert abs(np.median(yaw_offset) - 1.58) < 0.1
+    assert abs(np.median(yaw_offset) - (1.58 - np.pi / 2)) < 0.1
 
 
 # --------------------------------------------------------------------------
@@ -229,8 +230,10 @@ def test_import_of_a_small_log(tmp_path):
     # flow: valid (psr > 40) and changed; flow_x = -flowY, flow_y = -flowX
     assert np.allclose(log.streams["flow"], [[0.0, -0.2, -0.1, 50], [0.06, -0.6, -0.5, 60]])
     assert np.allclose(log.streams["rangefinder"], [[0.0, 0.5], [0.06, 0.6]])
-    # convention A: roll_w = -px4Pi, pitch_w = px4Ro, yaw_w = px4Ya
-    expected = icra2018.quat_from_euler_xyz(np.array([-0.02]), np.array([0.01]), np.array([0.03]))
+    # convention A: roll_w = -px4Pi, pitch_w = px4Ro, yaw_w = px4Ya + pi/2 (the onboard frame)
+    expected = icra2018.quat_from_euler_xyz(
+        np.array([-0.02]), np.array([0.01]), np.array([0.03 + np.pi / 2])
+    )
     assert np.allclose(log.streams["attitude"][0, 1:], expected[0])
     assert (folder / "onboard.csv").is_file() and (folder / "truth.csv").is_file()
     rig = yaml.safe_load((folder / "rig.yaml").read_text())

@@ -82,17 +82,25 @@ def register(commands: Any) -> None:
 
     reproduce = commands.add_parser(
         "reproduce",
-        help="replay every log of a dataset folder against its onboard estimator",
-        description="For every log in DIR/MANIFEST.yaml: import, calibrate on the other "
-        "logs, run the filter and the smoother, evaluate them and the onboard estimate "
-        "over the manifest's window; write results.json, report.md and figures.",
+        help="every table of the paper: the simulated scenarios, and recorded logs with --data",
+        description="Without --data: fly every simulated scenario of the paper closed-loop "
+        "over several seeds, run, score, and write the paper's three tables next to ours "
+        "(scenarios.md). With --data DIR: also, for every log in DIR/MANIFEST.yaml, import, "
+        "calibrate on the other logs, run the filter and the smoother, evaluate them and "
+        "the onboard estimate over the manifest's window (report.md). results.json holds "
+        "both; figures go under DIR/figures.",
     )
     reproduce.add_argument(
         "--data",
         metavar="DIR",
         type=Path,
-        default=Path("../shared/data/icra2018"),
-        help="folder with MANIFEST.yaml and the logs (default: ../shared/data/icra2018)",
+        help="folder with MANIFEST.yaml and recorded logs (e.g. ../shared/data/icra2018)",
+    )
+    reproduce.add_argument(
+        "--seeds", metavar="N", type=int, default=5, help="seeds per simulated scenario (default 5)"
+    )
+    reproduce.add_argument(
+        "--no-scenarios", action="store_true", help="skip the simulated scenarios"
     )
     reproduce.add_argument("--out", metavar="DIR", type=Path, required=True, help="output folder")
     reproduce.add_argument(
@@ -147,31 +155,56 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import json
+
     from relnav.reproduce import ESTIMATORS, reproduce
 
-    if not (args.data / "MANIFEST.yaml").is_file():
+    if args.data is None and args.no_scenarios:
+        raise RelnavError("nothing to reproduce: give --data DIR, or drop --no-scenarios")
+    if args.data is not None and not (args.data / "MANIFEST.yaml").is_file():
         raise RelnavError("no MANIFEST.yaml in the data folder", args.data)
-    document = reproduce(
-        args.data,
-        args.out,
-        settings_path=args.config,
-        calibrate=not args.no_calibration,
-        figures=not args.no_figures,
-    )
-    print(
-        f"{'log':<18}"
-        + "".join(f"  {key:>9}" for key in ESTIMATORS)
-        + "   ratios (filter, smoother)"
-    )
-    for name, evals in document["logs"].items():
-        values = [evals[key]["rmse_3d"] for key in ESTIMATORS]
-        print(
-            f"{name:<18}"
-            + "".join(f"  {v:9.3f}" for v in values)
-            + f"   {values[1] / values[0]:.2f}, {values[2] / values[0]:.2f}"
+    if args.seeds < 1:
+        raise RelnavError(f"--seeds must be at least 1, got {args.seeds}")
+    document: dict = {"logs": {}, "scenarios": {}}
+    if not args.no_scenarios:
+        from relnav.reproduce_sim import reproduce_scenarios
+
+        document["scenarios"] = reproduce_scenarios(
+            args.out, seeds=tuple(range(1, args.seeds + 1)), figures=not args.no_figures
         )
+        print(f"{'scenario':<20}  {'rmse_3d':>8}  {'nees':>6}")
+        for name, result in document["scenarios"].items():
+            print(
+                f"{name:<20}  {result['rmse_3d']:8.3f}  {result.get('nees_mean', float('nan')):6.2f}"
+            )
+    if args.data is not None:
+        logs = reproduce(
+            args.data,
+            args.out,
+            settings_path=args.config,
+            calibrate=not args.no_calibration,
+            figures=not args.no_figures,
+        )
+        document["logs"] = logs["logs"]
+        print(
+            f"{'log':<18}"
+            + "".join(f"  {key:>9}" for key in ESTIMATORS)
+            + "   ratios (filter, smoother)"
+        )
+        for name, evals in document["logs"].items():
+            values = [evals[key]["rmse_3d"] for key in ESTIMATORS]
+            print(
+                f"{name:<18}"
+                + "".join(f"  {v:9.3f}" for v in values)
+                + f"   {values[1] / values[0]:.2f}, {values[2] / values[0]:.2f}"
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(
+        json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"
+    )
+    reports = [name for name in ("scenarios.md", "report.md") if (args.out / name).is_file()]
     print(
-        f"wrote {args.out / 'results.json'}, {args.out / 'report.md'}, figures in {args.out / 'figures'}"
+        f"wrote {args.out / 'results.json'}; reports: {', '.join(str(args.out / r) for r in reports)}"
     )
     return 0
 

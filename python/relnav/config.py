@@ -87,7 +87,7 @@ def _as_number(value: Any) -> float:
     try:
         number = float(value)
     except OverflowError:  # an integer beyond the float range
-        raise _Invalid(f"expected a finite number, got {value:.3e}") from None
+        raise _Invalid("expected a finite number, got an integer beyond the float range") from None
     if not math.isfinite(number):
         raise _Invalid(f"expected a finite number, got {value!r}")
     return number
@@ -353,6 +353,9 @@ def load_yaml(path: str | os.PathLike[str]) -> YamlFile:
         ) from None
     except yaml.YAMLError as exc:
         raise RelnavError(f"invalid YAML: {exc}", path) from None
+    except ValueError as exc:  # a scalar Python will not convert (an int of > 4300 digits)
+        problem = "an integer too long to read" if "digits" in str(exc) else str(exc)
+        raise RelnavError(f"invalid YAML: {problem}", path) from None
     finally:
         loader.dispose()
 
@@ -447,6 +450,10 @@ def _merge_sources(
     return sources
 
 
+FRONT_END_KEYS = ("camera",)
+"""Rig-file keys the front end reads itself; the engine never sees them."""
+
+
 def validate(
     config: Mapping[str, Any],
     sources: Mapping[KeyPath, Location] | None = None,
@@ -471,6 +478,9 @@ def validate(
             or a ``range_offsets`` whose shape is not requesters x responders.
     """
     sources = sources or {}
+    # Keys of the rig file that belong to the front end, not the engine:
+    # checked where they are used (camera: relnav flow, docs/flow.md).
+    config = {key: value for key, value in config.items() if key not in FRONT_END_KEYS}
 
     def fail(at: KeyPath, problem: str) -> RelnavError:
         for depth in range(len(at), 0, -1):
@@ -526,22 +536,28 @@ def validate(
 # --------------------------------------------------------------------------
 
 
+_EMPTY_RIG = "requesters_b: missing (the file has no keys: it is empty, or only comments)"
+_EMPTY_OVERRIDE = (
+    "no keys in the file (empty, or only comments): an override changes nothing; leave it out"
+)
+
+
 def load_rig(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read and check a log's ``rig.yaml``; numbers come back as floats.
 
     Raises:
         RelnavError: see :func:`load_yaml` and :func:`validate`.
     """
-    rig = _load_nonempty(path, "a rig needs requesters_b and responders_t")
+    rig = _load_nonempty(path, _EMPTY_RIG)
     return validate(rig.data, rig.sources(), default_path=rig.path)
 
 
-def _load_nonempty(path: str | os.PathLike[str], why: str) -> YamlFile:
+def _load_nonempty(path: str | os.PathLike[str], problem: str) -> YamlFile:
     """:func:`load_yaml`, but a file with no keys (empty, or only comments)
     is an error: it is a truncated or wrongly chosen file, not a setting."""
     loaded = load_yaml(path)
     if not loaded.data:
-        raise RelnavError(f"no keys in the file (empty, or only comments): {why}", loaded.path)
+        raise RelnavError(problem, loaded.path)
     return loaded
 
 
@@ -566,10 +582,10 @@ def engine_config(
             rig or override with no keys at all, or ``motion_model:
             inertial`` for a log without ``imu.csv``.
     """
-    rig = _load_nonempty(rig_path, "a rig needs requesters_b and responders_t")
+    rig = _load_nonempty(rig_path, _EMPTY_RIG)
     data, sources = rig.data, rig.sources()
     if override_path is not None:
-        override = _load_nonempty(override_path, "an override changes nothing; leave it out")
+        override = _load_nonempty(override_path, _EMPTY_OVERRIDE)
         sources = _merge_sources(sources, override.sources(), data, override.data)
         data = merge(data, override.data)
     config = validate(data, sources, default_path=rig.path)

@@ -36,8 +36,8 @@ from relnav.errors import RelnavError
 __all__ = [
     "ESTIMATE_COVARIANCE_COLUMNS",
     "ESTIMATE_VARIANCE_COLUMNS",
-    "STREAM_COLUMNS",
     "MAX_RANGE_M",
+    "STREAM_COLUMNS",
     "TRUTH_COLUMNS",
     "Log",
     "read_estimate",

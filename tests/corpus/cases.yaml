@@ -106,7 +106,7 @@
 - {name: rig-top-level-list, reader: log, file: rig/top-level-list.yaml, as: rig.yaml, line: 1,
    error: "expected a mapping of keys at the top level, got a list of 2"}
 - {name: rig-empty, reader: log, file: rig/empty.yaml, as: rig.yaml, line: null,
-   error: "no keys in the file (empty, or only comments): a rig needs requesters_b and responders_t"}
+   error: "requesters_b: missing (the file has no keys: it is empty, or only comments)"}
 - {name: rig-not-utf8, reader: log, file: rig/not-utf8.yaml, as: rig.yaml, line: 8,
    error: "not UTF-8 text (byte 0xe9"}
 - {name: rig-missing, reader: log, file: null, remove: rig.yaml, where: log/rig.yaml, line: null,

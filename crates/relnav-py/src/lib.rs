@@ -5,6 +5,7 @@
 #![allow(clippy::useless_conversion)]
 
 mod flow;
+mod sweep; // issue 7: Monte Carlo runs and the Cramér–Rao bound
 
 use std::collections::HashMap;
 
@@ -445,5 +446,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(list_scenarios, m)?)?;
     m.add_class::<Estimator>()?;
     flow::register(m)?;
+    sweep::register(m)?;
     Ok(())
 }

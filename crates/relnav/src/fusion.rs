@@ -22,7 +22,7 @@ use crate::config::{Config, ConfigError, FlowModel, MotionModel, RobustKind};
 use crate::event::{Event, Measurement, Sensor};
 use crate::filter::{Ekf, Outcome, RobustLoss};
 use crate::gating::chi2_threshold;
-use crate::init::{multilaterate, BurstRange, HeightPrior, BURST_CAPACITY};
+use crate::init::{multilaterate, BurstRange, HeightPrior, Priors, BURST_CAPACITY};
 use crate::math::{exp_so3, log_so3, quat_from_wxyz, yaw_rotation};
 use crate::models::imu::{ImuNoise, RandomWalks};
 use crate::models::kinematic::KinematicNoise;
@@ -876,7 +876,14 @@ impl Engine {
                 sigma: INIT_HEIGHT_SIGMA,
             })
         });
-        let Some(start) = multilaterate(&ranges, &q_ref, height) else {
+        // Yaw stays free: an AHRS's heading before take-off can be tenths
+        // of a radian off (seen on the paper's logs), enough to pull the
+        // start into the mirror image of two distant responders.
+        let priors = Priors {
+            height,
+            yaw_sigma: None,
+        };
+        let Some(start) = multilaterate(&ranges, &q_ref, &priors) else {
             return;
         };
         if start.rms_residual > INIT_MAX_RMS || start.inlier_fraction < INIT_MIN_INLIERS {
@@ -915,10 +922,12 @@ impl Engine {
             yaw_cap = std::f64::consts::PI.powi(2);
         }
         for k in 0..3 {
-            let var = inflated[(k, k)].clamp(START_POSITION_SIGMA_FLOOR.powi(2), position_cap);
+            let floor = START_POSITION_SIGMA_FLOOR.powi(2);
+            let var = inflated[(k, k)].clamp(floor, position_cap.max(floor));
             p[(idx::POS + k, idx::POS + k)] = var;
         }
-        let yaw_var = inflated[(3, 3)].clamp(START_YAW_SIGMA_FLOOR.powi(2), yaw_cap);
+        let yaw_floor = START_YAW_SIGMA_FLOOR.powi(2);
+        let yaw_var = inflated[(3, 3)].clamp(yaw_floor, yaw_cap.max(yaw_floor));
         p[(idx::ATT + 2, idx::ATT + 2)] = yaw_var;
         for k in 0..3 {
             set(&mut p, idx::VEL + k, s.velocity_sigma);

@@ -114,23 +114,59 @@ fn robust_cost(
     q_ref: &UnitQuaternion<f64>,
     p: &Vector3<f64>,
     yaw: f64,
-    height: Option<HeightPrior>,
+    priors: &Priors,
 ) -> f64 {
+    // Truncated quadratic: an outlier costs the same however wrong it is,
+    // so the start that explains the most ranges wins.
     let ranges: f64 = residual_and_gradient(burst, q_ref, p, yaw)
-        .map(|(r, _)| {
-            let a = r.abs();
-            if a <= HUBER_THRESHOLD {
-                0.5 * r * r
-            } else {
-                HUBER_THRESHOLD * (a - 0.5 * HUBER_THRESHOLD)
-            }
-        })
+        .map(|(r, _)| 0.5 * r.clamp(-INLIER_THRESHOLD, INLIER_THRESHOLD).powi(2))
         .sum();
-    let height_term = height.map_or(0.0, |h| {
+    let height_term = priors.height.map_or(0.0, |h| {
         let r = (p.z - h.z) / h.sigma * HUBER_THRESHOLD;
         0.5 * r * r
     });
-    ranges + height_term
+    let yaw_term = priors.yaw_sigma.map_or(0.0, |sigma| {
+        let r = wrap_angle(yaw) / sigma * HUBER_THRESHOLD;
+        0.5 * r * r
+    });
+    ranges + height_term + yaw_term
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+/// What else is known at the start besides the ranges.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Priors {
+    /// The height, from the rangefinder.
+    pub height: Option<HeightPrior>,
+    /// The reference attitude's yaw is right to this σ (rad): the AHRS
+    /// frame is known to be aligned with w. `None`: yaw is free.
+    pub yaw_sigma: Option<f64>,
+}
+
+impl Priors {
+    /// Adds the priors to Gauss–Newton normal equations in (p, yaw).
+    fn add_to(
+        &self,
+        normal: &mut Matrix4<f64>,
+        rhs: &mut Vector4<f64>,
+        p: &Vector3<f64>,
+        yaw: f64,
+        scale: f64,
+    ) {
+        if let Some(h) = self.height {
+            let w = scale / (h.sigma * h.sigma);
+            normal[(2, 2)] += w;
+            rhs[2] += (h.z - p.z) * w;
+        }
+        if let Some(sigma) = self.yaw_sigma {
+            let w = scale / (sigma * sigma);
+            normal[(3, 3)] += w;
+            rhs[3] -= wrap_angle(yaw) * w;
+        }
+    }
 }
 
 /// Solves for position and yaw from a burst, or `None` when the burst cannot
@@ -138,8 +174,9 @@ fn robust_cost(
 pub fn multilaterate(
     burst: &[BurstRange],
     q_ref: &UnitQuaternion<f64>,
-    height: Option<HeightPrior>,
+    priors: &Priors,
 ) -> Option<Start> {
+    let height = priors.height;
     if burst.len() < 4 {
         return None;
     }
@@ -186,11 +223,14 @@ pub fn multilaterate(
                         normal += g * g.transpose() * w;
                         rhs += g * (r * w);
                     }
-                    if let Some(h) = height {
-                        let w = (HUBER_THRESHOLD / h.sigma).powi(2);
-                        normal[(2, 2)] += w;
-                        rhs[2] += (h.z - p.z) * w;
-                    }
+                    // Ranges are weighted as if their σ were HUBER_THRESHOLD.
+                    priors.add_to(
+                        &mut normal,
+                        &mut rhs,
+                        &p,
+                        yaw,
+                        HUBER_THRESHOLD * HUBER_THRESHOLD,
+                    );
                     // Levenberg damping keeps the step sane where the
                     // geometry is weak (yaw from short lever arms).
                     for k in 0..4 {
@@ -205,7 +245,7 @@ pub fn multilaterate(
                         break;
                     }
                 }
-                let cost = robust_cost(burst, q_ref, &p, yaw, height);
+                let cost = robust_cost(burst, q_ref, &p, yaw, priors);
                 if cost.is_finite() && best.is_none_or(|(c, _, _)| cost < c) {
                     best = Some((cost, p, yaw));
                 }
@@ -223,11 +263,13 @@ pub fn multilaterate(
                 rhs += g * r;
             }
         }
-        if let Some(h) = height {
-            let w = (HUBER_THRESHOLD / h.sigma).powi(2);
-            normal[(2, 2)] += w;
-            rhs[2] += (h.z - p.z) * w;
-        }
+        priors.add_to(
+            &mut normal,
+            &mut rhs,
+            &p,
+            yaw,
+            HUBER_THRESHOLD * HUBER_THRESHOLD,
+        );
         for k in 0..4 {
             normal[(k, k)] += 1e-6 + 1e-3 * normal[(k, k)];
         }
@@ -257,9 +299,7 @@ pub fn multilaterate(
     let rms = (sum_sq / inliers.max(1) as f64).sqrt();
     let sigma = rms.max(MIN_RANGE_SIGMA);
     let mut information = information / (sigma * sigma);
-    if let Some(h) = height {
-        information[(2, 2)] += 1.0 / (h.sigma * h.sigma);
-    }
+    priors.add_to(&mut information, &mut Vector4::zeros(), &p, yaw, 1.0);
     let inverse = information
         .try_inverse()
         .filter(|c| c.iter().all(|v| v.is_finite()));

@@ -22,6 +22,7 @@
 
 pub mod batch;
 pub mod config;
+pub mod crlb;
 pub mod event;
 pub mod filter;
 pub mod flow;

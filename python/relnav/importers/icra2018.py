@@ -28,7 +28,8 @@ the file's first data row (the convention of the manifest's windows and of
 - ``rangefinder.csv``: the lidar where it changed;
 - ``attitude.csv``: the onboard roll/pitch/yaw where they changed, turned
   into ``q_wb`` (w-first) with the manifest's convention (A or B, below);
-  the yaw offset of the onboard frame remains (the filter estimates it);
+  the onboard frame's 90° yaw is applied; the few hundredths of a radian
+  that remain (and drift) are the filter's yaw-offset state;
 - ``target.csv`` (38 columns): the target's quaternion where it changed;
 - ``truth.csv``: motion capture at every row with a new time stamp:
   ``p_tb_w`` (MAV minus target position for the moving target), ``v_tb_w``,
@@ -43,8 +44,9 @@ the file's first data row (the convention of the manifest's windows and of
   (``relnav/data/icra2018.yaml``).
 
 Onboard attitude conventions (README, measured against motion capture):
-A: ``roll_w = −px4Pi``, ``pitch_w = px4Ro``, ``yaw_w = px4Ya`` (+ offsets);
-B: ``roll_w = +px4Pi``, ``pitch_w = px4Ro``, ``yaw_w = −px4Ya`` (+ offsets).
+A: ``roll_w = −px4Pi``, ``pitch_w = px4Ro``, ``yaw_w = px4Ya + π/2`` (+ offsets);
+B: ``roll_w = +px4Pi``, ``pitch_w = px4Ro``, ``yaw_w = −px4Ya + π/2`` (+ offsets).
+The π/2 is the onboard frame's yaw in w (the position decoding's rotation).
 """
 
 from __future__ import annotations
@@ -236,18 +238,18 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
             raise RelnavError(f"logs.{name}.attitude_convention: expected A or B", path)
         window = entry.get("window")
         if window is not None:
-            if not (
-                _numbers(window, 2) and math.isfinite(window[0]) and window[0] < window[1]
-            ):
+            if not (_numbers(window, 2) and math.isfinite(window[0]) and window[0] < window[1]):
                 raise RelnavError(f"logs.{name}.window: expected [start, end] in seconds", path)
             window = (float(window[0]), float(window[1]))
 
-        def triple(key: str, entry: Mapping[str, Any] = entry) -> tuple[float, float, float] | None:
+        def triple(
+            key: str, entry: Mapping[str, Any] = entry, where: str = f"logs.{name}"
+        ) -> tuple[float, float, float] | None:
             value = entry.get(key)
             if value is None:
                 return None
             if not _numbers(value, 3):
-                raise RelnavError(f"logs.{name}.{key}: expected [x, y, z] in metres", path)
+                raise RelnavError(f"{where}.{key}: expected [x, y, z] in metres", path)
             return (float(value[0]), float(value[1]), float(value[2]))
 
         logs[str(name)] = LogEntry(
@@ -450,14 +452,22 @@ def quat_from_euler_xyz(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) ->
     return np.where(q[:, :1] < 0, -q, q)
 
 
+ONBOARD_FRAME_YAW_W = np.pi / 2
+"""Yaw of the onboard estimator's frame in w, rad: the position decoding
+``world = (−px4Y, px4X, px4Z)`` is a rotation by +90° about z. The README's
+measured yaw offsets (1.60 rad for A, 1.58 rad for B) are this plus a few
+hundredths that drift; the filter estimates the remainder."""
+
+
 def _onboard_euler_w(rpy_px4: np.ndarray, convention: str) -> tuple[np.ndarray, ...]:
     """Onboard roll/pitch/yaw (columns 17–19) → the motion capture's angles (rad),
-    up to the small offsets the README lists (the yaw offset is left to the filter)."""
+    the onboard frame's 90° yaw applied, up to the small offsets the README
+    lists (the remaining yaw offset is left to the filter)."""
     roll_px4, pitch_px4, yaw_px4 = rpy_px4.T
     if convention == "A":
-        return -pitch_px4, roll_px4, yaw_px4
+        return -pitch_px4, roll_px4, _wrap(yaw_px4 + ONBOARD_FRAME_YAW_W)
     if convention == "B":
-        return pitch_px4, roll_px4, -yaw_px4
+        return pitch_px4, roll_px4, _wrap(-yaw_px4 + ONBOARD_FRAME_YAW_W)
     raise ValueError(f"attitude convention must be 'A' or 'B', got {convention!r}")
 
 

@@ -21,23 +21,27 @@
 //!
 //! ```
 //! use relnav::flow::{CorrelationFlow, FlowConfig, Frame};
+//! use relnav::sim::camera::{GroundTexture, TextureConfig};
 //!
-//! // A texture, and the same texture moved 2 px right and 1 px down.
-//! let (width, height) = (64, 48);
-//! let texture = |x: f32, y: f32| 0.5 + 0.2 * (0.5 * x).sin() * (0.4 * y).cos()
-//!     + 0.1 * (0.9 * x + 0.3 * y).sin();
+//! // A textured floor seen at 4 mm per pixel, and the same view after the
+//! // content moved 2.5 px right and 1 px down.
+//! let floor = GroundTexture::new(&TextureConfig::default());
+//! let (width, height) = (96, 72);
 //! let render = |dx: f32, dy: f32| -> Vec<f32> {
 //!     (0..width * height)
-//!         .map(|i| texture((i % width) as f32 - dx, (i / width) as f32 - dy))
+//!         .map(|i| {
+//!             let (x, y) = ((i % width) as f32 - dx, (i / width) as f32 - dy);
+//!             floor.intensity(0.004 * x, 0.004 * y)
+//!         })
 //!         .collect()
 //! };
-//! let config = FlowConfig { crop: [48, 32], ..FlowConfig::default() };
-//! let mut flow = CorrelationFlow::new(&config, width, height).unwrap();
-//! let first = render(0.0, 0.0);
-//! let second = render(2.0, 1.0);
-//! assert!(flow.push(0.0, &Frame::new(width, height, &first).unwrap()).unwrap().is_none());
-//! let sample = flow.push(0.033, &Frame::new(width, height, &second).unwrap()).unwrap().unwrap();
-//! assert!((sample.shift[0] - 2.0).abs() < 0.1 && (sample.shift[1] - 1.0).abs() < 0.1);
+//! // The default 320 x 240 crop shrinks to the whole 96 x 72 image.
+//! let mut flow = CorrelationFlow::new(&FlowConfig::default(), width, height).unwrap();
+//! let (first, second) = (render(0.0, 0.0), render(2.5, 1.0));
+//! let frame = |pixels| Frame::new(width, height, pixels).unwrap();
+//! assert!(flow.push(0.0, &frame(&first)).unwrap().is_none());
+//! let sample = flow.push(0.033, &frame(&second)).unwrap().unwrap();
+//! assert!((sample.shift[0] - 2.5).abs() < 0.05 && (sample.shift[1] - 1.0).abs() < 0.05);
 //! ```
 
 mod fft2;

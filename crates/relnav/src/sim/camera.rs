@@ -14,7 +14,9 @@
 //! [`simulate_trajectory_with_camera`] simulates every stream as
 //! [`super::simulate_trajectory`] does, then replaces the ideal flow with
 //! the correlation flow of the rendered frames, de-rotated with the
-//! simulated (noisy, biased) gyroscope as a real system would.
+//! simulated (noisy, biased) gyroscope as a real system would. For a
+//! closed-loop flight, whose trajectory is only known as it is flown,
+//! [`CameraFlowStream`] renders and matches one frame at a time.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -378,7 +380,7 @@ impl TargetPath {
 
 /// What a camera needs to see at one instant of an exposure.
 #[derive(Clone, Copy, Debug)]
-pub struct Pose {
+struct Pose {
     /// The MAV's state (its `p_tb_w`, `q_wb` are used).
     pub state: TrueState,
     /// Position of the target frame origin in the ground-fixed frame, m
