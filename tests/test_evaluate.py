@@ -133,7 +133,11 @@ def _nees_case(claimed_cov: np.ndarray, seed: int = 11, columns=WITH_COVARIANCE)
 def test_nees_of_a_consistent_covariance_is_in_band() -> None:
     result = _nees_case(P_TRUE)
     assert result["nees_covariance"] == "full"
-    assert result["nees_n"] == 300
+    # AR(1) errors with coefficient a give a NEES series with autocorrelation
+    # a^(2k): tau = (1 + a^2) / (1 - a^2), about 10.5 samples here.
+    a2 = np.exp(-2.0 / (35.0 * 0.3))
+    expected_n = 35.0 * 300.0 * (1 - a2) / (1 + a2)
+    assert result["nees_n"] == pytest.approx(expected_n, rel=0.3)
     low, high = result["nees_band"]
     assert low < 3.0 < high
     assert result["nees_in_band"], result

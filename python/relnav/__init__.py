@@ -27,12 +27,24 @@ try:
 except _metadata.PackageNotFoundError:  # running from a source tree
     __version__ = "0+unknown"
 
-_CORE_NAMES = ("ESTIMATE_COLUMNS", "STREAMS", "run_batch", "Estimator", "simulate_flight")
+_CORE_NAMES = (
+    "ESTIMATE_COLUMNS",
+    "STREAMS",
+    "run_batch",
+    "run_batch_smoothed",
+    "Estimator",
+    "simulate_flight",
+    "simulate_scenario",
+    "list_scenarios",
+    "CorrelationFlow",
+)
+_CORE_REQUIRED = ("ESTIMATE_COLUMNS", "STREAMS", "run_batch", "Estimator", "simulate_flight")
 _LAZY_MODULES = ("cli", "plots")  # matplotlib is slow to import; load on use
 
 __all__ = [
     "ESTIMATE_COLUMNS",
     "STREAMS",
+    "CorrelationFlow",
     "Estimator",
     "RelnavError",
     "__version__",
@@ -40,42 +52,36 @@ __all__ = [
     "config",
     "errors",
     "evaluate",
+    "list_scenarios",
     "logio",
     "plots",
     "run_batch",
+    "run_batch_smoothed",
     "simulate_flight",
+    "simulate_scenario",
 ]
 
 
 def _load_core() -> dict[str, Any]:
     """Import the native engine's names, or explain how to build it."""
     try:
-        from relnav._core import (
-            ESTIMATE_COLUMNS,
-            STREAMS,
-            Estimator,
-            run_batch,
-            simulate_flight,
-        )
-    except ImportError as exc:
+        core = importlib.import_module("relnav._core")
+        names = {name: getattr(core, name) for name in _CORE_REQUIRED}
+        names.update({name: getattr(core, name) for name in _CORE_NAMES if hasattr(core, name)})
+    except (ImportError, AttributeError) as exc:
         raise ImportError(
             f"relnav's native engine (relnav._core) is not available ({exc}); "
             "build and install it with `pip install .` from the repository root"
         ) from exc
-    names = {
-        "ESTIMATE_COLUMNS": ESTIMATE_COLUMNS,
-        "STREAMS": STREAMS,
-        "run_batch": run_batch,
-        "Estimator": Estimator,
-        "simulate_flight": simulate_flight,
-    }
     globals().update(names)
     return names
 
 
 def __getattr__(name: str) -> Any:
     if name in _CORE_NAMES:
-        return _load_core()[name]
+        core = _load_core()
+        if name in core:
+            return core[name]
     if name in _LAZY_MODULES:
         return importlib.import_module(f"relnav.{name}")
     raise AttributeError(f"module 'relnav' has no attribute {name!r}")

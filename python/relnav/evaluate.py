@@ -33,15 +33,11 @@ from relnav.errors import RelnavError
 
 __all__ = [
     "NEES_BAND_PROBABILITY",
-    "NEES_SPACING_S",
     "chi2_ppf",
     "evaluate",
     "format_table",
     "regularized_gamma_p",
 ]
-
-NEES_SPACING_S = 1.0
-"""Seconds between the NEES samples averaged (decimation for independence)."""
 
 NEES_BAND_PROBABILITY = 0.95
 """Two-sided probability of the NEES consistency band."""
@@ -119,16 +115,6 @@ def _nees_band(count: int) -> tuple[float, float]:
     return chi2_ppf(tail, dof) / count, chi2_ppf(1.0 - tail, dof) / count
 
 
-def _one_per_interval(t: np.ndarray, spacing: float) -> np.ndarray:
-    """Indices of samples at least ``spacing`` apart: the first, then greedily."""
-    picks = []
-    index = 0
-    while index < len(t):
-        picks.append(index)
-        index = int(np.searchsorted(t, t[index] + spacing, side="left"))
-    return np.asarray(picks, dtype=np.intp)
-
-
 # --------------------------------------------------------------------------
 # Evaluation
 # --------------------------------------------------------------------------
@@ -156,7 +142,7 @@ def evaluate(
         — per axis [x, y, z], m; ``rmse_3d = sqrt(mean |e|²)`` (m); ``n``
         (truth rows used); ``window`` [a, b] (s from the first truth row);
         ``nees_mean``, ``nees_band`` [low, high], ``nees_in_band``,
-        ``nees_n`` (one-per-second samples), ``nees_mean_all`` (every
+        ``nees_n`` (the independent samples the correlated series is worth), ``nees_mean_all`` (every
         sample, for reference) and ``nees_covariance`` ("full" or
         "diagonal") — all None when the estimate has no variances. A
         covariance that is not positive definite also gives None, with
@@ -260,17 +246,40 @@ def _nees(
         }
 
     nees = np.einsum("ni,ni->n", error_w, np.linalg.solve(p_w, error_w[:, :, None])[:, :, 0])
-    picks = _one_per_interval(t, NEES_SPACING_S)
-    nees_mean = float(np.mean(nees[picks]))
-    low, high = _nees_band(len(picks))
+    # Filter errors are correlated in time: the mean over n samples varies
+    # like the mean of n / tau independent ones, tau the NEES series'
+    # integrated autocorrelation time. The band is that of n_eff samples.
+    n_eff = effective_sample_size(nees)
+    nees_mean = float(np.mean(nees))
+    low, high = _nees_band(n_eff)
     return {
         "nees_mean": nees_mean,
         "nees_band": [low, high],
         "nees_in_band": bool(low <= nees_mean <= high),
-        "nees_n": len(picks),
-        "nees_mean_all": float(np.mean(nees)),
+        "nees_n": n_eff,
+        "nees_mean_all": nees_mean,
         "nees_covariance": "full" if full else "diagonal",
     }
+
+
+def effective_sample_size(series: np.ndarray) -> int:
+    """``n / tau``: how many independent samples a time-correlated series is
+    worth, with ``tau = 1 + 2 Σ ρ_k`` summed over the autocorrelations while
+    they stay positive (Geyer's initial positive sequence, simplified)."""
+    n = len(series)
+    if n < 3:
+        return max(n, 1)
+    centred = series - np.mean(series)
+    variance = float(np.dot(centred, centred))
+    if variance <= 0.0:
+        return n
+    size = 1 << int(np.ceil(np.log2(2 * n)))
+    spectrum = np.fft.rfft(centred, size)
+    rho = np.fft.irfft(spectrum * np.conj(spectrum), size)[:n] / variance
+    negative = np.flatnonzero(rho[1:] <= 0.0)
+    last = int(negative[0]) if len(negative) else n - 1
+    tau = 1.0 + 2.0 * float(np.sum(rho[1 : last + 1]))
+    return int(max(1, min(n, round(n / max(tau, 1.0)))))
 
 
 def format_table(result: Mapping[str, Any]) -> str:
@@ -298,7 +307,7 @@ def format_table(result: Mapping[str, Any]) -> str:
         verdict = "in band" if result["nees_in_band"] else "OUT of band"
         lines.append(
             f"NEES (3 dof, {result['nees_covariance']} covariance) "
-            f"{result['nees_mean']:.2f} over {result['nees_n']} samples 1 s apart; "
+            f"{result['nees_mean']:.2f}, worth {result['nees_n']} independent samples; "
             f"95% band of a consistent filter [{low:.2f}, {high:.2f}]: {verdict}"
         )
     elif result.get("nees_note"):

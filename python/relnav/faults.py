@@ -11,7 +11,7 @@ scores the estimate with :func:`relnav.evaluate.evaluate`:
 
 - 3D RMSE of ``p_tb_w`` from ``SETTLE_S`` to the end, mean ± SD over seeds,
   and its ratio to the clean flight of the same seed (mean over seeds);
-- the mean NEES (one sample per second, :mod:`relnav.evaluate`) and how
+- the mean NEES (with its band for the time-correlated series, :mod:`relnav.evaluate`) and how
   many seeds are inside its 95% band;
 - the engine's late / invalid / gated counts (all sensors) and restarts;
 - the UWB outage: the largest error during it and how long after it ends
@@ -101,7 +101,7 @@ class ScenarioResult:
         fault_interval: (start, end) s of the fault, or None (whole flight).
         rmse_3d: 3D RMSE of p_tb_w from ``SETTLE_S`` to the end, m.
         ratio: ``rmse_3d`` over the clean flight's with the same seed.
-        nees: mean NEES (3 dof, one sample per second), whether it is
+        nees: mean NEES (3 dof), whether it is
             inside the 95% band of a consistent filter, and that band.
         counts: engine counters summed over sensors: late, invalid, gated.
         restarts: how often the filter restarted from multilateration.
@@ -392,9 +392,11 @@ def format_table(results: Sequence[ScenarioResult], seeds: Sequence[int]) -> str
     intro = (
         f"Fault scenarios: {results[0].duration:g} s simulated flights, {seed_text}. "
         f"RMSE: 3D position error from {SETTLE_S:g} s to the end, mean ± SD over seeds; "
-        "ratio: to the clean flight of the same seed, mean over seeds; NEES: mean of one "
-        f"sample per second (3 dof; 95% band of a consistent filter [{low:.2f}, {high:.2f}]) "
-        "and seeds in band; counts: per flight, mean over seeds, all sensors; restarts: "
+        "ratio: to the clean flight of the same seed, mean over seeds; NEES: mean over the "
+        "flight (3 dof), mean over seeds, and the seeds whose NEES lies in its 95% band "
+        "(the band of the independent samples the time-correlated series is worth; "
+        f"clean flight, first seed: [{low:.2f}, {high:.2f}]); counts: per flight, mean over "
+        "seeds, all sensors; restarts: "
         f"total over the {n} flight{'s' if n != 1 else ''}."
     )
     header = (
