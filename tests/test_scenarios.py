@@ -19,6 +19,7 @@ import pytest
 
 pytest.importorskip("relnav._core")
 
+from relnav.cli_flow import camera_from_rig
 from relnav.logio import read_estimate, read_log
 from relnav.reproduce_sim import PAPER_TABLES, reproduce_scenarios
 from relnav.scenarios import list_scenarios, simulate
@@ -96,6 +97,48 @@ def test_simulate_run_eval_from_the_command_line(tmp_path: Path, run_relnav) -> 
     assert max(report["rmse"]) < 0.1, report
     rows, _ = read_estimate(est)
     assert rows[-1, 0] > 24.0
+
+
+def test_simulate_with_the_camera_then_run_and_eval(tmp_path: Path, run_relnav) -> None:
+    log = tmp_path / "camera"
+    result = run_relnav(
+        "simulate", "static-square-0.9", "--camera", "--out", log, "--duration", "10"
+    )
+    assert result.returncode == 0, result.stderr
+    assert "correlation flow of rendered camera frames" in result.stdout
+    meta = json.loads((log / "scenario" / "scenario.json").read_text())
+    assert meta["flow"] == "camera" and meta["camera"] == {}
+    # the mounting, as `relnav flow` reads it from the rig file
+    camera = camera_from_rig(log / "rig.yaml")
+    assert camera["focal_px"] == 277.0
+    np.testing.assert_allclose(camera["q_bc"], [0.0, 0.5**0.5, -(0.5**0.5), 0.0])
+    # flow rows from frames at 30 Hz: PSR-valid, stamped mid-interval
+    flow = read_log(log).streams["flow"]
+    assert len(flow) >= 290
+    assert np.all(flow[:, 3] >= 40.0) and not np.all(flow[:, 3] == flow[0, 3])
+    frames = flow[:, 0] * 30.0 + 0.5
+    np.testing.assert_allclose(frames, np.round(frames), atol=1e-3)
+
+    est = tmp_path / "est.csv"
+    result = run_relnav("run", log, "--out", est)
+    assert result.returncode == 0, result.stderr
+    evaluated = tmp_path / "eval.json"
+    result = run_relnav("eval", est, "--truth", log, "--window", "5", "9.9", "--json", evaluated)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(evaluated.read_text())
+    assert report["rmse_3d"] < 0.05, report
+
+
+def test_a_bad_camera_file_is_reported_at_its_line(tmp_path: Path, run_relnav) -> None:
+    camera = tmp_path / "camera.yaml"
+    camera.write_text("width: 160\ntexture:\n  octaves: 0\n", encoding="utf-8")
+    result = run_relnav(
+        "simulate", "static-square-0.9", "--camera", camera, "--out", tmp_path / "log"
+    )
+    assert result.returncode == 2, result.stdout
+    assert result.stderr.startswith(f"relnav: {camera}:3: camera.texture.octaves: ")
+    assert result.stderr.count("\n") == 1
+    assert not (tmp_path / "log").exists()
 
 
 def test_open_loop_differs_from_closed_loop_only_in_what_steers() -> None:

@@ -5,6 +5,7 @@ target. Quaternions are Hamilton, stored **w-first**. Arrays are float64.
 """
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -59,11 +60,14 @@ def simulate_scenario(
     setpoints: npt.NDArray[np.float64] | None = None,
     closed_loop: bool = True,
     duration: float | None = None,
+    camera_json: str | None = None,
 ) -> tuple[dict[str, npt.NDArray[np.float64]], str]:
     """Fly scenario ``name`` of the paper's experiments (relnav::sim::scenarios),
     closed loop on relnav's estimate unless ``closed_loop`` is False;
     ``setpoints`` (n, 3) are the rows of its setpoint file (None: the generated
-    equivalent). Returns the streams plus "truth", "reference" (t, p_ref_tb_w)
+    equivalent); ``camera_json`` (JSON of relnav::sim::camera::CameraConfig)
+    replaces the ideal flow sensor by the correlation flow of that camera's
+    rendered frames. Returns the streams plus "truth", "reference" (t, p_ref_tb_w)
     and "target_path" (t, p_wt_w, yaw), and the estimator configuration JSON.
     Raises ValueError on an unknown name or bad setpoints."""
 
@@ -120,3 +124,31 @@ def simulate_flight_camera(
 ) -> tuple[dict[str, npt.NDArray[np.float64]], str]:
     """simulate_flight with the flow stream from the rendered camera frames
     through the correlation flow (de-rotated with the simulated gyro)."""
+
+def fault_scenarios() -> list[dict[str, Any]]:
+    """The fault scenarios of the robustness study: name, description, duration (s)."""
+
+def run_fault_scenario(
+    name: str, seed: int
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], dict[str, dict[str, int]], int]:
+    """Simulate fault scenario ``name`` and run the estimator on its events in
+    arrival order: (estimate rows (m, 20), truth (n, 11), counters, restarts)."""
+
+def simulate_and_score(
+    sim_json: str,
+    seed: int,
+    config_json: str | None = None,
+    target_speed: float = 0.0,
+    bound: bool = False,
+    settle: float = 5.0,
+) -> dict[str, Any]:
+    """Simulate, estimate and score one flight in one call (relnav sweep)."""
+
+def flight_position_bound(
+    config_json: str,
+    streams: dict[str, npt.NDArray[np.float64]],
+    truth: npt.NDArray[np.float64],
+    target_path: npt.NDArray[np.float64] | None = None,
+    target_prior: str = "known_path",
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Posterior Cramér–Rao bound of the position along a flight (relnav.crlb)."""

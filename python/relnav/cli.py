@@ -147,6 +147,14 @@ def _build_parser() -> _Parser:
     from relnav import faults  # faults: the robustness study (issue 6)
 
     faults.register(commands)
+
+    from relnav import sweep  # sweep: Monte Carlo on Dask (issue 7)
+
+    sweep.register(commands)
+
+    from relnav import streaming  # run --stream: bounded memory (issue 7)
+
+    streaming.register(commands)
     return parser
 
 

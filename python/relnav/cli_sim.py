@@ -1,13 +1,19 @@
 """``relnav simulate``: the paper's experiments as simulated logs (issue 3).
 
 ``relnav simulate --list`` prints the scenarios; ``relnav simulate SCENARIO
---out LOG [--seed N] [--open-loop] [--setpoints FILE|generated]`` flies one
-and writes it as a log folder that ``relnav run`` and ``relnav eval`` take.
+--out LOG [--seed N] [--open-loop] [--setpoints FILE|generated]
+[--duration S] [--camera [CAMERA.yaml]]`` flies one and writes it as a log
+folder that ``relnav run`` and ``relnav eval`` take. With ``--camera`` the
+flow stream is the correlation flow of frames rendered by a simulated
+downward camera (the keys of CAMERA.yaml, docs/flow.md; none: the defaults)
+instead of the ideal flow sensor, and ``rig.yaml`` gets the camera's
+``camera:`` keys.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +55,17 @@ def register(commands: Any) -> None:
     simulate.add_argument(
         "--duration", metavar="S", type=float, help="cut the flight short, seconds"
     )
+    simulate.add_argument(
+        "--camera",
+        metavar="CAMERA.yaml",
+        nargs="?",
+        const="",
+        help="take the flow from a simulated downward camera's rendered frames "
+        "through the correlation flow instead of the ideal flow sensor; CAMERA.yaml "
+        "holds camera settings (width, height, focal_px, q_bc, rate, exposure, "
+        "noise, texture, correlator, ...; docs/flow.md), none for the defaults "
+        "(320x240, 30 Hz). Give SCENARIO before a bare --camera",
+    )
     simulate.set_defaults(handler=_cmd_simulate)
 
 
@@ -63,23 +80,42 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             print(f"{entry['name']:<{width}}  {where:<18} {entry['description']}")
         return 0
     if args.scenario is None:
-        raise RelnavError("simulate: give a SCENARIO (see `relnav simulate --list`)")
+        hint = (
+            "; put it before a bare --camera, which takes the next word as CAMERA.yaml"
+            if args.camera
+            else ""
+        )
+        raise RelnavError(f"simulate: give a SCENARIO (see `relnav simulate --list`){hint}")
     if args.out is None:
         raise RelnavError("simulate: --out LOG is required")
     if args.seed < 0:
         raise RelnavError(f"simulate: --seed must be >= 0, got {args.seed}")
     if args.duration is not None and not args.duration > 0:
         raise RelnavError(f"simulate: --duration must be > 0, got {args.duration}")
+    camera, camera_file = _camera(args.camera)
     loop = "open loop (truth feedback)" if args.open_loop else "closed loop on relnav's estimate"
     print(f"simulating {args.scenario}, seed {args.seed}, {loop}")
-    flight = simulate(
-        args.scenario,
-        args.seed,
-        closed_loop=not args.open_loop,
-        setpoints=args.setpoints,
-        duration=args.duration,
-    )
+    try:
+        flight = simulate(
+            args.scenario,
+            args.seed,
+            closed_loop=not args.open_loop,
+            setpoints=args.setpoints,
+            duration=args.duration,
+            camera=None if camera_file is None else camera.data,
+        )
+    except RelnavError as exc:
+        if camera_file is None or exc.path is not None:
+            raise
+        raise _located(exc.problem, camera) from None
     print(f"setpoints: {flight.setpoints}")
+    if camera_file is not None:
+        settings = camera_file or "the default camera"
+        valid = len(flight.streams.get("flow", ()))
+        print(
+            f"flow: correlation flow of rendered camera frames ({settings}), not the ideal "
+            f"flow sensor; {valid} rows with PSR >= 40"
+        )
     folder = write_flight(flight, args.out)
     rows = ", ".join(f"{name} {len(values)}" for name, values in flight.streams.items())
     duration = flight.truth[-1, 0] - flight.truth[0, 0]
@@ -90,3 +126,32 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         f"relnav eval est.csv --truth {folder} --window {lo:g} {hi:g}"
     )
     return 0
+
+
+def _camera(option: str | None) -> tuple[Any, str | None]:
+    """``--camera``'s settings: (the YAML file read, its path); ``""`` for
+    the defaults; (None, None) without ``--camera``."""
+    from relnav.config import YamlFile, load_yaml
+
+    if option is None:
+        return None, None
+    if option == "":
+        return YamlFile("<camera defaults>", {}), ""
+    return load_yaml(option), option
+
+
+def _located(problem: str, camera: Any) -> RelnavError:
+    """A camera error of the engine (``camera: KEY: problem``) as
+    ``CAMERA.yaml:LINE: camera.KEY: problem``, at the key's line (or its
+    nearest parent's)."""
+    match = re.match(r"camera: ([A-Za-z_][\w.]*): (.*)", problem)
+    if match is None:
+        return RelnavError(problem, camera.path)
+    key, text = match.group(1), match.group(2)
+    at = tuple(key.split("."))
+    line = None
+    for depth in range(len(at), 0, -1):
+        line = camera.lines.get(at[:depth])
+        if line is not None:
+            break
+    return RelnavError(f"camera.{key}: {text}", camera.path, line)

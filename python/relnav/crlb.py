@@ -16,9 +16,13 @@ means the estimator is as good as the sensors allow.
 - :func:`scenario_comparison` — all of it in one call (fly, run, score, bound).
 
 A moving target's path is deterministic in the simulation but unknown to the
-MAV: its bound takes the target's acceleration as the engine's white-noise
-model (``noise.target_accel``), so for those scenarios it is the bound of that
-model, not of every conceivable estimator.
+MAV, and a Bayesian bound needs a prior on it. ``target_prior="known_path"``
+(the default) gives the estimator the target's true velocity (a "genie"): a
+lower bound for every estimator, but a loose one, since learning the target's
+motion costs accuracy. ``"ground_vehicle"`` takes the target's horizontal
+acceleration as white noise of the density the engine is configured with
+(``noise.target_accel``): the bound of that prior, tighter, but not a bound
+for every path. A static target has neither problem: its bound is exact.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from relnav.errors import RelnavError
 
 __all__ = [
     "RATIO_TARGET",
+    "TARGET_PRIORS",
     "compare",
     "flight_bound",
     "format_table",
@@ -59,7 +64,11 @@ def _core() -> ModuleType:
     return importlib.import_module("relnav._core")
 
 
-def flight_bound(flight: Any) -> list[float]:
+TARGET_PRIORS = ("known_path", "ground_vehicle")
+"""Priors on a moving target's motion (see the module's doc)."""
+
+
+def flight_bound(flight: Any, target_prior: str = "known_path") -> list[float]:
     """The bound ``[bx, by, bz]`` (m) of a simulated flight over its scored
     window: ``sqrt(mean P_k)`` per axis of ``p_tb_w`` over the truth rows the
     evaluation scores (``flight.window``, s from the first truth row).
@@ -67,6 +76,7 @@ def flight_bound(flight: Any) -> list[float]:
     Args:
         flight: a :class:`relnav.scenarios.SimulatedFlight` (its ``rig`` is
             the estimator configuration with the simulation's noise).
+        target_prior: for a moving target, one of :data:`TARGET_PRIORS`.
     """
     moving = "target" in flight.streams
     times, variances = _core().flight_position_bound(
@@ -74,6 +84,7 @@ def flight_bound(flight: Any) -> list[float]:
         flight.streams,
         np.ascontiguousarray(flight.truth, dtype=np.float64),
         np.ascontiguousarray(flight.target_path, dtype=np.float64) if moving else None,
+        target_prior,
     )
     times = np.asarray(times)
     variances = np.asarray(variances)
@@ -92,6 +103,7 @@ def position_bound(
     closed_loop: bool = True,
     setpoints: str | None = None,
     duration: float | None = None,
+    target_prior: str = "known_path",
 ) -> list[float]:
     """The bound ``[bx, by, bz]`` (m) of scenario ``scenario`` flown with
     ``seed``, exactly as :func:`relnav.scenarios.simulate` flies it (same
@@ -101,7 +113,7 @@ def position_bound(
     flight = simulate(
         scenario, seed, closed_loop=closed_loop, setpoints=setpoints, duration=duration
     )
-    return flight_bound(flight)
+    return flight_bound(flight, target_prior)
 
 
 def compare(
@@ -171,6 +183,7 @@ def scenario_comparison(
     *,
     duration: float | None = None,
     progress: bool = True,
+    target_prior: str = "known_path",
 ) -> dict[str, dict[str, Any]]:
     """Fly every scenario (closed loop) over ``seeds``, run and score it as
     ``reproduce`` does, bound it, and :func:`compare`."""
@@ -187,6 +200,6 @@ def scenario_comparison(
         flight = simulate(name, seed, closed_loop=True, duration=duration)
         est, _ = core.run_batch(json.dumps(flight.rig), flight.streams)
         run = evaluate(np.asarray(est), list(core.ESTIMATE_COLUMNS), flight.truth, flight.window)
-        run["bound"] = flight_bound(flight)
+        run["bound"] = flight_bound(flight, target_prior)
         results[name]["runs"].append(run)
     return compare(results)

@@ -120,6 +120,8 @@ def reproduce_scenarios(
     """
     from tqdm import tqdm
 
+    from relnav import crlb
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     registry = [entry["name"] for entry in list_scenarios()]
@@ -138,7 +140,10 @@ def reproduce_scenarios(
         flight = simulate(name, seed, closed_loop=True, duration=duration)
         sources[name] = flight.setpoints
         est, columns = _run(flight)
-        runs[name].append(evaluate(est, columns, flight.truth, flight.window))
+        run = evaluate(est, columns, flight.truth, flight.window)
+        # The posterior Cramér–Rao bound along this very flight (relnav.crlb).
+        run["bound"] = crlb.flight_bound(flight)
+        runs[name].append(run)
         if figures and seed == seeds[0]:
             from relnav.plots import plot_flight
 
@@ -146,7 +151,18 @@ def reproduce_scenarios(
     for name in chosen:
         results[name] = _aggregate(runs[name], seeds)
         results[name]["setpoints"] = sources[name]
+    comparison = crlb.compare(results)
+    for name, row in comparison.items():
+        results[name]["bound"] = row["bound"]
+        results[name]["bound_ratio"] = row["ratio"]
     report = format_report(results, figure_paths, out, duration)
+    report += (
+        "\n## How close to the limit\n\n"
+        "Per scenario and axis, our RMSE over the seeds next to the posterior "
+        "Cramér–Rao lower bound along the same flights (relnav.crlb; for the moving "
+        "targets the bound is given the target's true path, so it is a valid but "
+        "loose bound there):\n\n" + crlb.format_table(comparison)
+    )
     (out / "scenarios.md").write_text(report, encoding="utf-8")
     return results
 

@@ -6,7 +6,10 @@ feedback-controlled flights, or open loop on truth (``--open-loop``).
 Scenarios of Tables I and II fly the dataset's setpoint files when they are
 found (``$RELNAV_DATA/setpoints/``, default ``../shared/data``); without
 them they fly a generated equivalent (the file's path simplified to its
-vertices, at the file's speed) and say so. Deterministic per seed.
+vertices, at the file's speed) and say so. With a camera (``--camera``) the
+flow stream is the correlation flow of frames rendered by a simulated
+downward camera instead of the ideal flow sensor (docs/flow.md).
+Deterministic per seed.
 """
 
 from __future__ import annotations
@@ -109,6 +112,11 @@ class SimulatedFlight:
     """(n, 4) ``t, px, py, pz``: the setpoint ``p_ref_tb_w`` at each truth row."""
     target_path: np.ndarray
     """(n, 5) ``t, px, py, pz, yaw``: the target in the world at each truth row."""
+    camera: dict[str, Any] | None = None
+    """The simulated camera's settings when the flow came from its rendered
+    frames (None: the ideal flow sensor)."""
+    camera_mount: dict[str, Any] | None = None
+    """Its ``focal_px`` and ``q_bc``: ``rig.yaml``'s ``camera:`` keys."""
 
     @property
     def window(self) -> list[float]:
@@ -123,6 +131,7 @@ def simulate(
     closed_loop: bool = True,
     setpoints: str | os.PathLike[str] | None = None,
     duration: float | None = None,
+    camera: Mapping[str, Any] | None = None,
 ) -> SimulatedFlight:
     """Fly scenario ``name``.
 
@@ -134,10 +143,14 @@ def simulate(
             scenario's file from :func:`data_dir` when present, else flies the
             generated equivalent; ``"generated"`` forces the latter.
         duration: cut the flight short, s.
+        camera: settings of a simulated downward camera (the keys of
+            ``relnav::sim::camera::CameraConfig``, docs/flow.md; ``{}`` for
+            the defaults): the flow stream is then the correlation flow of
+            its rendered frames, not the ideal flow sensor.
 
     Raises:
-        RelnavError: an unknown scenario, a bad setpoint file, or a setpoint
-            file for a scenario that has none.
+        RelnavError: an unknown scenario, a bad setpoint file, a setpoint
+            file for a scenario that has none, or a bad camera setting.
     """
     info = _info(name)
     points = None
@@ -151,7 +164,22 @@ def simulate(
         if root is not None and (root / "setpoints" / info["setpoint_file"]).is_file():
             path = root / "setpoints" / info["setpoint_file"]
             points, source = load_setpoints(path), str(path)
-    flight, config_json = _core().simulate_scenario(name, seed, points, closed_loop, duration)
+    if camera is None:
+        flight, config_json = _core().simulate_scenario(name, seed, points, closed_loop, duration)
+    else:
+        try:
+            flight, config_json = _core().simulate_scenario(
+                name,
+                seed,
+                points,
+                closed_loop,
+                duration,
+                camera_json=json.dumps(dict(camera), default=str),
+            )
+        except ValueError as exc:
+            raise RelnavError(str(exc)) from None
+    rig = json.loads(config_json)
+    camera_mount = rig.pop("camera", None)
     streams = {key: np.asarray(value) for key, value in dict(flight).items()}
     truth = streams.pop("truth")
     reference = streams.pop("reference")
@@ -161,19 +189,26 @@ def simulate(
         seed=seed,
         closed_loop=closed_loop,
         setpoints=source,
-        rig=json.loads(config_json),
+        rig=rig,
         streams=streams,
         truth=truth,
         reference=reference,
         target_path=target_path,
+        camera=None if camera is None else dict(camera),
+        camera_mount=camera_mount,
     )
 
 
 def write_flight(flight: SimulatedFlight, folder: str | os.PathLike[str]) -> Path:
     """Write ``flight`` as a log folder, plus ``scenario/`` with what is not
     part of the log format: ``reference.csv`` (the setpoints flown),
-    ``target_path.csv`` and ``scenario.json`` (name, seed, loop, setpoints)."""
-    folder = write_log(folder, flight.rig, flight.streams, flight.truth)
+    ``target_path.csv`` and ``scenario.json`` (name, seed, loop, setpoints,
+    flow source and camera). With a camera, ``rig.yaml`` also holds its
+    ``camera:`` keys (focal_px, q_bc), as ``relnav flow`` reads them."""
+    rig = dict(flight.rig)
+    if flight.camera_mount is not None:
+        rig["camera"] = flight.camera_mount
+    folder = write_log(folder, rig, flight.streams, flight.truth)
     extra = folder / "scenario"
     extra.mkdir(exist_ok=True)
     np.savetxt(
@@ -197,6 +232,8 @@ def write_flight(flight: SimulatedFlight, folder: str | os.PathLike[str]) -> Pat
         "seed": flight.seed,
         "closed_loop": flight.closed_loop,
         "setpoints": flight.setpoints,
+        "flow": "ideal" if flight.camera is None else "camera",
+        **({} if flight.camera is None else {"camera": flight.camera}),
         "scored_window": flight.window,
     }
     (extra / "scenario.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")

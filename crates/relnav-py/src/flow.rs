@@ -156,11 +156,18 @@ fn parse_simulation(sim_json: &str, camera_json: &str) -> PyResult<(SimConfig, C
     let sim: SimConfig = parse("simulation", sim_json)?;
     sim.validate()
         .map_err(|e| PyValueError::new_err(format!("simulation: {e}")))?;
+    Ok((sim, parse_camera(camera_json)?))
+}
+
+/// A checked `relnav::sim::camera::CameraConfig` from its JSON (every key
+/// optional, `{}` for the defaults). Errors read `camera: KEY: problem`.
+pub(crate) fn parse_camera(camera_json: &str) -> PyResult<CameraConfig> {
     let camera: CameraConfig = parse("camera", camera_json)?;
-    camera
-        .validate()
-        .map_err(|e| PyValueError::new_err(format!("simulation: {e}")))?;
-    Ok((sim, camera))
+    camera.validate().map_err(|e| {
+        let key = e.key.strip_prefix("camera.").unwrap_or(&e.key);
+        PyValueError::new_err(format!("camera: {key}: {}", e.problem))
+    })?;
+    Ok(camera)
 }
 
 /// Renders the simulated downward camera (`camera_json`: JSON of

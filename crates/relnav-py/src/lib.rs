@@ -290,11 +290,16 @@ fn add_rows<'py, const K: usize>(
 /// `seed`: closed loop on relnav's estimate unless `closed_loop` is false.
 /// `setpoints` are the rows (x, y, z in w, m, at 20 Hz) of the scenario's
 /// setpoint file; None flies the generated equivalent. `duration` (s) cuts
-/// the flight short. Returns the streams plus "truth", "reference" (t, the
-/// setpoint p_ref_tb_w) and "target_path" (t, p_wt_w, yaw), and the
-/// estimator configuration JSON for replaying the log.
+/// the flight short. `camera_json` (JSON of
+/// `relnav::sim::camera::CameraConfig`, every key optional): the flow stream
+/// comes from that camera's rendered frames through the correlation flow
+/// instead of the ideal flow sensor. Returns the streams plus "truth",
+/// "reference" (t, the setpoint p_ref_tb_w) and "target_path" (t, p_wt_w,
+/// yaw), and the estimator configuration JSON for replaying the log; with a
+/// camera, that JSON also holds the rig file's front-end key "camera"
+/// (focal_px, q_bc: the mounting `relnav flow` reads, docs/flow.md).
 #[pyfunction]
-#[pyo3(signature = (name, seed, setpoints=None, closed_loop=true, duration=None))]
+#[pyo3(signature = (name, seed, setpoints=None, closed_loop=true, duration=None, camera_json=None))]
 fn simulate_scenario<'py>(
     py: Python<'py>,
     name: &str,
@@ -302,6 +307,7 @@ fn simulate_scenario<'py>(
     setpoints: Option<PyReadonlyArray2<'py, f64>>,
     closed_loop: bool,
     duration: Option<f64>,
+    camera_json: Option<&str>,
 ) -> PyResult<(Bound<'py, PyDict>, String)> {
     use relnav::sim::{fly, scenario, FeedbackSource};
     let points: Option<Vec<[f64; 3]>> = match &setpoints {
@@ -334,8 +340,10 @@ fn simulate_scenario<'py>(
     } else {
         FeedbackSource::Truth
     };
-    let built = scenario(name, points.as_deref(), feedback, duration)
+    let camera = camera_json.map(flow::parse_camera).transpose()?;
+    let mut built = scenario(name, points.as_deref(), feedback, duration)
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    built.flight.camera = camera.clone();
     let flight = py
         .allow_threads(|| fly(&built.flight, seed))
         .map_err(|e| PyValueError::new_err(format!("scenario {name}: {e}")))?;
@@ -351,7 +359,21 @@ fn simulate_scenario<'py>(
     add_rows(py, &out, "truth", &log.truth)?;
     add_rows(py, &out, "reference", &flight.reference)?;
     add_rows(py, &out, "target_path", &flight.target_path)?;
-    let config_json = serde_json::to_string(&built.estimator).expect("a config serialises");
+    /// `rig.yaml` with the camera's mounting after the engine's keys.
+    #[derive(serde::Serialize)]
+    struct RigWithCamera<'a> {
+        #[serde(flatten)]
+        config: &'a Config,
+        camera: relnav::flow::CameraMount,
+    }
+    let config_json = match &camera {
+        None => serde_json::to_string(&built.estimator),
+        Some(camera) => serde_json::to_string(&RigWithCamera {
+            config: &built.estimator,
+            camera: camera.mount(),
+        }),
+    }
+    .expect("a config serialises");
     Ok((out, config_json))
 }
 

@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use relnav::crlb::{
-    bound_config, position_variance, window_bound, ConstantVelocityTarget, SampledTrajectory,
+    position_variance, window_bound, BoundModel, ConstantVelocityTarget, SampledTrajectory,
     TargetPrior,
 };
 use relnav::sim::{simulate_trajectory, HarmonicTrajectory, SimConfig, Trajectory};
@@ -104,7 +104,7 @@ pub fn simulate_and_score<'py>(
             } else {
                 TargetPrior::Static
             };
-            let model = bound_config(&config, prior);
+            let model = BoundModel::new(&config, prior);
             let variances = position_variance(&model, &events, &trajectory, &times)
                 .map_err(|e| e.to_string())?;
             window_bound(&times, &variances, settle, sim.duration)
@@ -161,17 +161,19 @@ fn rows_of<const K: usize>(
 /// `streams` its log streams (only the times and antenna pairs are used),
 /// `truth` its (n, 11) truth rows, `target_path` the (m, 5) rows `t, p_wt_w,
 /// yaw` of a moving target (None: static, the bound then has no target
-/// acceleration noise; given: the engine's random-acceleration model of the
-/// target, `relnav::crlb::TargetPrior::EngineModel`). Returns (times (n,), position variance (n, 3), m²)
+/// acceleration noise; given: a ground vehicle whose horizontal
+/// acceleration is white noise of the configured `noise.target_accel`,
+/// `relnav::crlb::TargetPrior::GroundVehicle`). Returns (times (n,), position variance (n, 3), m²)
 /// at the truth rows.
 #[pyfunction]
-#[pyo3(signature = (config_json, streams, truth, target_path=None))]
+#[pyo3(signature = (config_json, streams, truth, target_path=None, target_prior="known_path"))]
 pub fn flight_position_bound<'py>(
     py: Python<'py>,
     config_json: &str,
     streams: HashMap<String, PyReadonlyArray2<'py, f64>>,
     truth: PyReadonlyArray2<'py, f64>,
     target_path: Option<PyReadonlyArray2<'py, f64>>,
+    target_prior: &str,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let config = super::parse_config(config_json)?;
     let mut events = super::events_of_streams(&streams)?;
@@ -189,12 +191,19 @@ pub fn flight_position_bound<'py>(
     let sampled = SampledTrajectory::new(&truth_rows, path_rows.as_deref())
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
     let times: Vec<f64> = truth_rows.iter().map(|r| r[0]).collect();
-    let prior = if moving {
-        TargetPrior::EngineModel
-    } else {
-        TargetPrior::Static
+    let prior = match (moving, target_prior) {
+        (false, _) => TargetPrior::Static,
+        (true, "known_path") => TargetPrior::KnownPath,
+        (true, "ground_vehicle") => TargetPrior::GroundVehicle {
+            accel: config.noise.target_accel,
+        },
+        (true, other) => {
+            return Err(PyValueError::new_err(format!(
+                "target_prior: {other:?}: expected \"known_path\" or \"ground_vehicle\""
+            )))
+        }
     };
-    let model = bound_config(&config, prior);
+    let model = BoundModel::new(&config, prior);
     let variances = py
         .allow_threads(|| {
             let trajectory: &dyn Trajectory = &sampled;

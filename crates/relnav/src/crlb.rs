@@ -30,7 +30,7 @@
 //! (9), barometer (10), magnetometer (5)), with every Jacobian checked
 //! against finite differences in `tests/jacobians.rs`, and with the noise
 //! of the configuration given — for a simulated flight the simulation's own
-//! ([`bound_config`]). Measurements enter at the times and antenna pairs of
+//! ([`BoundModel::new`]). Measurements enter at the times and antenna pairs of
 //! the log's rows; their values are never read. The prior `J_0⁻¹` is the
 //! engine's start covariance (`initial.*`); the barometer's unknown offset
 //! carries no prior (its first reading defines it, as in the engine).
@@ -82,6 +82,12 @@ pub enum TargetPrior {
     /// and no process noise. Exactly the simulation of
     /// [`ConstantVelocityTarget`].
     ConstantVelocity,
+    /// The target's path is known (a genie tells the estimator its
+    /// velocity at every instant): no target state, no target noise. Any
+    /// estimator that does not know the path does at best as well, so this
+    /// is a lower bound for every target motion — the loosest of the three
+    /// for a moving target, and exact for a static one.
+    KnownPath,
     /// A ground vehicle on the flat floor whose horizontal acceleration
     /// `a_t` is white noise of density `accel` (m/s²/√Hz) — for a smooth but
     /// unknown path, the density the engine is configured with
@@ -171,7 +177,7 @@ fn inform<const M: usize>(ekf: &mut Ekf, h: &ErrJac<M>, r: &SMatrix<f64, M, M>) 
 ///
 /// `events` are the log's measurements in time order (their values are not
 /// read, only their time, kind and antenna pair); `truth` gives the true
-/// state at any time; `model` the noise and settings (see [`bound_config`]).
+/// state at any time; `model` the noise, settings and target motion.
 /// Samples before the first IMU sample are NaN.
 ///
 /// # Errors
@@ -192,7 +198,7 @@ pub fn position_variance(
     }
     let n = &model.noise;
     let f = &model.filter;
-    let target_velocity = target != TargetPrior::Static;
+    let target_velocity = !matches!(target, TargetPrior::Static | TargetPrior::KnownPath);
     let target_accel = match target {
         TargetPrior::GroundVehicle { accel } => accel,
         _ => 0.0,

@@ -6,7 +6,7 @@
 use nalgebra::{DMatrix, Vector3};
 use relnav::batch;
 use relnav::crlb::{
-    bound_config, information_step, position_variance, riccati_step, window_bound,
+    information_step, position_variance, riccati_step, window_bound, BoundModel,
     ConstantVelocityTarget, SampledTrajectory, TargetPrior,
 };
 use relnav::metrics::score;
@@ -77,7 +77,7 @@ fn rmse_bound_and_sigma(sim: &SimConfig, seed: u64) -> ([f64; 3], [f64; 3], [f64
     let result = batch::run(config.clone(), events.clone()).unwrap();
     let scores = score(&result.rows, &log.truth, SETTLE, sim.duration).unwrap();
     let times: Vec<f64> = log.truth.iter().map(|r| r[0]).collect();
-    let model = bound_config(&config, TargetPrior::Static);
+    let model = BoundModel::new(&config, TargetPrior::Static);
     let variances = position_variance(&model, &events, &trajectory, &times).unwrap();
     let bound = window_bound(&times, &variances, SETTLE, sim.duration).unwrap();
     let row_times: Vec<f64> = result.rows.iter().map(|r| r[0]).collect();
@@ -133,7 +133,7 @@ fn adding_a_sensor_never_loosens_the_bound() {
         .filter(|e| e.measurement.sensor() != relnav::Sensor::Flow)
         .collect();
     let times: Vec<f64> = log.truth.iter().map(|r| r[0]).collect();
-    let model = bound_config(
+    let model = BoundModel::new(
         &synthetic::estimator_config(&with_flow),
         TargetPrior::Static,
     );
@@ -163,7 +163,7 @@ fn the_bound_scales_with_the_range_noise() {
         let log = simulate_trajectory(sim, &trajectory, 2);
         let events = synthetic::events(&log);
         let times: Vec<f64> = log.truth.iter().map(|r| r[0]).collect();
-        let model = bound_config(&synthetic::estimator_config(sim), TargetPrior::Static);
+        let model = BoundModel::new(&synthetic::estimator_config(sim), TargetPrior::Static);
         let var = position_variance(&model, &events, &trajectory, &times).unwrap();
         window_bound(&times, &var, SETTLE, sim.duration).unwrap()
     };
@@ -187,7 +187,7 @@ fn a_sampled_trajectory_reproduces_the_analytic_one() {
     let sampled = SampledTrajectory::new(&log.truth, None).unwrap();
     let events = synthetic::events(&log);
     let times: Vec<f64> = log.truth.iter().map(|r| r[0]).collect();
-    let model = bound_config(&synthetic::estimator_config(&sim), TargetPrior::Static);
+    let model = BoundModel::new(&synthetic::estimator_config(&sim), TargetPrior::Static);
     let exact = position_variance(&model, &events, &trajectory, &times).unwrap();
     let approx = position_variance(&model, &events, &sampled, &times).unwrap();
     let a = window_bound(&times, &exact, SETTLE, sim.duration).unwrap();

@@ -596,3 +596,118 @@ fn full_size_flight_with_rendered_frames() {
         "rendered {rendered} m vs ideal {ideal} m"
     );
 }
+
+/// Flies `built` (closed loop) and replays its log with the scenario's
+/// estimator: (log, 3D position RMSE (m) after the settling time).
+fn fly_and_score(built: &relnav::sim::Scenario, seed: u64) -> (relnav::sim::SimLog, f64) {
+    let flight = relnav::sim::fly(&built.flight, seed).expect("valid scenario");
+    assert!(
+        flight.estimate_feedback_from.is_some(),
+        "never closed the loop"
+    );
+    let log = flight.log;
+    let result = batch::run(built.estimator.clone(), synthetic::events(&log)).unwrap();
+    let rmse = score(
+        &result.rows,
+        &log.truth,
+        relnav::sim::scenarios::SETTLE,
+        built.flight.sim.duration,
+    )
+    .expect("estimate overlaps truth")
+    .rmse_3d;
+    (log, rmse)
+}
+
+/// The flow of eq. (8) without noise at time `t`, from the truth rows
+/// (static target: the velocity over the ground is `v_tb_w`), linearly
+/// interpolated between the two rows around `t`.
+fn true_flow(truth: &[[f64; 11]], target_height: f64, t: f64) -> [f64; 2] {
+    let flow_of = |row: &[f64; 11]| {
+        let q_wb = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            row[7], row[8], row[9], row[10],
+        ));
+        let v_b = q_wb.inverse_transform_vector(&Vector3::new(row[4], row[5], row[6]));
+        let height = row[3] + target_height;
+        [v_b.x / height, v_b.y / height]
+    };
+    let k = truth
+        .partition_point(|row| row[0] < t)
+        .clamp(1, truth.len() - 1);
+    let (a, b) = (&truth[k - 1], &truth[k]);
+    let s = (t - a[0]) / (b[0] - a[0]);
+    let (fa, fb) = (flow_of(a), flow_of(b));
+    [fa[0] + s * (fb[0] - fa[0]), fa[1] + s * (fb[1] - fa[1])]
+}
+
+/// `relnav simulate static-square-0.9 --camera`: the closed-loop scenario
+/// with its flow from rendered frames through the correlation flow. 20 s at
+/// 160 × 120 (the default field of view) to keep the test short. Every
+/// flow row comes from a frame (PSR-valid, stamped mid-interval), agrees
+/// with the true flow to well below the ideal sensor's σ, and the estimate
+/// is within 20 % of the same flight with the ideal flow sensor.
+#[test]
+fn a_closed_loop_scenario_flown_with_the_camera_matches_the_ideal_flow_sensor() {
+    let seed = 1;
+    let ideal = relnav::sim::scenario(
+        "static-square-0.9",
+        None,
+        relnav::sim::FeedbackSource::Estimate,
+        Some(20.0),
+    )
+    .unwrap();
+    let mut rendered = ideal.clone();
+    let camera = CameraConfig {
+        width: 160,
+        height: 120,
+        focal_px: 0.5 * relnav::sim::camera::DEFAULT_FOCAL_PX,
+        ..CameraConfig::default()
+    };
+    rendered.flight.camera = Some(camera.clone());
+    let (ideal_log, ideal_rmse) = fly_and_score(&ideal, seed);
+    let (log, rendered_rmse) = fly_and_score(&rendered, seed);
+
+    // Rendered rows: PSR-valid quality (the ideal sensor's is a constant),
+    // stamped half a frame before the frame times, nearly every frame.
+    let sim = &rendered.flight.sim;
+    let half_frame = 0.5 / camera.rate;
+    assert!(
+        log.flow.len() as f64 > 0.95 * ideal_log.flow.len() as f64,
+        "{} camera flow rows, {} ideal",
+        log.flow.len(),
+        ideal_log.flow.len()
+    );
+    let mut sum_sq = 0.0;
+    let mut worst: f64 = 0.0;
+    for row in &log.flow {
+        assert!(
+            row[3] >= PSR_VALID && row[3] != relnav::sim::FLOW_QUALITY,
+            "{row:?}"
+        );
+        let frames = (row[0] + half_frame) * camera.rate;
+        assert!((frames - frames.round()).abs() < 1e-6, "{row:?}");
+        let truth = true_flow(&log.truth, sim.rig.target_height, row[0]);
+        let error = (row[1] - truth[0]).hypot(row[2] - truth[1]);
+        sum_sq += error * error;
+        worst = worst.max(error);
+    }
+    let flow_rms = (sum_sq / (2.0 * log.flow.len() as f64)).sqrt();
+    println!(
+        "closed loop, {} s at {}x{}: {} camera flow rows ({} ideal), flow RMS error \
+         {flow_rms:.4} 1/s per axis (worst {worst:.3}; ideal sensor σ {}); position RMSE \
+         {rendered_rmse:.4} m rendered vs {ideal_rmse:.4} m ideal",
+        sim.duration,
+        camera.width,
+        camera.height,
+        log.flow.len(),
+        ideal_log.flow.len(),
+        sim.noise.flow
+    );
+    assert!(
+        flow_rms < 0.5 * sim.noise.flow,
+        "camera flow error {flow_rms} 1/s"
+    );
+    assert!(
+        rendered_rmse <= 1.2 * ideal_rmse,
+        "rendered {rendered_rmse} m vs ideal {ideal_rmse} m"
+    );
+}

@@ -19,13 +19,13 @@
 //! [`CameraFlowStream`] renders and matches one frame at a time.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::config::{SimConfig, SimConfigError};
 use super::trajectory::{HarmonicTrajectory, Trajectory, TrueState};
-use super::{simulate_trajectory, SimLog, SimRng};
+use super::{noise_rng, simulate_trajectory, NoiseStream, SimLog, SimRng};
 use crate::flow::{
     CameraMount, FlowConfig, FlowError, FlowRow, FlowSensor, Frame, GyroTrack, DOWNWARD_Q_BC,
     PSR_VALID,
@@ -33,11 +33,6 @@ use crate::flow::{
 
 /// Default focal length, px: a 60° horizontal field of view at 320 px.
 pub const DEFAULT_FOCAL_PX: f64 = 277.0;
-
-/// Identity of the camera's noise generator, mixed into its seed after the
-/// run's seed as the sensor streams' identities are (`sim::noise_rng`);
-/// far from their small numbers so that no future stream collides with it.
-const CAMERA_NOISE_STREAM: u64 = 0x4341_4d45_5241; // "CAMERA"
 
 /// Intensity of a ray that never meets the ground (pointing above the
 /// horizon, or a camera at or below the floor).
@@ -427,16 +422,13 @@ impl ImageFormation {
                 }
             }
         }
-        let mut key = [0_u8; 32];
-        key[..8].copy_from_slice(&seed.to_le_bytes());
-        key[8..16].copy_from_slice(&CAMERA_NOISE_STREAM.to_le_bytes());
         Self {
             config: config.clone(),
             target_height,
             texture: GroundTexture::new(&config.texture),
             r_bc: config.mount().r_bc(),
             rays_c,
-            rng: SimRng::from_seed(key),
+            rng: noise_rng(seed, NoiseStream::Camera),
             image: vec![0.0; width * height],
         }
     }
@@ -570,6 +562,16 @@ pub struct CameraFlowStream {
     sensor: FlowSensor,
     gyro: std::collections::VecDeque<[f64; 4]>,
     frame_k: u32,
+}
+
+impl std::fmt::Debug for CameraFlowStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CameraFlowStream")
+            .field("config", &self.formation.config)
+            .field("target_height", &self.formation.target_height)
+            .field("next_time", &self.next_time())
+            .finish_non_exhaustive()
+    }
 }
 
 impl CameraFlowStream {

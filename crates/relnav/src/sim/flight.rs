@@ -14,6 +14,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use super::camera::CameraConfig;
 use super::config::SimConfig;
 use super::controller::{ControllerGains, Feedback, PositionController, Setpoints};
 use super::quadrotor::{Command, Quadrotor, QuadrotorParams};
@@ -60,6 +61,10 @@ pub struct FlightConfig {
     pub estimator: Config,
     /// What the controller is fed.
     pub feedback: FeedbackSource,
+    /// A downward camera whose rendered frames, through the correlation
+    /// flow, give the flow stream instead of the ideal flow sensor
+    /// ([`SensorSuite::with_camera`]); `None`: the ideal sensor.
+    pub camera: Option<CameraConfig>,
 }
 
 /// A flown flight.
@@ -100,15 +105,22 @@ fn push_rows(engine: &mut Engine, rows: &[Row]) {
 /// Flies `config` with noise from `seed`. Deterministic per seed.
 ///
 /// # Errors
-/// When `config.estimator` is not a valid engine configuration, or
-/// `config.sim`'s sensor part is invalid (key `simulation`).
+/// When `config.estimator` is not a valid engine configuration,
+/// `config.sim`'s sensor part is invalid (key `simulation`), or the camera
+/// is (key `camera`).
 pub fn fly(config: &FlightConfig, seed: u64) -> Result<Flight, ConfigError> {
     config.sim.validate_sensors().map_err(|e| ConfigError {
         key: format!("simulation.{}", e.key),
         problem: e.problem,
     })?;
+    if let Some(camera) = &config.camera {
+        camera.validate().map_err(|e| ConfigError {
+            key: e.key,
+            problem: e.problem,
+        })?;
+    }
     let mut engine = Engine::new(config.estimator.clone())?;
-    let mut sensors = SensorSuite::new(&config.sim, seed);
+    let mut sensors = SensorSuite::with_camera(&config.sim, config.camera.as_ref(), seed);
     let mut controller = PositionController::new(config.gains.clone());
     let params = &config.vehicle;
 
@@ -156,7 +168,7 @@ pub fn fly(config: &FlightConfig, seed: u64) -> Result<Flight, ConfigError> {
                 .state((t - config.sim.target_latency).max(0.0))
                 .q_wt;
             rows.clear();
-            sensors.sample(t, &state, &q_wt_measured, &mut rows);
+            sensors.sample(t, &state, &target.p_wt_w, &q_wt_measured, &mut rows);
             push_rows(&mut engine, &rows);
             for row in &rows {
                 if let Row::Truth(_) = row {

@@ -543,6 +543,7 @@ pub fn scenario(
             yaw_follows_target: yaw_follows,
             estimator: in_loop,
             feedback,
+            camera: None,
         },
         estimator,
         from_file,

@@ -39,6 +39,7 @@ pub const RANGEFINDER_MIN_COS_TILT: f64 = 0.1;
 
 /// Identity of a noise stream, mixed into its generator's seed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u64)]
 pub enum NoiseStream {
     /// Gyroscope and accelerometer noise and bias walks.
     Imu = 1,
@@ -55,6 +56,10 @@ pub enum NoiseStream {
     /// Fault draws (UWB dropouts and NLOS, flow dropouts): a stream of its
     /// own, so switching faults on leaves every noise sample unchanged.
     Faults = 7,
+    /// Pixel noise of the simulated camera ([`crate::sim::camera`]): far
+    /// from the small numbers of the sensors ("CAMERA" in ASCII), so that
+    /// no future sensor stream collides with it.
+    Camera = 0x4341_4d45_5241,
 }
 
 /// The generator of one noise stream of run `seed`: the ChaCha key is the

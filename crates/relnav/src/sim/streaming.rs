@@ -8,9 +8,15 @@
 //! generator per stream seeded by `(seed, stream)`. [`SensorSuite::next_time`]
 //! says when the next sample of any stream is due; the caller brings the
 //! world to that instant and calls [`SensorSuite::sample`].
+//!
+//! With a camera ([`SensorSuite::with_camera`]) the flow stream is the
+//! correlation flow of rendered frames ([`CameraFlowStream`]) instead of the
+//! ideal flow sensor, as [`crate::sim::camera::simulate_with_camera`] does
+//! for a trajectory known in advance.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use super::camera::{CameraConfig, CameraFlowStream};
 use super::config::SimConfig;
 use super::sensors::{
     self, gaussian, gaussian3, height_above_ground, magnetic_field_b, noise_rng, rangefinder_range,
@@ -18,6 +24,7 @@ use super::sensors::{
 };
 use super::trajectory::TrueState;
 use super::SimLog;
+use crate::flow::PSR_VALID;
 
 /// Same constant as `sim::simulate` uses to separate the flow's faults.
 const FLOW_FAULT_SEED: u64 = 0x9e37_79b9_7f4a_7c15;
@@ -70,7 +77,7 @@ pub enum Row {
 }
 
 /// Every stream of a flight, sampled on demand.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct SensorSuite {
     config: SimConfig,
     imu: Periodic,
@@ -93,6 +100,8 @@ pub struct SensorSuite {
     b_g: Vector3<f64>,
     b_a: Vector3<f64>,
     baro_offset: f64,
+    /// The camera whose correlation flow replaces the ideal flow sensor.
+    camera: Option<CameraFlowStream>,
     /// The log so far.
     log: SimLog,
 }
@@ -100,11 +109,27 @@ pub struct SensorSuite {
 impl SensorSuite {
     /// The streams of `config` (its trajectory is ignored), noise from `seed`.
     pub fn new(config: &SimConfig, seed: u64) -> Self {
+        Self::with_camera(config, None, seed)
+    }
+
+    /// [`SensorSuite::new`], with the flow stream from `camera`'s rendered
+    /// frames when one is given (and `config.sensors.flow` is on): on the
+    /// camera's clock (`camera.rate`), each frame matched against the
+    /// previous one, de-rotated with the simulated gyroscope, the rows
+    /// whose PSR reaches [`PSR_VALID`] kept. `config.rates.flow`,
+    /// `noise.flow`, `systematic.flow_scale` and the flow faults then play
+    /// no part. The camera's noise has a generator of its own, so every
+    /// other stream is the same with or without it.
+    ///
+    /// # Panics
+    /// If `camera` is invalid (see [`CameraConfig::validate`]).
+    pub fn with_camera(config: &SimConfig, camera: Option<&CameraConfig>, seed: u64) -> Self {
         let (rates, on) = (&config.rates, &config.sensors);
         let uwb_on = on.uwb && !config.uwb_schedule.steps.is_empty();
+        let camera = camera.filter(|_| on.flow);
         Self {
             imu: Periodic::new(rates.imu, on.imu),
-            flow: Periodic::new(rates.flow, on.flow),
+            flow: Periodic::new(camera.map_or(rates.flow, |c| c.rate), on.flow),
             rangefinder: Periodic::new(rates.rangefinder, on.rangefinder),
             baro: Periodic::new(rates.baro, on.baro),
             mag: Periodic::new(rates.mag, on.mag),
@@ -123,6 +148,7 @@ impl SensorSuite {
             b_g: Vector3::from(config.systematic.gyro_bias_b),
             b_a: Vector3::from(config.systematic.accel_bias_b),
             baro_offset: config.systematic.baro_offset,
+            camera: camera.map(|c| CameraFlowStream::new(c, config.rig.target_height, seed)),
             log: SimLog {
                 uwb: Vec::new(),
                 imu: Vec::new(),
@@ -164,13 +190,18 @@ impl SensorSuite {
     }
 
     /// Takes every sample due at `t` (= [`SensorSuite::next_time`]) from the
-    /// true `state` at `t`; `q_wt_measured` is the target attitude the
-    /// target message carries (measured `target_latency` earlier). Rows are
-    /// appended to the log and returned in the engine's sensor order.
+    /// true `state` at `t`; `p_wt_w` is the target frame origin's position
+    /// over the ground (m, in `w`, from any fixed point: what the camera
+    /// sees moves with it; zero will do for a static target),
+    /// `q_wt_measured` the target attitude the target message carries
+    /// (measured `target_latency` earlier). Rows are appended to the log and
+    /// returned in the engine's sensor order. A camera's flow row is stamped
+    /// at the middle of its frame interval, half a frame before `t`.
     pub fn sample(
         &mut self,
         t: f64,
         state: &TrueState,
+        p_wt_w: &Vector3<f64>,
         q_wt_measured: &UnitQuaternion<f64>,
         out: &mut Vec<Row>,
     ) {
@@ -212,18 +243,28 @@ impl SensorSuite {
                 .push([t, b_g.x, b_g.y, b_g.z, b_a.x, b_a.y, b_a.z]);
             self.b_g += gaussian3(&mut self.imu_rng, noise.gyro_bias_rw * rate.recip().sqrt());
             self.b_a += gaussian3(&mut self.imu_rng, noise.accel_bias_rw * rate.recip().sqrt());
+            if let Some(camera) = &mut self.camera {
+                camera.push_gyro([t, gyro_b.x, gyro_b.y, gyro_b.z]);
+            }
             self.log.imu.push(row);
             out.push(Row::Imu(row));
             self.imu.k += 1;
         }
         if self.flow.due(t) {
-            if let Some([flow_x, flow_y, quality]) = sensors::flow_measurement(
-                state,
-                config,
-                &mut self.flow_rng,
-                &mut self.flow_fault_rng,
-            ) {
-                let row = [t, flow_x, flow_y, quality];
+            let row = match &mut self.camera {
+                Some(camera) => camera
+                    .sample(t, state, p_wt_w)
+                    .filter(|row| row.psr >= PSR_VALID)
+                    .map(|row| row.log_row()),
+                None => sensors::flow_measurement(
+                    state,
+                    config,
+                    &mut self.flow_rng,
+                    &mut self.flow_fault_rng,
+                )
+                .map(|[flow_x, flow_y, quality]| [t, flow_x, flow_y, quality]),
+            };
+            if let Some(row) = row {
                 self.log.flow.push(row);
                 out.push(Row::Flow(row));
             }

@@ -1,0 +1,511 @@
+"""``relnav sweep``: Monte Carlo rig studies on Dask.
+
+A YAML spec names the parameters to vary and the seeds; every run simulates
+an open-loop flight, runs the estimator and scores it in one call into the
+engine (``relnav._core.simulate_and_score``), so the Python and Dask side of
+a run is a few microseconds against its tens of milliseconds in Rust. Runs
+are independent and deterministic: a run's result depends only on its
+parameters and seed, never on the scheduler, the worker or the order.
+
+Spec (every key but ``parameters`` optional)::
+
+    duration: 150          # s, every flight
+    seeds: 10              # n (seeds 1..n) or a list of seeds
+    design: grid           # grid: every combination; one_at_a_time: each
+                           # parameter alone, the others at their baseline
+    bound: false           # also the posterior Cramér–Rao bound of each run
+    settle: 5              # s at the start not scored
+    simulation: {}         # relnav::sim::SimConfig keys for every run
+    baseline: {}           # one_at_a_time: values of the parameters held
+    parameters:
+      antenna_square: [0.3, 0.55, 0.8]   # m, side of the MAV's antenna square
+      responder_baseline: [0.5, 1, 2]    # m, spacing of the two responders
+      uwb_noise: [0.01, 0.03, 0.1]       # m, range noise sigma
+      uwb_rate: [35, 69, 138]            # Hz, ranges per second (8-pair pattern)
+      flow: [true, false]                # optical flow on or off
+      target_speed: [0, 0.3]             # m/s, target driving along w's x
+
+Output in ``--out DIR``: ``results.csv`` (or ``.parquet``), one row per run
+(its parameters, seed, RMSE and SD per axis, 3D RMSE, NEES, bound);
+``summary.csv``, per parameter and value the mean over the runs holding it;
+``figures/<parameter>.png``, accuracy against each varied parameter; and
+``spec.json``, the spec as run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from relnav.errors import RelnavError
+
+__all__ = ["PARAMETERS", "SweepSpec", "load_spec", "register", "run_sweep", "runs_of"]
+
+PAPER_UWB_CYCLE = 0.116
+"""s, the paper's ranging cycle (``relnav::sim::PAPER_UWB_CYCLE``)."""
+PAPER_UWB_STEP = 0.025
+"""s, between the four steps of a cycle (``relnav::sim::PAPER_UWB_STEP_SPACING``)."""
+RESPONDER_HEIGHT = 1.75
+"""m, height of the responders on the target (the simulation's default)."""
+
+PARAMETERS: dict[str, tuple[str, Any]] = {
+    "antenna_square": ("m, side of the square of the four MAV antennas", 0.55),
+    "responder_baseline": ("m, spacing of the two responders", 1.0),
+    "uwb_noise": ("m, UWB range noise sigma", 0.03),
+    "uwb_rate": ("Hz, UWB ranges per second", 8 / PAPER_UWB_CYCLE),
+    "flow": ("optical flow on", True),
+    "target_speed": ("m/s, target speed along w's x", 0.0),
+}
+"""Parameter name -> (meaning and unit, the paper's value)."""
+
+RESULT_METRICS = [
+    "rmse_x",
+    "rmse_y",
+    "rmse_z",
+    "sd_x",
+    "sd_y",
+    "sd_z",
+    "rmse_3d",
+    "nees_mean",
+    "bound_x",
+    "bound_y",
+    "bound_z",
+]
+
+_SPEC_KEYS = {
+    "duration",
+    "seeds",
+    "design",
+    "bound",
+    "settle",
+    "simulation",
+    "baseline",
+    "parameters",
+}
+
+
+class SweepSpec:
+    """A parsed, validated spec (see the module's doc)."""
+
+    def __init__(self, raw: Mapping[str, Any], source: str = "spec") -> None:
+        def fail(key: str, problem: str) -> RelnavError:
+            return RelnavError(f"{source}: {key}: {problem}")
+
+        if not isinstance(raw, Mapping):
+            raise RelnavError(f"{source}: expected a mapping of spec keys")
+        unknown = sorted(set(raw) - _SPEC_KEYS)
+        if unknown:
+            raise fail(unknown[0], f"unknown key (known: {', '.join(sorted(_SPEC_KEYS))})")
+        self.duration = float(raw.get("duration", 150.0))
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise fail("duration", f"must be > 0 s, got {raw.get('duration')}")
+        self.settle = float(raw.get("settle", 5.0))
+        if not (0 <= self.settle < self.duration):
+            raise fail("settle", "must be in [0, duration)")
+        seeds = raw.get("seeds", 5)
+        if isinstance(seeds, bool):
+            raise fail("seeds", "expected a count or a list of seeds")
+        if isinstance(seeds, int):
+            if seeds < 1:
+                raise fail("seeds", f"must be >= 1, got {seeds}")
+            self.seeds = list(range(1, seeds + 1))
+        elif (
+            isinstance(seeds, list)
+            and seeds
+            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+        ):
+            self.seeds = list(seeds)
+        else:
+            raise fail("seeds", "expected a count or a non-empty list of non-negative integers")
+        self.design = raw.get("design", "grid")
+        if self.design not in ("grid", "one_at_a_time"):
+            raise fail("design", f"expected grid or one_at_a_time, got {self.design!r}")
+        self.bound = bool(raw.get("bound", False))
+        self.simulation = dict(raw.get("simulation") or {})
+        parameters = raw.get("parameters")
+        if not isinstance(parameters, Mapping) or not parameters:
+            raise fail("parameters", "expected a mapping of parameter -> list of values")
+        self.parameters: dict[str, list[Any]] = {}
+        for name, values in parameters.items():
+            if name not in PARAMETERS:
+                raise fail(f"parameters.{name}", f"unknown (known: {', '.join(PARAMETERS)})")
+            if isinstance(values, list) and not values:
+                raise fail(f"parameters.{name}", "expected a non-empty list of values")
+            if not isinstance(values, list):
+                values = [values]
+            self.parameters[name] = [_check_value(name, v, fail) for v in values]
+        baseline = raw.get("baseline") or {}
+        if not isinstance(baseline, Mapping):
+            raise fail("baseline", "expected a mapping of parameter -> value")
+        self.baseline = {name: default for name, (_, default) in PARAMETERS.items()}
+        for name, value in baseline.items():
+            if name not in PARAMETERS:
+                raise fail(f"baseline.{name}", f"unknown (known: {', '.join(PARAMETERS)})")
+            self.baseline[name] = _check_value(name, value, fail)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "duration": self.duration,
+            "seeds": self.seeds,
+            "design": self.design,
+            "bound": self.bound,
+            "settle": self.settle,
+            "simulation": self.simulation,
+            "baseline": self.baseline,
+            "parameters": self.parameters,
+        }
+
+
+def _check_value(name: str, value: Any, fail: Any) -> Any:
+    if name == "flow":
+        if not isinstance(value, bool):
+            raise fail(f"parameters.{name}", f"expected true or false, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise fail(f"parameters.{name}", f"expected a number, got {value!r}")
+    value = float(value)
+    positive = name != "target_speed"
+    if not math.isfinite(value) or (positive and value <= 0) or (not positive and value < 0):
+        raise fail(f"parameters.{name}", f"must be {'> 0' if positive else '>= 0'}, got {value}")
+    return value
+
+
+def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
+    """Read and validate a YAML spec; errors name the file and key."""
+    import yaml
+
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise RelnavError(f"not a YAML spec: {exc}".splitlines()[0], path) from None
+    return SweepSpec(raw if raw is not None else {}, source=str(path))
+
+
+def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(dict(out[key]), value)
+        else:
+            out[key] = value
+    return out
+
+
+def simulation_of(spec: SweepSpec, values: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``SimConfig`` JSON object of one parameter point."""
+    sim = _merge({"duration": spec.duration}, spec.simulation)
+    half = values["antenna_square"] / 2
+    spacing = values["responder_baseline"] / 2
+    cycle = 8 / values["uwb_rate"]
+    step = PAPER_UWB_STEP * cycle / PAPER_UWB_CYCLE
+    pairs = [[[0, 0], [2, 1]], [[0, 1], [2, 0]], [[1, 0], [3, 1]], [[1, 1], [3, 0]]]
+    derived = {
+        "rig": {
+            # The dataset's order: front-left, front-right, rear-right, rear-left.
+            "requesters_b": [
+                [half, half, 0.0],
+                [half, -half, 0.0],
+                [-half, -half, 0.0],
+                [-half, half, 0.0],
+            ],
+            "responders_t": [[spacing, 0.0, RESPONDER_HEIGHT], [-spacing, 0.0, RESPONDER_HEIGHT]],
+        },
+        "uwb_schedule": {
+            "cycle": cycle,
+            "steps": [{"offset": k * step, "pairs": p} for k, p in enumerate(pairs)],
+        },
+        "noise": {"uwb_range": values["uwb_noise"]},
+        "sensors": {"flow": values["flow"]},
+    }
+    return _merge(sim, derived)
+
+
+def points_of(spec: SweepSpec) -> list[dict[str, Any]]:
+    """The parameter points of the design, each a full set of values."""
+    names = list(spec.parameters)
+    if spec.design == "grid":
+        return [
+            {**spec.baseline, **dict(zip(names, combo))}
+            for combo in itertools.product(*(spec.parameters[n] for n in names))
+        ]
+    points = []
+    seen: set[str] = set()
+    for name in names:
+        for value in spec.parameters[name]:
+            point = {**spec.baseline, name: value}
+            key = json.dumps(point, sort_keys=True)
+            if key not in seen:
+                seen.add(key)
+                points.append(point)
+    return points
+
+
+def runs_of(spec: SweepSpec) -> list[dict[str, Any]]:
+    """Every run: ``run`` (index), ``seed``, the parameter values and the
+    simulation JSON, in a fixed order (points, then seeds)."""
+    runs = []
+    for point in points_of(spec):
+        sim_json = json.dumps(simulation_of(spec, point), sort_keys=True)
+        for seed in spec.seeds:
+            runs.append({"run": len(runs), "seed": seed, **point, "sim_json": sim_json})
+    return runs
+
+
+def run_chunk(
+    jobs: Sequence[tuple[int, str, int, float]], bound: bool, settle: float
+) -> list[dict[str, Any]]:
+    """Worker side: ``(run, sim_json, seed, target_speed)`` jobs, one engine
+    call each. Failures are recorded in the row (``error``), not raised, so
+    one bad point never loses a sweep."""
+    from relnav import _core
+
+    rows = []
+    for run, sim_json, seed, target_speed in jobs:
+        row: dict[str, Any] = {"run": run}
+        try:
+            result = _core.simulate_and_score(
+                sim_json, seed, target_speed=target_speed, bound=bound, settle=settle
+            )
+        except ValueError as exc:
+            row["error"] = str(exc)
+            rows.append(row)
+            continue
+        for key in ("rmse", "sd"):
+            for k, axis in enumerate("xyz"):
+                row[f"{key}_{axis}"] = result[key][k]
+        row["rmse_3d"] = result["rmse_3d"]
+        row["nees_mean"] = result["nees_mean"]
+        for k, axis in enumerate("xyz"):
+            row[f"bound_{axis}"] = result["bound"][k] if result["bound"] else math.nan
+        for key in ("n", "events", "gated", "seconds"):
+            row[key] = result[key]
+        row["error"] = ""
+        rows.append(row)
+    return rows
+
+
+def _client(scheduler: str | None, workers: int | None):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(
+        n_workers=workers or os.cpu_count() or 1,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+    )
+    return Client(cluster), cluster
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str | os.PathLike[str],
+    *,
+    scheduler: str | None = None,
+    client: Any = None,
+    workers: int | None = None,
+    chunk: int | None = None,
+    fmt: str = "csv",
+    figures: bool = True,
+    progress: bool = True,
+) -> Any:
+    """Run every run of ``spec`` on Dask and write the outputs to ``out_dir``.
+
+    Args:
+        scheduler: address of a running Dask scheduler (``tcp://host:8786``);
+            None starts a local cluster of ``workers`` processes.
+        client: an existing ``dask.distributed.Client`` (takes precedence).
+        chunk: runs per Dask task (default: about 20 tasks per worker).
+        fmt: ``csv`` or ``parquet`` (needs pyarrow) for ``results``.
+
+    Returns:
+        The results as a pandas DataFrame, one row per run, in run order.
+    """
+    import pandas as pd
+    from dask.distributed import as_completed
+    from tqdm import tqdm
+
+    if fmt not in ("csv", "parquet"):
+        raise RelnavError(f"--format: expected csv or parquet, got {fmt!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = runs_of(spec)
+    own = None
+    cluster = None
+    if client is None:
+        own, cluster = _client(scheduler, workers)
+        client = own
+    try:
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})) or (workers or 1))
+        size = chunk or max(1, math.ceil(len(runs) / (20 * n_workers)))
+        jobs = [(r["run"], r["sim_json"], r["seed"], float(r["target_speed"])) for r in runs]
+        chunks = [jobs[i : i + size] for i in range(0, len(jobs), size)]
+        start = time.perf_counter()
+        futures = [client.submit(run_chunk, c, spec.bound, spec.settle, pure=False) for c in chunks]
+        rows: list[dict[str, Any]] = []
+        with tqdm(total=len(runs), desc="sweep", unit="run", disable=not progress) as bar:
+            for future in as_completed(futures):
+                done = future.result()
+                rows.extend(done)
+                bar.update(len(done))
+        wall = time.perf_counter() - start
+    finally:
+        if own is not None:
+            own.close()
+        if cluster is not None:
+            cluster.close()
+    by_run = {row["run"]: row for row in rows}
+    records = []
+    for r in runs:
+        record = {k: v for k, v in r.items() if k != "sim_json"}
+        record.update(by_run[r["run"]])
+        records.append(record)
+    frame = pd.DataFrame.from_records(records)
+    if fmt == "parquet":
+        try:
+            frame.to_parquet(out / "results.parquet", index=False)
+        except ImportError as exc:
+            raise RelnavError(f"--format parquet needs pyarrow ({exc})") from None
+    else:
+        frame.to_csv(out / "results.csv", index=False, float_format="%.6g")
+    summary = summarize(frame, spec)
+    summary.to_csv(out / "summary.csv", index=False, float_format="%.6g")
+    meta = {**spec.as_dict(), "runs": len(runs), "wall_seconds": wall}
+    (out / "spec.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    if figures:
+        plot_sweep(frame, spec, out / "figures")
+    frame.attrs["wall_seconds"] = wall
+    return frame
+
+
+def _runs_for(frame: Any, spec: SweepSpec, name: str) -> Any:
+    """The runs that show the effect of parameter ``name``: the successful
+    ones, and in a one-at-a-time design only those with every other
+    parameter at its baseline."""
+    ok = frame[frame["error"] == ""] if "error" in frame else frame
+    if spec.design == "one_at_a_time":
+        for other in spec.parameters:
+            if other != name:
+                ok = ok[ok[other] == spec.baseline[other]]
+    return ok
+
+
+def summarize(frame: Any, spec: SweepSpec) -> Any:
+    """Per varied parameter and value: runs, mean of each metric."""
+    import pandas as pd
+
+    parts = []
+    for name in spec.parameters:
+        ok = _runs_for(frame, spec, name)
+        metrics = [m for m in RESULT_METRICS if m in ok]
+        grouped = ok.groupby(name)[metrics].mean().reset_index()
+        grouped.insert(0, "parameter", name)
+        grouped = grouped.rename(columns={name: "value"})
+        grouped.insert(2, "runs", ok.groupby(name).size().to_numpy())
+        parts.append(grouped)
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+
+def plot_sweep(frame: Any, spec: SweepSpec, folder: Path) -> list[Path]:
+    """One figure per varied parameter: RMSE per axis and in 3D (mean ± SD
+    over the runs holding each value), and the bound when computed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, values in spec.parameters.items():
+        if len(set(values)) < 2:
+            continue
+        ok = _runs_for(frame, spec, name)
+        grouped = ok.groupby(name)
+        x = [float(v) for v in grouped.groups]
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for metric, style in (
+            ("rmse_x", "o-"),
+            ("rmse_y", "s-"),
+            ("rmse_z", "^-"),
+            ("rmse_3d", "D-"),
+        ):
+            mean = grouped[metric].mean().to_numpy()
+            sd = grouped[metric].std(ddof=0).to_numpy()
+            ax.errorbar(x, mean, yerr=sd, fmt=style, capsize=3, label=metric.replace("_", " "))
+        if spec.bound and ok["bound_x"].notna().any():
+            bound_3d = (ok["bound_x"] ** 2 + ok["bound_y"] ** 2 + ok["bound_z"] ** 2) ** 0.5
+            ax.plot(x, bound_3d.groupby(ok[name]).mean().to_numpy(), "k--", label="bound 3d")
+        unit = PARAMETERS[name][0]
+        ax.set_xlabel(f"{name} ({unit})")
+        ax.set_ylabel("error of p_tb_w [m]")
+        ax.set_title(f"accuracy against {name} ({len(ok)} runs)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = folder / f"{name}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+# --------------------------------------------------------------------------
+# Command line
+# --------------------------------------------------------------------------
+
+
+def register(commands: Any) -> None:
+    """Add ``relnav sweep`` to the CLI's subcommands."""
+    parser = commands.add_parser(
+        "sweep",
+        help="Monte Carlo rig study on Dask: accuracy against rig parameters",
+        description="Run the simulate + estimate + score runs of a YAML spec (parameters to "
+        "vary, seeds) on Dask: a local cluster by default, an existing scheduler with "
+        "--scheduler. Writes results.csv, summary.csv and a figure per parameter. "
+        "Spec format: docs/cli.md.",
+    )
+    parser.add_argument("spec", metavar="SPEC", type=Path, help="YAML spec")
+    parser.add_argument("--out", metavar="DIR", type=Path, required=True, help="output folder")
+    parser.add_argument(
+        "--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler"
+    )
+    parser.add_argument(
+        "--workers", type=int, help="local cluster worker processes (default: one per core)"
+    )
+    parser.add_argument(
+        "--format", dest="fmt", choices=("csv", "parquet"), default="csv", help="results table"
+    )
+    parser.add_argument("--no-figures", action="store_true", help="skip the figures")
+    parser.set_defaults(handler=_cmd_sweep)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    spec = load_spec(args.spec)
+    n_runs = len(points_of(spec)) * len(spec.seeds)
+    where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} workers"
+    print(f"sweep {args.spec}: {n_runs} runs of {spec.duration:g} s on {where}")
+    frame = run_sweep(
+        spec,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        fmt=args.fmt,
+        figures=not args.no_figures,
+    )
+    failed = int((frame["error"] != "").sum())
+    wall = frame.attrs["wall_seconds"]
+    print(
+        f"{n_runs} runs in {wall:.1f} s ({n_runs / wall:.1f} runs/s); "
+        f"{failed} failed; mean 3D RMSE {frame['rmse_3d'].mean():.4f} m"
+    )
+    print(f"wrote {Path(args.out) / ('results.' + args.fmt)}, summary.csv, figures/")
+    return 0

@@ -1,0 +1,128 @@
+"""``relnav sweep``: a small spec on a local Dask cluster gives one row per
+run, the same numbers whatever the scheduling, accuracy that responds to the
+parameters as physics says it must, and one-line errors on a bad spec."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("dask.distributed")
+
+from relnav.cli import main
+from relnav.errors import RelnavError
+from relnav.sweep import SweepSpec, load_spec, run_sweep, runs_of
+
+SMALL = """\
+duration: 12
+seeds: 2
+settle: 4
+bound: true
+parameters:
+  uwb_noise: [0.01, 0.1]
+  flow: [true, false]
+"""
+
+
+@pytest.fixture(scope="module")
+def client():
+    from dask.distributed import Client, LocalCluster
+
+    # Threads, not processes: starting worker processes would take longer
+    # than the runs; the engine releases the GIL, so two threads run in
+    # parallel all the same.
+    cluster = LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0"
+    )
+    with Client(cluster) as c:
+        yield c
+    cluster.close()
+
+
+def _spec(tmp_path: Path, text: str = SMALL) -> SweepSpec:
+    path = tmp_path / "spec.yaml"
+    path.write_text(text, encoding="utf-8")
+    return load_spec(path)
+
+
+def test_small_sweep_on_a_local_cluster(tmp_path, client):
+    spec = _spec(tmp_path)
+    frame = run_sweep(spec, tmp_path / "out", client=client, chunk=1, progress=False)
+    assert len(frame) == 2 * 2 * 2
+    assert list(frame["run"]) == list(range(8))
+    assert (frame["error"] == "").all()
+    for name in ("results.csv", "summary.csv", "spec.json"):
+        assert (tmp_path / "out" / name).is_file()
+    for name in ("uwb_noise", "flow"):
+        assert (tmp_path / "out" / "figures" / f"{name}.png").stat().st_size > 0
+
+    # Ten times the range noise: the horizontal error grows, and so does
+    # the bound; no run beats its bound by more than seed scatter.
+    means = frame.groupby("uwb_noise")[["rmse_x", "rmse_y", "bound_x"]].mean()
+    assert means.loc[0.1, "rmse_x"] > 2 * means.loc[0.01, "rmse_x"]
+    assert means.loc[0.1, "bound_x"] > 2 * means.loc[0.01, "bound_x"]
+    assert (frame["rmse_x"] > 0.5 * frame["bound_x"]).all()
+    # Without flow, the velocity over ground is unobserved but by the IMU:
+    # the error cannot be smaller on average.
+    by_flow = frame.groupby("flow")["rmse_3d"].mean()
+    assert by_flow.loc[False] >= by_flow.loc[True]
+
+
+def test_runs_are_deterministic_whatever_the_chunking(tmp_path, client):
+    spec = _spec(tmp_path)
+    one = run_sweep(spec, tmp_path / "a", client=client, chunk=1, figures=False, progress=False)
+    many = run_sweep(spec, tmp_path / "b", client=client, chunk=3, figures=False, progress=False)
+    columns = ["run", "seed", "uwb_noise", "flow", "rmse_x", "rmse_y", "rmse_z", "nees_mean"]
+    assert one[columns].equals(many[columns])
+
+
+def test_one_at_a_time_design_holds_the_other_parameters():
+    spec = SweepSpec(
+        {
+            "seeds": [7],
+            "design": "one_at_a_time",
+            "parameters": {"antenna_square": [0.3, 0.55], "uwb_rate": [35, 140]},
+        }
+    )
+    runs = runs_of(spec)
+    # baseline (0.55, 69 Hz) appears once, not once per parameter
+    assert len(runs) == 4
+    assert {r["seed"] for r in runs} == {7}
+    assert sum(r["antenna_square"] == 0.55 for r in runs) == 3
+
+
+def test_cli_sweep_runs_and_reports(tmp_path, capsys):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(
+        "duration: 8\nseeds: 1\nsettle: 4\nparameters:\n  antenna_square: [0.4, 0.8]\n",
+        encoding="utf-8",
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "2 runs in" in out and "0 failed" in out
+    assert (tmp_path / "out" / "results.csv").is_file()
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("parameters: {antenna_size: [1]}\n", "parameters.antenna_size: unknown"),
+        ("parameters: {uwb_noise: [-0.1]}\n", "parameters.uwb_noise: must be > 0"),
+        ("seeds: 0\nparameters: {flow: [true]}\n", "seeds: must be >= 1"),
+        ("design: random\nparameters: {flow: [true]}\n", "design: expected grid"),
+        ("parameters: {flow: [1]}\n", "parameters.flow: expected true or false"),
+        ("bogus: 1\nparameters: {flow: [true]}\n", "bogus: unknown key"),
+    ],
+)
+def test_bad_specs_name_the_key(tmp_path, text, needle):
+    with pytest.raises(RelnavError, match=needle.replace("(", r"\(").replace(")", r"\)")):
+        _spec(tmp_path, text)
+
+
+def test_cli_bad_spec_is_one_line_exit_2(tmp_path, capsys):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("parameters: {uwb_noise: []}\n", encoding="utf-8")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("relnav: ") and err.count("\n") == 1
