@@ -4,8 +4,9 @@
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+
+use crate::json::{parse, parse_sim};
 use pyo3::types::PyDict;
-use serde::de::DeserializeOwned;
 use serde::Deserialize;
 
 use relnav::flow::{
@@ -14,27 +15,6 @@ use relnav::flow::{
 };
 use relnav::sim::camera::{render_frames, simulate_with_camera, CameraConfig};
 use relnav::sim::{HarmonicTrajectory, SimConfig};
-
-/// `what: key: problem` for a JSON document that does not fit `T`.
-fn parse<T: DeserializeOwned>(what: &str, json: &str) -> PyResult<T> {
-    let deserializer = &mut serde_json::Deserializer::from_str(json);
-    serde_path_to_error::deserialize(deserializer).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
-        // serde_json's " at line L column C" points into JSON the user
-        // never wrote (the front end made it from YAML or flags).
-        let problem = inner
-            .split(" at line ")
-            .next()
-            .unwrap_or(&inner)
-            .to_string();
-        if path == "." {
-            PyValueError::new_err(format!("{what}: {problem}"))
-        } else {
-            PyValueError::new_err(format!("{what}: {path}: {problem}"))
-        }
-    })
-}
 
 /// The options of [`CorrelationFlow`]: the correlator's settings and the
 /// camera's focal length and mounting (`rig.yaml`'s `camera:` keys).
@@ -153,10 +133,7 @@ impl CorrelationFlow {
 }
 
 fn parse_simulation(sim_json: &str, camera_json: &str) -> PyResult<(SimConfig, CameraConfig)> {
-    let sim: SimConfig = parse("simulation", sim_json)?;
-    sim.validate()
-        .map_err(|e| PyValueError::new_err(format!("simulation: {e}")))?;
-    Ok((sim, parse_camera(camera_json)?))
+    Ok((parse_sim(sim_json)?, parse_camera(camera_json)?))
 }
 
 /// A checked `relnav::sim::camera::CameraConfig` from its JSON (every key

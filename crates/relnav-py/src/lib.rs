@@ -5,6 +5,7 @@
 #![allow(clippy::useless_conversion)]
 
 mod flow;
+mod json;
 mod sweep; // issue 7: Monte Carlo runs and the Cramér–Rao bound
 
 use std::collections::HashMap;
@@ -14,34 +15,10 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use json::{parse_config, parse_sim};
 use relnav::event::{Event, Sensor};
 use relnav::fusion::{Counters, Engine, ESTIMATE_COLUMNS};
-use relnav::sim::SimConfig;
 use relnav::Config;
-
-fn parse_config(config_json: &str) -> PyResult<Config> {
-    let deserializer = &mut serde_json::Deserializer::from_str(config_json);
-    let config: Config = serde_path_to_error::deserialize(deserializer).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
-        // serde_json appends " at line L column C" of the JSON text, which
-        // means nothing to a user who wrote YAML: cut it.
-        let problem = inner
-            .split(" at line ")
-            .next()
-            .unwrap_or(&inner)
-            .to_string();
-        if path == "." {
-            PyValueError::new_err(format!("config: {problem}"))
-        } else {
-            PyValueError::new_err(format!("config: {path}: {problem}"))
-        }
-    })?;
-    config
-        .validate()
-        .map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
-    Ok(config)
-}
 
 fn counters_dict<'py>(py: Python<'py>, counters: &Counters) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new_bound(py);
@@ -225,19 +202,7 @@ fn simulate_flight<'py>(
     sim_json: &str,
     seed: u64,
 ) -> PyResult<(Bound<'py, PyDict>, String)> {
-    let deserializer = &mut serde_json::Deserializer::from_str(sim_json);
-    let sim: SimConfig = serde_path_to_error::deserialize(deserializer).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
-        let problem = inner
-            .split(" at line ")
-            .next()
-            .unwrap_or(&inner)
-            .to_string();
-        PyValueError::new_err(format!("simulation: {path}: {problem}"))
-    })?;
-    sim.validate()
-        .map_err(|e| PyValueError::new_err(format!("simulation: {e}")))?;
+    let sim = parse_sim(sim_json)?;
     let log = py.allow_threads(|| relnav::sim::simulate(&sim, seed));
     let out = PyDict::new_bound(py);
     fn add<'py, const K: usize>(

@@ -22,29 +22,12 @@ use relnav::{batch, metrics, synthetic, Config};
 /// constant velocity, m/s/√s: small (it does not accelerate), not zero.
 const CONSTANT_TARGET_VELOCITY_RW: f64 = 0.001;
 
-fn parse_sim(sim_json: &str) -> PyResult<SimConfig> {
-    let deserializer = &mut serde_json::Deserializer::from_str(sim_json);
-    let sim: SimConfig = serde_path_to_error::deserialize(deserializer).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner().to_string();
-        let problem = inner
-            .split(" at line ")
-            .next()
-            .unwrap_or(&inner)
-            .to_string();
-        PyValueError::new_err(format!("simulation: {path}: {problem}"))
-    })?;
-    sim.validate()
-        .map_err(|e| PyValueError::new_err(format!("simulation: {e}")))?;
-    Ok(sim)
-}
-
 /// The estimator configuration of a run: `config_json` when given, else the
 /// one matched to the simulation, with the target-velocity state switched
 /// on when the target drives.
 fn run_config(sim: &SimConfig, config_json: Option<&str>, moving: bool) -> PyResult<Config> {
     if let Some(text) = config_json {
-        return super::parse_config(text);
+        return crate::json::parse_config(text);
     }
     let mut config = synthetic::estimator_config(sim);
     if moving {
@@ -83,7 +66,7 @@ pub fn simulate_and_score<'py>(
             "target_speed: must be finite, got {target_speed}"
         )));
     }
-    let sim = parse_sim(sim_json)?;
+    let sim = crate::json::parse_sim(sim_json)?;
     let moving = target_speed != 0.0;
     let config = run_config(&sim, config_json, moving)?;
     let inner = HarmonicTrajectory::from_config(&sim.trajectory);
@@ -175,7 +158,7 @@ pub fn flight_position_bound<'py>(
     target_path: Option<PyReadonlyArray2<'py, f64>>,
     target_prior: &str,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-    let config = super::parse_config(config_json)?;
+    let config = crate::json::parse_config(config_json)?;
     let mut events = super::events_of_streams(&streams)?;
     events.sort_by(|a, b| {
         a.order_key()
