@@ -141,3 +141,22 @@ def test_every_command_has_help(run_relnav, command: list[str]) -> None:
     result = run_relnav(*command, "--help")
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("usage: relnav")
+
+
+def test_a_filter_that_never_starts_is_one_clear_line(tmp_path: Path, run_relnav) -> None:
+    """Ranges no antenna geometry can explain: the command says the filter
+    never started, naming the log, instead of writing an empty estimate."""
+    import json
+
+    core = pytest.importorskip("relnav._core", reason="the native engine is not built")
+    streams, config_json = core.simulate_flight(json.dumps({"duration": 5}), 1)
+    truth = streams.pop("truth")
+    rig = json.loads(config_json)
+    rig["responders_t"] = [[50.0, 0.0, 1.75], [-50.0, 0.0, 1.75]]
+    write_log(tmp_path / "log", rig, streams, truth)
+    result = run_relnav("run", tmp_path / "log", "--out", tmp_path / "e.csv")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("relnav: ") and "never started" in lines[0]
+    assert str(tmp_path / "log") in lines[0]
+    assert not (tmp_path / "e.csv").exists()

@@ -187,6 +187,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     log = read_log(args.log)
     print(_describe_log(log))
     est, columns, counters = _run_engine(log, args.config)
+    if len(est) == 0:
+        print(_format_counters(counters))
+        uwb = counters.get("uwb", {})
+        raise RelnavError(
+            "the filter never started: no burst of ranges gave a multilateration start "
+            f"({uwb.get('skipped', 0)} ranges waited for it, {uwb.get('invalid', 0)} invalid); "
+            "check rig.yaml's antennas and range_offsets against the ranges",
+            args.log,
+        )
     write_estimate(args.out, est, columns)
     print(_format_counters(counters))
     print(f"wrote {args.out} ({len(est)} rows)")
