@@ -19,7 +19,7 @@ import importlib
 from importlib import metadata as _metadata
 from typing import Any
 
-from relnav import config, errors, evaluate, logio
+from relnav import config, errors
 from relnav.errors import RelnavError
 
 try:
@@ -39,7 +39,8 @@ _CORE_NAMES = (
     "CorrelationFlow",
 )
 _CORE_REQUIRED = ("ESTIMATE_COLUMNS", "STREAMS", "run_batch", "Estimator", "simulate_flight")
-_LAZY_MODULES = ("cli", "plots")  # matplotlib is slow to import; load on use
+# matplotlib and pandas are slow and heavy to import: load on use
+_LAZY_MODULES = ("cli", "evaluate", "logio", "plots")
 
 __all__ = [
     "ESTIMATE_COLUMNS",

@@ -19,21 +19,20 @@ import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import ModuleType
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
 from relnav import config as _config
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate, format_table
-from relnav.logio import (
-    Log,
-    read_estimate,
-    read_log,
-    read_truth,
-    write_estimate,
-    write_log,
-)
+
+if TYPE_CHECKING:
+    from relnav.logio import Log
+
+# relnav.logio (and pandas with it, tens of MB) is imported by the commands
+# that read or write logs, not by the program itself: `relnav run --stream`
+# runs in bounded memory without it.
 
 __all__ = ["main"]
 
@@ -184,6 +183,8 @@ def _report(message: str) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from relnav.logio import read_log, write_estimate
+
     log = read_log(args.log)
     print(_describe_log(log))
     est, columns, counters = _run_engine(log, args.config)
@@ -203,6 +204,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    from relnav.logio import read_estimate, read_truth
+
     est, columns = read_estimate(args.estimate)
     truth = read_truth(args.truth)
     result = evaluate(est, columns, truth, args.window)
@@ -226,6 +229,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         f"closed loop on relnav's own estimate (seed {DEMO_SEED})"
     )
     rig, streams, truth = _demo_flight()
+    from relnav.logio import read_log, write_estimate, write_log
+
     write_log(log_dir, rig, streams, truth)
     log = read_log(log_dir)
     print(_describe_log(log))

@@ -3,7 +3,7 @@ memory.
 
 The default ``relnav run`` reads every file into memory and runs the engine
 once over the whole log (fastest). ``--stream`` instead reads each CSV in
-chunks (pandas ``chunksize``), merges the streams in time order, pushes one
+chunks (the standard library's csv reader, no pandas), merges the streams in time order, pushes one
 event at a time into the engine (``relnav._core.Estimator``, which holds
 only the reorder window, ``filter.lag``) and writes estimate rows as they
 come, in blocks. Memory is a few chunks per stream, whatever the length of
@@ -18,8 +18,10 @@ been offered, so a row can come a few events after its grid time).
 from __future__ import annotations
 
 import argparse
+import csv
 import heapq
 import importlib
+import itertools
 import math
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -55,46 +57,53 @@ def _rows(
 ) -> Iterator[tuple[float, list[float]]]:
     """(t, row) of one CSV file, in file order, checked as they are read:
     the documented columns first, numbers only, finite, time not going
-    backwards, antenna indices inside the rig (uwb)."""
-    import pandas as pd
+    backwards, antenna indices inside the rig (uwb).
 
-    with path.open("r", encoding="utf-8") as handle:
-        header = [name.strip() for name in handle.readline().rstrip("\r\n").split(",")]
-    if header[: len(columns)] != columns:
-        raise RelnavError(
-            f"expected the header to start with {', '.join(columns)}, got {', '.join(header)}",
-            path,
-            1,
-        )
-    try:
-        reader = pd.read_csv(
-            path, usecols=range(len(columns)), dtype=np.float64, chunksize=chunk_rows
-        )
-    except ValueError as exc:
-        raise RelnavError(str(exc).splitlines()[0], path) from None
-    first_line = 2
-    previous = -math.inf
+    Parsed with the standard library's csv reader, a block of rows at a
+    time: no pandas, so the whole command stays small in memory."""
+    width = len(columns)
     is_uwb = path.stem == "uwb"
-    with reader:
+    with path.open("r", encoding="utf-8", newline="") as handle:
+        reader = csv.reader(handle)
+        header = [name.strip() for name in next(reader, [])]
+        if header[:width] != columns:
+            raise RelnavError(
+                f"expected the header to start with {', '.join(columns)}, got {', '.join(header)}",
+                path,
+                1,
+            )
+        first_line = 2
+        previous = -math.inf
         while True:
-            try:
-                chunk = next(reader)
-            except StopIteration:
+            block = list(itertools.islice(reader, chunk_rows))
+            if not block:
                 return
-            except ValueError as exc:
-                raise RelnavError(f"not a number: {str(exc).splitlines()[0]}", path) from None
-            values = chunk.to_numpy(dtype=np.float64)
+            values = np.empty((len(block), width))
+            for k, row in enumerate(block):
+                if len(row) < width:
+                    raise RelnavError(
+                        f"the row has {len(row)} of the {width} columns (cut short?)",
+                        path,
+                        first_line + k,
+                    )
+                for c in range(width):
+                    try:
+                        values[k, c] = float(row[c])
+                    except ValueError:
+                        raise RelnavError(
+                            f"{columns[c]}: not a number: {row[c].strip()!r}", path, first_line + k
+                        ) from None
             bad = ~np.isfinite(values)
             if bad.any():
-                row, column = (int(i) for i in np.argwhere(bad)[0])
+                row_index, column = (int(i) for i in np.argwhere(bad)[0])
                 raise RelnavError(
-                    f"{columns[column]} is missing or not finite", path, first_line + row
+                    f"{columns[column]} is missing or not finite", path, first_line + row_index
                 )
             t = values[:, 0]
             steps = np.diff(np.concatenate([[previous], t]))
             if (steps < 0).any():
-                row = int(np.argmax(steps < 0))
-                raise RelnavError("time goes backwards", path, first_line + row)
+                row_index = int(np.argmax(steps < 0))
+                raise RelnavError("time goes backwards", path, first_line + row_index)
             if is_uwb:
                 for column, limit, what in (
                     (1, n_requesters, "requester"),
@@ -103,12 +112,12 @@ def _rows(
                     index = values[:, column]
                     wrong = (index != np.round(index)) | (index < 0) | (index >= limit)
                     if wrong.any():
-                        row = int(np.argmax(wrong))
+                        row_index = int(np.argmax(wrong))
                         raise RelnavError(
-                            f"unknown {what} {index[row]:g}: rig.yaml has "
+                            f"unknown {what} {index[row_index]:g}: rig.yaml has "
                             f"{limit} (indices 0..{limit - 1})",
                             path,
-                            first_line + row,
+                            first_line + row_index,
                         )
             previous = float(t[-1])
             first_line += len(values)
