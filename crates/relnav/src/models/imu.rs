@@ -11,7 +11,7 @@
 //! `δθ⁺ = Exp(ω dt)ᵀ δθ − J_r(ω dt) dt δb_g`, `δv⁺ = δv − R [f]× dt δθ − R dt δb_a`,
 //! `δp⁺ = δp + dt δv − ½dt² (R [f]× δθ + R δb_a)`, biases random walks.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::filter::{BlockTransition, Ekf};
 use crate::math::{exp_so3, skew};
@@ -58,13 +58,22 @@ pub fn transition(
     accel_b: &Vector3<f64>,
     dt: f64,
 ) -> BlockTransition {
+    let step = exp_so3(&((gyro_b - x.b_g) * dt));
+    transition_with_step(x, gyro_b, accel_b, dt, &step)
+}
+
+/// As [`transition`], given the step's rotation `Exp((ω − b_g) dt)`.
+fn transition_with_step(
+    x: &NominalState,
+    gyro_b: &Vector3<f64>,
+    accel_b: &Vector3<f64>,
+    dt: f64,
+    step: &UnitQuaternion<f64>,
+) -> BlockTransition {
     let omega_b = gyro_b - x.b_g;
     let f_b = accel_b - x.b_a;
     let r_wb: Matrix3<f64> = *x.q_wb.to_rotation_matrix().matrix();
-    let step_t: Matrix3<f64> = exp_so3(&(omega_b * dt))
-        .to_rotation_matrix()
-        .matrix()
-        .transpose();
+    let step_t: Matrix3<f64> = step.to_rotation_matrix().matrix().transpose();
     let d_vel_d_att = -(r_wb * skew(&f_b));
     let mut f = BlockTransition::default();
     f.add(idx::ATT, idx::ATT, step_t - Matrix3::identity());
@@ -92,14 +101,14 @@ pub fn propagate(
     if dt <= 0.0 {
         return;
     }
-    let f = transition(&ekf.x, gyro_b, accel_b, dt);
+    let step = exp_so3(&((gyro_b - ekf.x.b_g) * dt));
+    let f = transition_with_step(&ekf.x, gyro_b, accel_b, dt, &step);
     let x = &mut ekf.x;
-    let omega_b = gyro_b - x.b_g;
     let f_b = accel_b - x.b_a;
     let a_w = x.q_wb * f_b + GRAVITY_W;
     x.p_tb_w += x.v_tb_w * dt + a_w * (0.5 * dt * dt);
     x.v_tb_w += a_w * dt;
-    x.q_wb *= exp_so3(&(omega_b * dt));
+    x.q_wb *= step;
     x.q_wb.renormalize();
     f.propagate_active(&mut ekf.p, ekf.active_dim);
 
