@@ -184,30 +184,7 @@ fn simulate_flight_camera<'py>(
 ) -> PyResult<(Bound<'py, PyDict>, String)> {
     let (sim, camera) = parse_simulation(sim_json, camera_json)?;
     let log = py.allow_threads(|| simulate_with_camera(&sim, &camera, seed));
-    let out = PyDict::new_bound(py);
-    fn add<'py, const K: usize>(
-        py: Python<'py>,
-        out: &Bound<'py, PyDict>,
-        name: &str,
-        rows: &[[f64; K]],
-    ) -> PyResult<()> {
-        if rows.is_empty() {
-            return Ok(());
-        }
-        let flat: Vec<f64> = rows.iter().flatten().copied().collect();
-        out.set_item(
-            name,
-            PyArray1::from_vec_bound(py, flat).reshape([rows.len(), K])?,
-        )
-    }
-    add(py, &out, "uwb", &log.uwb)?;
-    add(py, &out, "imu", &log.imu)?;
-    add(py, &out, "flow", &log.flow)?;
-    add(py, &out, "rangefinder", &log.rangefinder)?;
-    add(py, &out, "baro", &log.baro)?;
-    add(py, &out, "mag", &log.mag)?;
-    add(py, &out, "target", &log.target)?;
-    add(py, &out, "truth", &log.truth)?;
+    let out = crate::log_streams(py, &log)?;
     let config = relnav::synthetic::estimator_config(&sim);
     let config_json = serde_json::to_string(&config).expect("a config serialises");
     Ok((out, config_json))

@@ -204,28 +204,7 @@ fn simulate_flight<'py>(
 ) -> PyResult<(Bound<'py, PyDict>, String)> {
     let sim = parse_sim(sim_json)?;
     let log = py.allow_threads(|| relnav::sim::simulate(&sim, seed));
-    let out = PyDict::new_bound(py);
-    fn add<'py, const K: usize>(
-        py: Python<'py>,
-        out: &Bound<'py, PyDict>,
-        name: &str,
-        rows: &[[f64; K]],
-    ) -> PyResult<()> {
-        if rows.is_empty() {
-            return Ok(());
-        }
-        let flat: Vec<f64> = rows.iter().flatten().copied().collect();
-        let array = PyArray1::from_vec_bound(py, flat).reshape([rows.len(), K])?;
-        out.set_item(name, array)
-    }
-    add(py, &out, "uwb", &log.uwb)?;
-    add(py, &out, "imu", &log.imu)?;
-    add(py, &out, "flow", &log.flow)?;
-    add(py, &out, "rangefinder", &log.rangefinder)?;
-    add(py, &out, "baro", &log.baro)?;
-    add(py, &out, "mag", &log.mag)?;
-    add(py, &out, "target", &log.target)?;
-    add(py, &out, "truth", &log.truth)?;
+    let out = log_streams(py, &log)?;
     let config = relnav::synthetic::estimator_config(&sim);
     let config_json = serde_json::to_string(&config).expect("a config serialises");
     Ok((out, config_json))
@@ -249,6 +228,24 @@ fn add_rows<'py, const K: usize>(
         name,
         PyArray1::from_vec_bound(py, flat).reshape([rows.len(), K])?,
     )
+}
+
+/// Every stream of a simulated log, and its truth, as arrays in the log
+/// format's columns (`simulate_flight` and friends return this).
+pub(crate) fn log_streams<'py>(
+    py: Python<'py>,
+    log: &relnav::sim::SimLog,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new_bound(py);
+    add_rows(py, &out, "uwb", &log.uwb)?;
+    add_rows(py, &out, "imu", &log.imu)?;
+    add_rows(py, &out, "flow", &log.flow)?;
+    add_rows(py, &out, "rangefinder", &log.rangefinder)?;
+    add_rows(py, &out, "baro", &log.baro)?;
+    add_rows(py, &out, "mag", &log.mag)?;
+    add_rows(py, &out, "target", &log.target)?;
+    add_rows(py, &out, "truth", &log.truth)?;
+    Ok(out)
 }
 
 /// Flies scenario `name` of `relnav::sim::scenarios` with noise from
@@ -312,16 +309,8 @@ fn simulate_scenario<'py>(
     let flight = py
         .allow_threads(|| fly(&built.flight, seed))
         .map_err(|e| PyValueError::new_err(format!("scenario {name}: {e}")))?;
-    let out = PyDict::new_bound(py);
     let log = &flight.log;
-    add_rows(py, &out, "uwb", &log.uwb)?;
-    add_rows(py, &out, "imu", &log.imu)?;
-    add_rows(py, &out, "flow", &log.flow)?;
-    add_rows(py, &out, "rangefinder", &log.rangefinder)?;
-    add_rows(py, &out, "baro", &log.baro)?;
-    add_rows(py, &out, "mag", &log.mag)?;
-    add_rows(py, &out, "target", &log.target)?;
-    add_rows(py, &out, "truth", &log.truth)?;
+    let out = log_streams(py, log)?;
     add_rows(py, &out, "reference", &flight.reference)?;
     add_rows(py, &out, "target_path", &flight.target_path)?;
     /// `rig.yaml` with the camera's mounting after the engine's keys.

@@ -169,6 +169,50 @@ impl Priors {
     }
 }
 
+/// Levenberg-damped Gauss–Newton on (p_tb_w, yaw) from `p`, `yaw`, the
+/// ranges weighted by `weight(residual)`, until the step is below `tolerance`.
+fn gauss_newton(
+    burst: &[BurstRange],
+    q_ref: &UnitQuaternion<f64>,
+    priors: &Priors,
+    mut p: Vector3<f64>,
+    mut yaw: f64,
+    weight: impl Fn(f64) -> f64,
+    tolerance: f64,
+) -> (Vector3<f64>, f64) {
+    for _ in 0..ITERATIONS {
+        let mut normal = Matrix4::<f64>::zeros();
+        let mut rhs = Vector4::<f64>::zeros();
+        for (r, g) in residual_and_gradient(burst, q_ref, &p, yaw) {
+            let w = weight(r);
+            normal += g * g.transpose() * w;
+            rhs += g * (r * w);
+        }
+        // Ranges are weighted as if their σ were HUBER_THRESHOLD.
+        priors.add_to(
+            &mut normal,
+            &mut rhs,
+            &p,
+            yaw,
+            HUBER_THRESHOLD * HUBER_THRESHOLD,
+        );
+        // Levenberg damping keeps the step sane where the geometry is weak
+        // (yaw from short lever arms).
+        for k in 0..4 {
+            normal[(k, k)] += 1e-6 + 1e-3 * normal[(k, k)];
+        }
+        let Some(step) = normal.cholesky().map(|c| c.solve(&rhs)) else {
+            break;
+        };
+        p += step.fixed_rows::<3>(0);
+        yaw += step[3];
+        if step.norm() < tolerance {
+            break;
+        }
+    }
+    (p, yaw)
+}
+
 /// Solves for position and yaw from a burst, or `None` when the burst cannot
 /// determine them (fewer than four ranges or three distinct pairs).
 pub fn multilaterate(
@@ -214,37 +258,8 @@ pub fn multilaterate(
                 if let Some(h) = height {
                     p.z = h.z;
                 }
-                let mut yaw = std::f64::consts::TAU * iy as f64 / START_YAWS as f64;
-                for _ in 0..ITERATIONS {
-                    let mut normal = Matrix4::<f64>::zeros();
-                    let mut rhs = Vector4::<f64>::zeros();
-                    for (r, g) in residual_and_gradient(burst, q_ref, &p, yaw) {
-                        let w = huber_weight(r);
-                        normal += g * g.transpose() * w;
-                        rhs += g * (r * w);
-                    }
-                    // Ranges are weighted as if their σ were HUBER_THRESHOLD.
-                    priors.add_to(
-                        &mut normal,
-                        &mut rhs,
-                        &p,
-                        yaw,
-                        HUBER_THRESHOLD * HUBER_THRESHOLD,
-                    );
-                    // Levenberg damping keeps the step sane where the
-                    // geometry is weak (yaw from short lever arms).
-                    for k in 0..4 {
-                        normal[(k, k)] += 1e-6 + 1e-3 * normal[(k, k)];
-                    }
-                    let Some(step) = normal.cholesky().map(|c| c.solve(&rhs)) else {
-                        break;
-                    };
-                    p += step.fixed_rows::<3>(0);
-                    yaw += step[3];
-                    if step.norm() < 1e-6 {
-                        break;
-                    }
-                }
+                let yaw = std::f64::consts::TAU * iy as f64 / START_YAWS as f64;
+                let (p, yaw) = gauss_newton(burst, q_ref, priors, p, yaw, huber_weight, 1e-6);
                 let cost = robust_cost(burst, q_ref, &p, yaw, priors);
                 if cost.is_finite() && best.is_none_or(|(c, _, _)| cost < c) {
                     best = Some((cost, p, yaw));
@@ -252,36 +267,16 @@ pub fn multilaterate(
             }
         }
     }
-    let (_, mut p, mut yaw) = best?;
+    let (_, p, yaw) = best?;
     // Refine on the inliers of the best start alone.
-    for _ in 0..ITERATIONS {
-        let mut normal = Matrix4::<f64>::zeros();
-        let mut rhs = Vector4::<f64>::zeros();
-        for (r, g) in residual_and_gradient(burst, q_ref, &p, yaw) {
-            if r.abs() <= INLIER_THRESHOLD {
-                normal += g * g.transpose();
-                rhs += g * r;
-            }
+    let inlier = |r: f64| {
+        if r.abs() <= INLIER_THRESHOLD {
+            1.0
+        } else {
+            0.0
         }
-        priors.add_to(
-            &mut normal,
-            &mut rhs,
-            &p,
-            yaw,
-            HUBER_THRESHOLD * HUBER_THRESHOLD,
-        );
-        for k in 0..4 {
-            normal[(k, k)] += 1e-6 + 1e-3 * normal[(k, k)];
-        }
-        let Some(step) = normal.cholesky().map(|c| c.solve(&rhs)) else {
-            break;
-        };
-        p += step.fixed_rows::<3>(0);
-        yaw += step[3];
-        if step.norm() < 1e-7 {
-            break;
-        }
-    }
+    };
+    let (p, yaw) = gauss_newton(burst, q_ref, priors, p, yaw, inlier, 1e-7);
     let (mut sum_sq, mut inliers) = (0.0, 0usize);
     let mut information = Matrix4::<f64>::zeros();
     let mut bias_gradient = SMatrix::<f64, 4, MAX_BIAS_PAIRS>::zeros();
