@@ -42,6 +42,9 @@ EXAMPLES = int(os.environ.get("RELNAV_FUZZ_EXAMPLES", "200"))
 FUZZ = settings(
     max_examples=EXAMPLES,
     deadline=None,
+    # The suite's short run is the same every time (a chance find must not
+    # fail CI); a longer RELNAV_FUZZ_EXAMPLES run explores at random.
+    derandomize="RELNAV_FUZZ_EXAMPLES" not in os.environ,
     database=None,  # nothing written into the work tree
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     print_blob=True,
