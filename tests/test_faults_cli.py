@@ -76,8 +76,11 @@ def test_the_json_holds_every_number_the_table_shows(study) -> None:
         assert cells[2] == f"{entry['rmse_3d_mean']:.4f}", name
         assert cells[3] == f"{entry['ratio_to_clean_mean']:.2f}", name
         assert cells[4].startswith(f"{entry['nees_mean'][0]:.2f} "), name
-        assert cells[5:8] == [str(entry["counts"][0][key]) for key in ("late", "invalid", "gated")]
-        assert cells[8] == str(sum(entry["restarts"])), name
+        windows = entry["nees_windows"][0]
+        in_band = sum(w["in_band"] for w in windows)
+        assert cells[5].startswith(f"{in_band}/{len(windows)} "), name
+        assert cells[6:9] == [str(entry["counts"][0][key]) for key in ("late", "invalid", "gated")]
+        assert cells[9] == str(sum(entry["restarts"])), name
     assert document["scenarios"]["clean"]["ratio_to_clean"] == [1.0]
 
 
@@ -93,6 +96,16 @@ def test_the_table_meets_issue_6(study) -> None:
     assert outage["max_error_after_recovery_window"][0] < RECOVERY_BOUND_M
     assert outage["outage_max_error"][0] < 0.5, "the outage is bounded by the other sensors"
     assert scenarios["late-beyond-window"]["counts"][0]["late"] > 0
+    # NEES throughout: no window of the fault flights is more overconfident
+    # than the clean flight's worst by more than a quarter (the bias flight
+    # used to reach 15-47 while its biases were learned).
+    worst_clean = max(w["nees"] for w in scenarios["clean"]["nees_windows"][0])
+    for name in ("nlos-10", "blocked-responder", "bias-0.3-online", "uwb-outage-5s"):
+        windows = scenarios[name]["nees_windows"][0]
+        assert windows[0]["from"] == faults.SETTLE_S and windows[-1]["to"] == 120.0
+        worst = max(w["nees"] for w in windows)
+        assert worst <= 1.25 * worst_clean, f"{name}: a window's NEES {worst:.2f}"
+        assert scenarios[name]["nees_in_band"] == [True], name
     assert scenarios["late-bursts"]["counts"][0]["late"] == 0
 
 

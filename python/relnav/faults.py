@@ -56,6 +56,12 @@ __all__ = [
 CLEAN = "clean"
 """The reference scenario: the same flights with no fault."""
 
+NEES_WINDOW_S = 20.0
+"""NEES is also scored window by window (from ``SETTLE_S``, this long, the
+last one shorter): a filter consistent on average can still be
+overconfident for a while (learning biases, after an outage), and issue 6
+asks for NEES in band throughout."""
+
 SETTLE_S = 5.0
 """Scores start here, s after take-off: the start-up transient is not a fault
 (the engine's tests use the same, ``crates/relnav/tests/robustness.rs``)."""
@@ -103,6 +109,8 @@ class ScenarioResult:
         ratio: ``rmse_3d`` over the clean flight's with the same seed.
         nees: mean NEES (3 dof), whether it is
             inside the 95% band of a consistent filter, and that band.
+        nees_windows: per seed, the windows of ``NEES_WINDOW_S`` with their
+            mean NEES, band and whether it is inside.
         counts: engine counters summed over sensors: late, invalid, gated.
         restarts: how often the filter restarted from multilateration.
         extra: scenario-specific scores (outage, second half), per seed.
@@ -117,6 +125,7 @@ class ScenarioResult:
     nees: list[float] = field(default_factory=list)
     nees_in_band: list[bool] = field(default_factory=list)
     nees_band: list[float] | None = None
+    nees_windows: list[list[dict[str, Any]]] = field(default_factory=list)
     counts: list[dict[str, int]] = field(default_factory=list)
     restarts: list[int] = field(default_factory=list)
     extra: dict[str, list[Any]] = field(default_factory=dict)
@@ -136,6 +145,7 @@ class ScenarioResult:
             "nees_mean": self.nees,
             "nees_in_band": self.nees_in_band,
             "nees_band": self.nees_band,
+            "nees_windows": self.nees_windows,
             "counts": self.counts,
             "restarts": self.restarts,
             **self.extra,
@@ -294,6 +304,7 @@ def _fly(
     result.nees.append(scores["nees_mean"])
     result.nees_in_band.append(bool(scores["nees_in_band"]))
     result.nees_band = scores["nees_band"]
+    result.nees_windows.append(_nees_windows(flight, columns, result.duration))
     result.counts.append(
         {key: sum(int(row.get(key, 0)) for row in counters.values()) for key in _COUNTS}
     )
@@ -317,6 +328,28 @@ def _flight(est: np.ndarray, columns: Sequence[str], truth: np.ndarray) -> _Flig
         [np.interp(t, t_est, est[:, index[name]]) for name in ("var_px", "var_py", "var_pz")]
     )
     return _Flight(est, truth, t, truth[keep, 1:4] - p_est, np.sqrt(np.maximum(variances, 0.0)))
+
+
+def _nees_windows(flight: _Flight, columns: Sequence[str], duration: float) -> list[dict[str, Any]]:
+    """NEES over consecutive windows of ``NEES_WINDOW_S`` from ``SETTLE_S``,
+    each with the band of the independent samples it is worth."""
+    edges = [*np.arange(SETTLE_S, duration, NEES_WINDOW_S), duration]
+    windows = []
+    for start, end in zip(edges[:-1], edges[1:]):
+        if end - start < 0.5 * NEES_WINDOW_S and windows:
+            windows[-1]["to"] = float(end)  # a short tail joins the last window
+            start = windows.pop()["from"]
+        scores = evaluate(flight.est, columns, flight.truth, [float(start), float(end)])
+        windows.append(
+            {
+                "from": float(start),
+                "to": float(end),
+                "nees": scores["nees_mean"],
+                "band": scores["nees_band"],
+                "in_band": bool(scores["nees_in_band"]),
+            }
+        )
+    return windows
 
 
 def _second_half(flight: _Flight, columns: Sequence[str], duration: float) -> dict[str, Any]:
@@ -395,18 +428,24 @@ def format_table(results: Sequence[ScenarioResult], seeds: Sequence[int]) -> str
         "ratio: to the clean flight of the same seed, mean over seeds; NEES: mean over the "
         "flight (3 dof), mean over seeds, and the seeds whose NEES lies in its 95% band "
         "(the band of the independent samples the time-correlated series is worth; "
-        f"clean flight, first seed: [{low:.2f}, {high:.2f}]); counts: per flight, mean over "
+        f"clean flight, first seed: [{low:.2f}, {high:.2f}]); NEES windows: the "
+        f"{NEES_WINDOW_S:g} s windows from {SETTLE_S:g} s whose NEES lies in its own band, "
+        "over all seeds, and the range of the windows' NEES; counts: per flight, mean over "
         "seeds, all sensors; restarts: "
         f"total over the {n} flight{'s' if n != 1 else ''}."
     )
     header = (
-        "| scenario | description | RMSE [m] | ratio | NEES | late | invalid | gated "
-        "| restarts | fault-specific |"
+        "| scenario | description | RMSE [m] | ratio | NEES | NEES windows | late | invalid "
+        "| gated | restarts | fault-specific |"
     )
-    lines = [intro, "", header, "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [intro, "", header, "|---|---|---|---|---|---|---|---|---|---|---|"]
     for result in results:
         counts = {key: _mean([c[key] for c in result.counts]) for key in _COUNTS}
         in_band = sum(result.nees_in_band)
+        windows = [w for seed in result.nees_windows for w in seed]
+        windows_in_band = sum(w["in_band"] for w in windows)
+        lowest = min((w["nees"] for w in windows), default=math.nan)
+        worst = max((w["nees"] for w in windows), default=math.nan)
         lines.append(
             "| "
             + " | ".join(
@@ -416,6 +455,7 @@ def format_table(results: Sequence[ScenarioResult], seeds: Sequence[int]) -> str
                     _mean_sd(result.rmse_3d),
                     f"{_mean(result.ratio):.2f}",
                     f"{_mean(result.nees):.2f} ({in_band}/{n})",
+                    f"{windows_in_band}/{len(windows)} ({lowest:.2f}–{worst:.2f})",
                     *(f"{counts[key]:.0f}" for key in _COUNTS),
                     f"{sum(result.restarts)}",
                     _detail(result),

@@ -211,6 +211,23 @@ impl Ekf {
         gate: f64,
         loss: RobustLoss,
     ) -> Outcome {
+        self.update_considering(innovation, h, r, gate, loss, 0..0)
+    }
+
+    /// As [`Ekf::update_robust`], with the error states `consider` held
+    /// (Schmidt's consider update): their uncertainty enters `S` and their
+    /// correlations with the others are kept, but their gain rows are zero,
+    /// so they are neither corrected nor made more certain. The Joseph form
+    /// is exact for this gain too, so `P` stays the covariance of the error.
+    pub fn update_considering<const M: usize>(
+        &mut self,
+        innovation: &SVector<f64, M>,
+        h: &ErrJac<M>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+        loss: RobustLoss,
+        consider: std::ops::Range<usize>,
+    ) -> Outcome {
         if !innovation.iter().all(|v| v.is_finite()) || !h.iter().all(|v| v.is_finite()) {
             return Outcome::Invalid;
         }
@@ -255,7 +272,10 @@ impl Ekf {
             chol = c;
         }
         // K = U S⁻¹, computed as (S⁻¹ Uᵀ)ᵀ since S is symmetric.
-        let k: SMatrix<f64, ERR_DIM, M> = chol.solve(&u.transpose()).transpose();
+        let mut k: SMatrix<f64, ERR_DIM, M> = chol.solve(&u.transpose()).transpose();
+        for i in consider.start..consider.end.min(ERR_DIM) {
+            k.row_mut(i).fill(0.0);
+        }
         let ks: SMatrix<f64, ERR_DIM, M> = k * s;
         let dx: ErrVec = k * innovation;
         let entry = |r: usize, c: usize| -> f64 {
@@ -355,6 +375,42 @@ mod tests {
         assert!((ekf.p - expected).abs().max() < 1e-10);
         let dx = k * nu;
         assert!((ekf.x.p_tb_w.x - dx[6]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn consider_update_is_the_joseph_form_of_the_gain_with_held_rows_zero() {
+        let p0 = random_spd(3) * 0.01;
+        let mut h = ErrJac::<1>::zeros();
+        for (j, v) in [(6, 0.6), (7, -0.3), (8, 0.74), (0, 0.1), (20, 1.0)] {
+            h[(0, j)] = v;
+        }
+        let r = SMatrix::<f64, 1, 1>::new(0.0009);
+        let nu = SVector::<f64, 1>::new(0.05);
+        let mut ekf = Ekf::new(NominalState::default(), p0);
+        let held = 20..28;
+        let outcome =
+            ekf.update_considering(&nu, &h, &r, f64::INFINITY, RobustLoss::None, held.clone());
+        assert!(matches!(outcome, Outcome::Fused(_)));
+        // Dense reference: K = P Hᵀ S⁻¹ with the held rows zeroed, Joseph form.
+        let s = (h * p0 * h.transpose() + r)[(0, 0)];
+        let mut k = p0 * h.transpose() / s;
+        for i in held.clone() {
+            k[(i, 0)] = 0.0;
+        }
+        let i_kh = ErrCov::identity() - k * h;
+        let expected = i_kh * p0 * i_kh.transpose() + k * r * k.transpose();
+        assert!((ekf.p - expected).abs().max() < 1e-12);
+        // Held states: estimate unchanged, their block of P unchanged.
+        assert!(ekf.x.range_bias.iter().all(|&b| b == 0.0));
+        for i in held.clone() {
+            for j in held.clone() {
+                assert_eq!(ekf.p[(i, j)], p0[(i, j)]);
+            }
+        }
+        // Without holding, the bias is corrected and made more certain.
+        let mut free = Ekf::new(NominalState::default(), p0);
+        free.update(&nu, &h, &r, f64::INFINITY);
+        assert!(free.x.range_bias[0] != 0.0 && free.p[(20, 20)] < p0[(20, 20)]);
     }
 
     #[test]

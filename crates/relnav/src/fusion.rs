@@ -65,6 +65,18 @@ const START_UNBOUNDED_VARIANCE: f64 = 25.0;
 const START_YAW_SIGMA_FLOOR: f64 = 0.02;
 /// σ of the rangefinder-derived height used by the start, m.
 const INIT_HEIGHT_SIGMA: f64 = 0.05;
+/// Distance the MAV must travel from its start before the per-pair range
+/// biases are learned, m. Until then they are consider states (their
+/// uncertainty is in every range update, the gain on them is zero): in a
+/// hover the pairs' geometry does not change, so biases and position are
+/// not separable — with two responders and the MAV near their axis the
+/// crossing position is only bounded through the biases' prior — and an
+/// EKF that estimates them there linearises its way to an overconfident,
+/// wrong split between the two.
+pub const BIAS_LEARNING_TRAVEL: f64 = 1.0;
+/// Smallest horizontal share of the magnetic field (and of its reading)
+/// that gives a heading at the start.
+const MIN_HORIZONTAL_FIELD: f64 = 0.2;
 /// Target attitude is not extrapolated further than this past its last message, s.
 const TARGET_EXTRAPOLATION_LIMIT: f64 = 0.5;
 /// Gyro readings beyond this are not a multirotor's, rad/s (≈ 5700°/s).
@@ -180,6 +192,9 @@ pub struct Engine {
     burst: [(f64, BurstRange); BURST_CAPACITY],
     burst_len: usize,
     latest_rangefinder: Option<(f64, f64)>,
+    /// The last valid magnetometer reading, `(t, m_b)`: the heading of the
+    /// start.
+    latest_mag: Option<(f64, Vector3<f64>)>,
     latest_attitude: Option<UnitQuaternion<f64>>,
     baro_started: bool,
     yaw_offset_active: bool,
@@ -191,6 +206,10 @@ pub struct Engine {
     uwb_gated_history: u64,
     restarts: u32,
     carried: Option<Ekf>,
+    /// Where the MAV started while the range biases are still held (a
+    /// consider state), `None` once they are learned: see
+    /// [`BIAS_LEARNING_TRAVEL`].
+    bias_hold_from: Option<Vector3<f64>>,
     /// Keep [`Engine::last_prior`] up to date (for smoothers; off by default).
     record_priors: bool,
     last_prior: Option<(f64, Ekf)>,
@@ -289,6 +308,7 @@ impl Engine {
             burst: [(0.0, empty_range); BURST_CAPACITY],
             burst_len: 0,
             latest_rangefinder: None,
+            latest_mag: None,
             latest_attitude: None,
             baro_started: false,
             yaw_offset_active: false,
@@ -299,6 +319,7 @@ impl Engine {
             uwb_gated_history: 0,
             restarts: 0,
             carried: None,
+            bias_hold_from: None,
             record_priors: false,
             last_prior: None,
         })
@@ -694,6 +715,7 @@ impl Engine {
                 if !is_finite3(&mag_b) {
                     return Outcome::Invalid;
                 }
+                self.latest_mag = Some((t, mag_b));
                 if !self.initialized {
                     return Outcome::Skipped;
                 }
@@ -766,12 +788,27 @@ impl Engine {
         }
         self.predict_to(t);
         let outcome = match uwb_range::innovation(&self.ekf.x, &geometry, range) {
-            Some((nu, h)) => {
+            Some((mut nu, h)) => {
                 let sigma = self.config.noise.uwb_range;
-                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let mut r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                if let Some((excess, variance)) =
+                    uwb_range::second_order(&self.ekf.x, &geometry, &self.ekf.p)
+                {
+                    nu[0] -= excess;
+                    r[(0, 0)] += variance;
+                }
                 let gate = self.settings.gate_1d[Sensor::Uwb.index()];
+                let held = match self.bias_hold_from {
+                    Some(from) if (self.ekf.x.p_tb_w - from).norm() < BIAS_LEARNING_TRAVEL => {
+                        idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
+                    }
+                    _ => {
+                        self.bias_hold_from = None;
+                        0..0
+                    }
+                };
                 self.ekf
-                    .update_robust(&nu, &h, &r, gate, self.settings.uwb_loss)
+                    .update_considering(&nu, &h, &r, gate, self.settings.uwb_loss, held)
             }
             None => Outcome::Invalid,
         };
@@ -797,23 +834,44 @@ impl Engine {
         self.burst_len = 0;
     }
 
-    /// Reference attitude for the start: the AHRS in the kinematic model,
-    /// else levelled from the last accelerometer sample (yaw zero).
-    fn reference_attitude(&self) -> UnitQuaternion<f64> {
+    /// The attitude to start from, and whether its yaw is known: roll and
+    /// pitch from gravity in the specific force, the heading from a
+    /// magnetometer reading taken since `since` (the inertial model; the
+    /// kinematic model's AHRS heading may be far off, so its yaw stays
+    /// free).
+    fn reference_attitude_and_heading(&self, since: f64) -> (UnitQuaternion<f64>, bool) {
         match (
             self.settings.motion_model,
             self.latest_attitude,
             self.last_imu,
         ) {
-            (MotionModel::Kinematic, Some(q), _) => q,
+            (MotionModel::Kinematic, Some(q), _) => (q, false),
             (_, _, Some((_, _, f_b))) if f_b.norm() > 1.0 => {
                 let roll = f_b.y.atan2(f_b.z);
                 let pitch = (-f_b.x).atan2((f_b.y * f_b.y + f_b.z * f_b.z).sqrt());
-                UnitQuaternion::from_euler_angles(roll, pitch, 0.0)
+                let level = UnitQuaternion::from_euler_angles(roll, pitch, 0.0);
+                match self.heading_from_mag(&level, since) {
+                    Some(yaw) => (yaw_rotation(yaw) * level, true),
+                    None => (level, false),
+                }
             }
-            (_, Some(q), _) => q,
-            _ => UnitQuaternion::identity(),
+            (_, Some(q), _) => (q, false),
+            _ => (UnitQuaternion::identity(), false),
         }
+    }
+
+    /// Yaw ψ with `Rz(ψ) · level · m_b` along the field `m_w` horizontally,
+    /// from the last magnetometer reading since `since`; `None` without one
+    /// or when the field or the reading is (nearly) vertical.
+    fn heading_from_mag(&self, level: &UnitQuaternion<f64>, since: f64) -> Option<f64> {
+        let (_, mag_b) = self.latest_mag.filter(|(t, _)| *t >= since)?;
+        let m_l = level * mag_b;
+        let m_w = self.settings.mag_field_w;
+        let horizontal = |v: &Vector3<f64>| v.x.hypot(v.y) / v.norm().max(f64::MIN_POSITIVE);
+        if horizontal(&m_w) < MIN_HORIZONTAL_FIELD || horizontal(&m_l) < MIN_HORIZONTAL_FIELD {
+            return None;
+        }
+        Some(m_w.y.atan2(m_w.x) - m_l.y.atan2(m_l.x))
     }
 
     fn collect_for_start(&mut self, t: f64, pair: PairGeometry, range: f64) {
@@ -868,7 +926,7 @@ impl Engine {
         if !enough {
             return;
         }
-        let q_ref = self.reference_attitude();
+        let (q_ref, heading_known) = self.reference_attitude_and_heading(t - INIT_WINDOW);
         let height = self.latest_rangefinder.and_then(|(t_rf, l)| {
             let cos_tilt = q_ref.to_rotation_matrix().matrix()[(2, 2)];
             (t - t_rf < INIT_WINDOW && cos_tilt > 0.5).then_some(HeightPrior {
@@ -876,12 +934,17 @@ impl Engine {
                 sigma: INIT_HEIGHT_SIGMA,
             })
         });
-        // Yaw stays free: an AHRS's heading before take-off can be tenths
-        // of a radian off (seen on the paper's logs), enough to pull the
-        // start into the mirror image of two distant responders.
+        // With a magnetometer heading, yaw is known to the configured σ:
+        // left free, two responders and small lever arms determine it so
+        // poorly (σ ~ 1 rad) that unknown range biases move the start by
+        // far more than their linearised effect, and the filter starts
+        // inconsistent. An AHRS's heading (the kinematic model) stays free:
+        // before take-off it can be tenths of a radian off (seen on the
+        // paper's logs), enough to pull the start into the mirror image of
+        // two distant responders.
         let priors = Priors {
             height,
-            yaw_sigma: None,
+            yaw_sigma: heading_known.then_some(self.config.initial.yaw_sigma),
         };
         let Some(start) = multilaterate(&ranges, &q_ref, &priors) else {
             return;
@@ -969,6 +1032,10 @@ impl Engine {
             set(&mut p, idx::YAW_OFFSET, s.yaw_sigma);
             self.yaw_offset_active = true;
         }
+        // Biases learned before a restart stay learned; fresh ones are held
+        // until the MAV has moved.
+        self.bias_hold_from =
+            (self.settings.estimate_range_bias && self.carried.is_none()).then_some(start.p_tb_w);
         if let Some(previous) = self.carried.take() {
             x.b_g = previous.x.b_g;
             x.b_a = previous.x.b_a;

@@ -104,6 +104,74 @@ fn uwb_range_jacobian() {
 }
 
 #[test]
+fn uwb_range_second_order_terms_match_sampling() {
+    // Mean and variance of d(x ⊕ δx) − d(x) over δx ~ N(0, P), sampled,
+    // against the second-order terms: the mean excess is ½ tr(M P_rr) and the
+    // variance u P_rr uᵀ + ½ tr(M P_rr M P_rr), to the sampling error. The
+    // MAV sits on the axis through the responder, 0.25 m uncertain across
+    // it, where the range is flat and the first-order model says little.
+    // (Further out, at σ ~ ‖r‖/4, the second-order mean is ~30% high.)
+    use rand_distr::{Distribution, StandardNormal};
+    let x = NominalState {
+        q_wb: UnitQuaternion::from_euler_angles(0.02, -0.03, 0.4),
+        p_tb_w: Vector3::new(2.0, 0.0, 0.9),
+        ..NominalState::default()
+    };
+    let pair = PairGeometry {
+        a_i_b: Vector3::new(0.275, -0.275, 0.0),
+        a_j_t: Vector3::new(0.5, 0.0, 1.75),
+        q_wt: UnitQuaternion::identity(),
+        offset: 0.0,
+        bias_slot: None,
+    };
+    let mut p = relnav::state::ErrCov::zeros();
+    let sigmas = [
+        (idx::POS, 0.1),
+        (idx::POS + 1, 0.25),
+        (idx::POS + 2, 0.05),
+        (idx::ATT + 2, 0.2),
+    ];
+    for &(i, sigma) in &sigmas {
+        p[(i, i)] = sigma * sigma;
+    }
+    let (d0, u) = uwb_range::predict(&x, &pair).unwrap();
+    let (excess, extra_variance) = uwb_range::second_order(&x, &pair, &p).unwrap();
+    let (_, h) = uwb_range::innovation(&x, &pair, d0).unwrap();
+    let first_order_variance = (h * p * h.transpose())[(0, 0)];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let n = 200_000;
+    let (mut sum, mut sum_sq) = (0.0, 0.0);
+    for _ in 0..n {
+        let mut dx = ErrVec::zeros();
+        for &(i, sigma) in &sigmas {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            dx[i] = sigma * z;
+        }
+        let mut y = x.clone();
+        y.inject(&dx);
+        let dd = uwb_range::predict(&y, &pair).unwrap().0 - d0;
+        sum += dd;
+        sum_sq += dd * dd;
+    }
+    let mean = sum / n as f64;
+    let variance = sum_sq / n as f64 - mean * mean;
+    assert!(u.norm() > 0.99);
+    assert!(
+        excess > 0.01,
+        "the crossing uncertainty lengthens the range: {excess}"
+    );
+    assert!(
+        (mean - excess).abs() < 0.15 * excess,
+        "mean {mean:.4} vs {excess:.4}"
+    );
+    let predicted = first_order_variance + extra_variance;
+    assert!(
+        (variance - predicted).abs() < 0.15 * variance,
+        "variance {variance:.5} vs {predicted:.5} (first order alone {first_order_variance:.5})"
+    );
+}
+
+#[test]
 fn uwb_range_matches_geometry() {
     // The predicted range is the distance between the antennas placed in w:
     // a lever arm rotated the wrong way would not match.

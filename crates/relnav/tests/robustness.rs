@@ -104,6 +104,30 @@ fn online_range_biases_converge_to_the_bias_free_accuracy() {
 }
 
 #[test]
+fn the_covariance_stays_honest_while_the_biases_are_learned() {
+    // NEES window by window from take-off, not only once the biases have
+    // converged: held as consider states until the MAV has moved, they keep
+    // the hover from splitting position and biases overconfidently (mean
+    // NEES 15-47 over 5-15 s before).
+    let s = scenario("bias-0.3-online");
+    let runs: Vec<_> = (0..SEEDS).map(|seed| run(&s, seed)).collect();
+    let mut from = SETTLE;
+    while from < 120.0 {
+        let to = (from + 20.0).min(120.0);
+        let nees = runs
+            .iter()
+            .map(|(log, result)| score(&result.rows, &log.truth, from, to).unwrap().nees_mean)
+            .sum::<f64>()
+            / SEEDS as f64;
+        assert!(
+            (1.5..5.0).contains(&nees),
+            "NEES {nees:.2} over {from}-{to} s"
+        );
+        from = to;
+    }
+}
+
+#[test]
 fn a_five_second_uwb_outage_stays_bounded_and_recovers_within_two_seconds() {
     let s = scenario("uwb-outage-5s");
     for seed in 0..SEEDS {

@@ -10,11 +10,25 @@
 //! Jacobian, with `r` the antenna-to-antenna vector in w and `u = r/‖r‖`:
 //! `∂d/∂δp = uᵀ`, `∂d/∂δθ = −uᵀ R_wb [a_i_b]×`, `∂d/∂δΔ_ij = 1`.
 //! Singular case: antennas closer than [`MIN_SEPARATION`] (no direction).
+//!
+//! Second order ([`second_order`]): the range is curved across the line of
+//! sight, `∂²d/∂r² = (I − u uᵀ)/‖r‖`, so with `r` uncertain by `P_rr` its
+//! mean exceeds `d(r̂)` by `½ tr(M P_rr)` and its variance grows by
+//! `½ tr(M P_rr M P_rr)`, `M = (I − u uᵀ)/‖r‖`, plus the mean of the
+//! rotated lever arm under attitude uncertainty (the Gaussian second-order
+//! filter: Gelb, *Applied Optimal Estimation*, 1974, §6.1; Bar-Shalom, Li,
+//! Kirubarajan 2001, §10.3.3). Negligible once the position is known to
+//! centimetres; at a start that is uncertain across the line of sight (two
+//! responders and the MAV near their axis, where the range is flat in the
+//! crossing direction) it keeps the filter from taking the range's slope
+//! at the estimate for information it does not have.
 
 use nalgebra::{SVector, UnitQuaternion, Vector3};
 
 use crate::math::skew;
-use crate::state::{idx, ErrJac, NominalState, MAX_BIAS_PAIRS};
+use nalgebra::Matrix3;
+
+use crate::state::{idx, ErrCov, ErrJac, NominalState, MAX_BIAS_PAIRS};
 
 /// Below this antenna separation the range has no usable direction, m.
 pub const MIN_SEPARATION: f64 = 1e-3;
@@ -64,4 +78,33 @@ pub fn innovation(
         h[(0, idx::RANGE_BIAS + k)] = 1.0;
     }
     Some((SVector::<f64, 1>::new(range - predicted), h))
+}
+
+/// The second-order terms of the range at `x` with error covariance `p`:
+/// `(½ tr(M P_rr) + uᵀ E[r − r̂], ½ tr(M P_rr M P_rr))`, the expected
+/// excess of the range over `d(x̂)` (m) and the variance it adds (m²), where
+/// `P_rr` is the covariance of the antenna-to-antenna vector from position
+/// and attitude (`∂r/∂δp = I`, `∂r/∂δθ = −R_wb [a_i_b]×`) and
+/// `E[r − r̂] = R_wb ½ (P_θθ − tr(P_θθ) I) a_i_b` the mean of the rotated
+/// lever arm. `None` in the singular case.
+pub fn second_order(x: &NominalState, pair: &PairGeometry, p: &ErrCov) -> Option<(f64, f64)> {
+    let r_w = x.p_tb_w + x.q_wb * pair.a_i_b - pair.q_wt * pair.a_j_t;
+    let distance = r_w.norm();
+    if distance < MIN_SEPARATION {
+        return None;
+    }
+    let u = r_w / distance;
+    let j_theta = -(x.q_wb.to_rotation_matrix().matrix() * skew(&pair.a_i_b));
+    let p_pp = p.fixed_view::<3, 3>(idx::POS, idx::POS).into_owned();
+    let p_tp = p.fixed_view::<3, 3>(idx::ATT, idx::POS).into_owned();
+    let p_tt = p.fixed_view::<3, 3>(idx::ATT, idx::ATT).into_owned();
+    let cross = j_theta * p_tp;
+    let p_rr: Matrix3<f64> =
+        p_pp + cross + cross.transpose() + j_theta * p_tt * j_theta.transpose();
+    let m = (Matrix3::identity() - u * u.transpose()) / distance;
+    let mp = m * p_rr;
+    // The lever arm's own curvature: R exp(δθ) a ≈ R (a + δθ × a + ½ δθ ×
+    // (δθ × a)), whose mean is R ½ (P_θθ − tr(P_θθ) I) a.
+    let arm_mean = x.q_wb * ((p_tt - Matrix3::identity() * p_tt.trace()) * pair.a_i_b * 0.5);
+    Some((0.5 * mp.trace() + u.dot(&arm_mean), 0.5 * (mp * mp).trace()))
 }
