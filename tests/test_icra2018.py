@@ -31,14 +31,12 @@ needs_data = pytest.mark.skipif(
 )
 LOG_NAMES = list(yaml.safe_load((DATA / "MANIFEST.yaml").read_text())["logs"]) if HAVE_DATA else []
 
-# The issue's bounds on the 3D RMSE ratio to the onboard estimator.
+# The issue's bounds on the 3D RMSE ratio to the onboard estimator, for
+# every log (measured: filter 0.36-0.74, smoother 0.31-0.68; the tightest is
+# niv20170812_2's smoother, 0.68, with responder positions calibrated on the
+# other logs).
 FILTER_RATIO = 0.8
 SMOOTHER_RATIO = 0.7
-# niv20170812_2 does not meet them yet (filter 0.81, smoother 0.77 as of
-# this writing: a position-dependent x bias of ~0.1 m that range offsets
-# calibrated on the other logs do not remove). Pinned at what is achieved,
-# so a regression still fails; the issue's bound is an xfail below.
-ACHIEVED = {"niv20170812_2": (0.83, 0.79)}
 
 
 @pytest.fixture(scope="module")
@@ -71,24 +69,27 @@ def test_filter_and_smoother_beat_the_onboard_estimator(reproduced, name):
     document, _ = reproduced
     evals = document["logs"][name]
     onboard = evals["onboard"]["rmse_3d"]
-    filter_bound, smoother_bound = ACHIEVED.get(name, (FILTER_RATIO, SMOOTHER_RATIO))
-    assert evals["filter"]["rmse_3d"] <= filter_bound * onboard, (
+    assert evals["filter"]["rmse_3d"] <= FILTER_RATIO * onboard, (
         evals["filter"]["rmse_3d"] / onboard
     )
-    assert evals["smoother"]["rmse_3d"] <= smoother_bound * onboard, (
+    assert evals["smoother"]["rmse_3d"] <= SMOOTHER_RATIO * onboard, (
         evals["smoother"]["rmse_3d"] / onboard
     )
     assert evals["smoother"]["rmse_3d"] <= evals["filter"]["rmse_3d"] * 1.01
 
 
 @needs_data
-@pytest.mark.parametrize("name", sorted(ACHIEVED))
-@pytest.mark.xfail(strict=True, reason="issue 4's bound not yet met on this log (see ACHIEVED)")
-def test_issue_bound_on_the_hard_log(reproduced, name):
-    evals = reproduced[0]["logs"][name]
-    onboard = evals["onboard"]["rmse_3d"]
-    assert evals["filter"]["rmse_3d"] <= FILTER_RATIO * onboard
-    assert evals["smoother"]["rmse_3d"] <= SMOOTHER_RATIO * onboard
+def test_calibration_never_uses_the_log_it_is_evaluated_on(reproduced):
+    _, out = reproduced
+    report = (out / "report.md").read_text(encoding="utf-8")
+    for name in LOG_NAMES:
+        (line,) = [row for row in report.splitlines() if row.startswith(f"- {name}: ")]
+        sources = line.split(": ", 1)[1]
+        assert name not in sources, line
+        rig = yaml.safe_load((out / "calibration" / f"{name}.yaml").read_text())
+        same_rig = name != "niv20170821_Tmod"  # the only log with its responder set
+        assert ("responders_t" in rig) == same_rig, name
+        assert "fitted jointly" in line if same_rig else "one common range offset" in line
 
 
 @needs_data
@@ -316,3 +317,82 @@ def test_huber_location_ignores_gross_outliers():
     assert abs(location + 0.02) < 0.003
     assert 0.025 < sigma < 0.035
     assert abs(np.mean(samples) + 0.02) > 0.02  # the plain mean would be off
+
+
+def _synthetic_log(tmp_path, responders_t, offsets, seed):
+    """A static-target log whose ranges come from ``responders_t`` and
+    ``offsets`` (per pair) with 2 cm noise and 1% gross outliers; its rig
+    says the nominal responders of the far set."""
+    from relnav.logio import Log
+
+    rng = np.random.default_rng(seed)
+    requesters_b = np.array(
+        [[0.17, 0.28, 0.0], [0.18, -0.28, 0.0], [-0.38, -0.29, 0.0], [-0.39, 0.26, 0.0]]
+    )
+    t = np.arange(0.0, 90.0, 1 / 69)
+    # a lawnmower in front of the responders, yawing slowly
+    p = np.column_stack(
+        [2.0 * np.sin(0.11 * t), -1.5 + 1.2 * np.sin(0.047 * t + 1), 0.6 + 0.3 * np.sin(0.2 * t)]
+    )
+    yaw = 0.6 * np.sin(0.05 * t)
+    q = np.column_stack([np.cos(yaw / 2), 0 * t, 0 * t, np.sin(yaw / 2)])
+    truth = np.column_stack([t, p, np.zeros_like(p), q])
+    i = rng.integers(0, 4, len(t))
+    j = rng.integers(0, 2, len(t))
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    a_w = np.column_stack(
+        [
+            c * requesters_b[i, 0] - s_ * requesters_b[i, 1],
+            s_ * requesters_b[i, 0] + c * requesters_b[i, 1],
+            requesters_b[i, 2],
+        ]
+    )
+    d = np.linalg.norm(p + a_w - np.asarray(responders_t)[j], axis=1) + np.asarray(offsets)[i, j]
+    d += rng.normal(0, 0.02, len(t))
+    d[rng.random(len(t)) < 0.01] += 1.5
+    uwb = np.column_stack([t, i, j, d])
+    rig = {
+        "requesters_b": requesters_b.tolist(),
+        "responders_t": [[0.369, 3.474, 1.733], [-0.625, 3.461, 1.770]],
+    }
+    return Log(tmp_path, rig, {"uwb": uwb}, truth)
+
+
+def test_fit_responders_recovers_displaced_antennas_and_offsets(tmp_path):
+    from relnav.calibrate import fit_responders
+
+    true_responders = [[0.40, 3.44, 1.71], [-0.60, 3.50, 1.76]]  # 3-4 cm off the nominal
+    true_offsets = [[-0.03, 0.02], [0.01, -0.02], [0.0, 0.03], [-0.01, 0.0]]
+    logs = [_synthetic_log(tmp_path, true_responders, true_offsets, seed) for seed in (1, 2)]
+    fitted = fit_responders(logs)
+    error = np.asarray(fitted.responders_t) - true_responders
+    assert np.abs(error[:, :2]).max() < 0.01, error  # horizontal: to a centimetre
+    assert np.abs(error).max() < 0.03, error
+    assert np.abs(np.asarray(fitted.range_offsets) - true_offsets).max() < 0.02
+    assert fitted.rig_keys()["responders_t"] == fitted.responders_t
+    # The plain offsets alone cannot absorb a displaced antenna: a worse fit.
+    from relnav.calibrate import range_residuals
+
+    plain = range_residuals(logs[0])[:, 3]
+    assert np.median(np.abs(plain - np.median(plain))) > 0.015
+
+
+def test_cli_calibrate_fits_responders_of_several_logs(tmp_path, run_relnav):
+    pytest.importorskip("relnav._core", reason="the native engine is not built")
+    from relnav.logio import write_log
+
+    folders = []
+    for seed in (1, 2):
+        log = _synthetic_log(
+            tmp_path / f"log{seed}",
+            [[0.40, 3.44, 1.71], [-0.60, 3.50, 1.76]],
+            np.zeros((4, 2)),
+            seed,
+        )
+        folders.append(write_log(tmp_path / f"log{seed}", log.rig, log.streams, truth=log.truth))
+    out = tmp_path / "rig.yaml"
+    result = run_relnav("calibrate", *folders, "--responders", "--keys-only", "--out", out)
+    assert result.returncode == 0, result.stderr
+    assert "responders_t [m]" in result.stdout
+    keys = yaml.safe_load(out.read_text())
+    assert np.allclose(keys["responders_t"], [[0.40, 3.44, 1.71], [-0.60, 3.50, 1.76]], atol=0.03)

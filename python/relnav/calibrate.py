@@ -7,6 +7,12 @@ predicted; the calibration fits what the models leave as parameters:
 - ``range_offsets`` (m), one per antenna pair: the UWB model is
   ``d_ij = ‖p_tb_w + R_wb a_i_b − R_wt a_j_t‖ + offset_ij`` (paper eq. 7),
   so each offset is a robust location estimate of ``d_meas − d_truth``;
+- ``responders_t`` (m, optional), the responder antennas in the target
+  frame, fitted jointly with the offsets (:func:`fit_responders`, one or
+  several logs of the same rig): Gauss–Newton on the ranges with Huber
+  weights, a weak prior (``RESPONDER_PRIOR_SIGMA``) holding each antenna
+  near its nominal place so that what the flight cannot tell apart from an
+  offset stays put;
 - ``target_height`` (m, optional): the altimeters see ``p_tb_w.z +
   target_height``; from the rangefinder, ``l cos(tilt) − p_tb_w.z``;
 - ``flow_scale`` (optional): ``measured = s · model`` with the model flow
@@ -40,6 +46,7 @@ __all__ = [
     "HUBER_K",
     "Calibration",
     "calibrate_log",
+    "fit_responders",
     "huber_location",
     "huber_scale_fit",
     "range_residuals",
@@ -47,6 +54,10 @@ __all__ = [
 
 HUBER_K = 1.345
 """Huber threshold in robust standard deviations (95% efficiency under Gaussian noise)."""
+
+RESPONDER_PRIOR_SIGMA = 0.05
+"""σ of the prior holding each fitted responder coordinate near its nominal
+value, m: an antenna is placed to a few centimetres by hand."""
 
 _MAD_TO_SIGMA = 1.4826
 _MIN_SAMPLES = 20
@@ -199,6 +210,7 @@ class Calibration:
         range_sigma: same shape, robust SD of each pair's residual, m (NaN
             where missing).
         range_count: ranges per pair.
+        responders_t: fitted responder antennas in t (m), or None.
         target_height: m, or None when not fitted.
         flow_scale: or None when not fitted.
         notes: human-readable lines on what was fitted and what not.
@@ -211,10 +223,13 @@ class Calibration:
     target_height: float | None = None
     flow_scale: float | None = None
     notes: list[str] = field(default_factory=list)
+    responders_t: list[list[float]] | None = None
 
     def rig_keys(self) -> dict[str, Any]:
         """The fitted engine keys, for ``rig.yaml`` or a ``--config`` file."""
         keys: dict[str, Any] = {"range_offsets": self.range_offsets}
+        if self.responders_t is not None:
+            keys["responders_t"] = self.responders_t
         if self.target_height is not None:
             keys["target_height"] = self.target_height
         if self.flow_scale is not None:
@@ -319,6 +334,122 @@ def _fit_flow_scale(log: Log, window: tuple[float, float] | None) -> float:
     return huber_scale_fit(model, flow[keep, 1:3])
 
 
+@dataclass
+class _RangeRows:
+    """Everything the range model needs, one row per range of every log."""
+
+    measured: np.ndarray
+    pair: np.ndarray
+    responder: np.ndarray
+    base_w: np.ndarray  # p_tb_w + R_wb a_i_b
+    r_wt: np.ndarray
+
+
+def _range_rows(logs: list[Log], windows: list[tuple[float, float] | None]) -> _RangeRows:
+    parts = []
+    for log, window in zip(logs, windows):
+        uwb = log.streams["uwb"]
+        t = uwb[:, 0]
+        at = _truth_at(log, t)
+        keep = at.inside
+        if window is not None and log.truth is not None:
+            since = t - log.truth[0, 0]
+            keep &= (since >= window[0]) & (since <= window[1])
+        requesters_b = np.asarray(log.rig["requesters_b"], dtype=np.float64)
+        n_resp = len(log.rig["responders_t"])
+        i = uwb[:, 1].astype(int)
+        j = uwb[:, 2].astype(int)
+        base = at.p_tb_w + np.einsum("nab,nb->na", at.r_wb, requesters_b[i])
+        parts.append((uwb[keep, 3], (i * n_resp + j)[keep], j[keep], base[keep], at.r_wt[keep]))
+    return _RangeRows(*(np.concatenate([part[k] for part in parts]) for k in range(5)))
+
+
+def fit_responders(
+    logs: list[Log],
+    windows: list[tuple[float, float] | None] | None = None,
+) -> Calibration:
+    """Fit the responder antennas (in t) and the per-pair range offsets
+    jointly to the ranges of ``logs`` (one rig: the first log's; the others
+    must have the same antennas) against their motion capture.
+
+    Residual ``d − ‖p + R_wb a_i − R_wt a_j‖ − o_ij``; Gauss–Newton with
+    Huber weights (threshold ``HUBER_K`` robust SDs, the scale from the MAD
+    each iteration) and the prior ``a_j ~ N(nominal, RESPONDER_PRIOR_SIGMA²)``.
+
+    Raises:
+        RelnavError: a log has no truth, or not the first log's antennas.
+    """
+    if not logs:
+        raise ValueError("no logs to fit")
+    rig = logs[0].rig
+    for log in logs[1:]:
+        if (
+            log.rig["responders_t"] != rig["responders_t"]
+            or log.rig["requesters_b"] != rig["requesters_b"]
+        ):
+            raise RelnavError("fit_responders: the logs do not share one rig", log.path)
+    windows = list(windows) if windows is not None else [None] * len(logs)
+    rows = _range_rows(logs, windows)
+    nominal = np.asarray(rig["responders_t"], dtype=np.float64)
+    n_resp, n_pairs = len(nominal), len(rig["requesters_b"]) * len(nominal)
+    counts = np.bincount(rows.pair, minlength=n_pairs)
+    fitted = counts >= _MIN_SAMPLES
+    n_param = 3 * n_resp + n_pairs
+    responders, offsets = nominal.copy(), np.zeros(n_pairs)
+    prior = np.zeros((n_param, n_param))
+    prior[: 3 * n_resp, : 3 * n_resp] = np.eye(3 * n_resp) / RESPONDER_PRIOR_SIGMA**2
+    for k in np.flatnonzero(~fitted):
+        prior[3 * n_resp + k, 3 * n_resp + k] = 1e12  # an absent pair stays at 0
+    for _ in range(_IRLS_ITERATIONS):
+        r_w = rows.base_w - np.einsum("nab,nb->na", rows.r_wt, responders[rows.responder])
+        distance = np.linalg.norm(r_w, axis=1)
+        residual = rows.measured - distance - offsets[rows.pair]
+        sigma = max(_robust_sigma(residual), 1e-6)
+        e = np.abs(residual) / sigma
+        weight = np.where(e <= HUBER_K, 1.0, HUBER_K / np.maximum(e, 1e-12)) / sigma**2
+        # ∂residual/∂a_j = uᵀ R_wt, ∂residual/∂o_ij = −1
+        u = r_w / distance[:, None]
+        d_a = np.einsum("na,nab->nb", u, rows.r_wt)
+        jac = np.zeros((len(residual), n_param))
+        for j in range(n_resp):
+            mine = rows.responder == j
+            jac[mine, 3 * j : 3 * j + 3] = d_a[mine]
+        jac[np.arange(len(residual)), 3 * n_resp + rows.pair] = -1.0
+        normal = jac.T @ (jac * weight[:, None]) + prior
+        params = np.r_[(responders - nominal).ravel(), offsets]
+        gradient = jac.T @ (weight * residual) + prior @ params
+        step = -np.linalg.solve(normal, gradient)
+        responders += step[: 3 * n_resp].reshape(n_resp, 3)
+        offsets += step[3 * n_resp :]
+        if np.max(np.abs(step)) < 1e-7:
+            break
+    n_req = len(rig["requesters_b"])
+    r_w = rows.base_w - np.einsum("nab,nb->na", rows.r_wt, responders[rows.responder])
+    residual = rows.measured - np.linalg.norm(r_w, axis=1) - offsets[rows.pair]
+    sigmas = [
+        float(_robust_sigma(residual[rows.pair == k])) if fitted[k] else float("nan")
+        for k in range(n_pairs)
+    ]
+
+    def grid(values: list[Any]) -> list[list[Any]]:
+        return [[values[i * n_resp + j] for j in range(n_resp)] for i in range(n_req)]
+
+    moved = np.linalg.norm(responders - nominal, axis=1)
+    return Calibration(
+        range_offsets=grid([float(v) for v in offsets]),
+        range_sigma=grid(sigmas),
+        range_count=grid([int(c) for c in counts]),
+        missing_pairs=[(k // n_resp, k % n_resp) for k in np.flatnonzero(~fitted)],
+        notes=[
+            f"responders and range offsets fitted jointly to {len(residual)} ranges of "
+            f"{len(logs)} log{'s' if len(logs) != 1 else ''} (Huber k={HUBER_K}, prior "
+            f"σ {RESPONDER_PRIOR_SIGMA:g} m); responders moved "
+            + ", ".join(f"{m * 100:.1f} cm" for m in moved)
+        ],
+        responders_t=[[float(v) for v in row] for row in responders],
+    )
+
+
 def calibrated_rig(log: Log, calibration: Calibration) -> dict[str, Any]:
     """The log's rig with the calibration's keys replacing its own."""
     rig: dict[str, Any] = dict(log.rig)
@@ -337,6 +468,12 @@ def format_calibration(calibration: Calibration) -> str:
             else:
                 cells.append(f"{offset:+8.4f} ({calibration.range_sigma[i][j]:.3f})")
         lines.append(f"  requester {i}: " + "  ".join(cells))
+    if calibration.responders_t is not None:
+        lines.append("responders_t [m]")
+        lines.extend(
+            f"  responder {j}: " + "  ".join(f"{v:+.4f}" for v in position)
+            for j, position in enumerate(calibration.responders_t)
+        )
     lines.extend(calibration.notes)
     return "\n".join(lines)
 

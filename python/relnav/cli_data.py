@@ -51,10 +51,19 @@ def register(commands: Any) -> None:
         "calibrate",
         help="fit range offsets (and more) of a rig against motion capture",
         description="Fit per-pair UWB range offsets to a log's motion capture (Huber "
-        "IRLS) and write the log's rig with them. Use the result on other logs "
-        "(relnav run OTHER --config RIG.yaml with --keys-only), not on the log itself.",
+        "IRLS), and with --responders the responder positions jointly with them "
+        "(Gauss-Newton, Huber weights, a 5 cm prior on each coordinate), and write the "
+        "log's rig with them. Several logs of one rig are pooled. Use the result on "
+        "other logs (relnav run OTHER --config RIG.yaml with --keys-only), not on the "
+        "logs it was fitted to.",
     )
-    calibrate.add_argument("log", metavar="LOG", type=Path, help="log folder with truth.csv")
+    calibrate.add_argument(
+        "log",
+        metavar="LOG",
+        type=Path,
+        nargs="+",
+        help="log folder with truth.csv; several logs of one rig are pooled",
+    )
     calibrate.add_argument(
         "--out", metavar="RIG.yaml", type=Path, required=True, help="file to write"
     )
@@ -72,6 +81,11 @@ def register(commands: Any) -> None:
     )
     calibrate.add_argument(
         "--flow-scale", action="store_true", help="also fit flow_scale (static target only)"
+    )
+    calibrate.add_argument(
+        "--responders",
+        action="store_true",
+        help="also fit the responder positions (responders_t), jointly with the offsets",
     )
     calibrate.add_argument(
         "--keys-only",
@@ -137,18 +151,42 @@ def _cmd_import(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from relnav.calibrate import calibrate_log, calibrated_rig, format_calibration, write_rig
+    from relnav.calibrate import (
+        calibrate_log,
+        calibrated_rig,
+        fit_responders,
+        format_calibration,
+        merge_calibrations,
+        write_rig,
+    )
     from relnav.logio import read_log
 
-    log = read_log(args.log)
-    calibration = calibrate_log(
-        log,
-        window=None if args.window is None else tuple(args.window),
-        fit_target_height=args.target_height,
-        fit_flow_scale=args.flow_scale,
-    )
+    logs = [read_log(path) for path in args.log]
+    window = None if args.window is None else tuple(args.window)
+    per_log = [
+        calibrate_log(
+            log,
+            window=window,
+            fit_target_height=args.target_height,
+            fit_flow_scale=args.flow_scale,
+        )
+        for log in logs
+    ]
+    calibration = per_log[0] if len(per_log) == 1 else merge_calibrations(per_log)
+    if args.responders:
+        joint = fit_responders(logs, [window] * len(logs))
+        joint.target_height, joint.flow_scale = calibration.target_height, calibration.flow_scale
+        joint.notes += calibration.notes[1:] if len(per_log) == 1 else calibration.notes
+        calibration = joint
+    elif len(logs) > 1:
+        for log in logs[1:]:
+            if (
+                log.rig["responders_t"] != logs[0].rig["responders_t"]
+                or log.rig["requesters_b"] != logs[0].rig["requesters_b"]
+            ):
+                raise RelnavError("the logs do not share one rig", log.path)
     print(format_calibration(calibration))
-    rig = calibration.rig_keys() if args.keys_only else calibrated_rig(log, calibration)
+    rig = calibration.rig_keys() if args.keys_only else calibrated_rig(logs[0], calibration)
     write_rig(args.out, rig)
     print(f"wrote {args.out}")
     return 0

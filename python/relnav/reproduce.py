@@ -4,11 +4,12 @@ For every log listed in ``DIR/MANIFEST.yaml`` (the format of
 ``shared/data/icra2018/``):
 
 1. import it (:mod:`relnav.importers.icra2018`) into ``OUT/logs/NAME``;
-2. calibrate the rig **without that log** (leave-one-out): per-pair range
-   offsets pooled over the other logs that use the same responder set
-   (when there is none, the mean offset of all pairs of the other logs),
-   and ``target_height`` (the rangefinder's offset) pooled over all other
-   logs — written to ``OUT/calibration/NAME.yaml``;
+2. calibrate the rig **without that log** (leave-one-out): the responder
+   positions and per-pair range offsets fitted jointly to the ranges of the
+   other logs that use the same responder set (when there is none, the
+   manifest's responders and the mean offset of all pairs of the other
+   logs), and ``target_height`` (the rangefinder's offset) pooled over all
+   other logs — written to ``OUT/calibration/NAME.yaml``;
 3. run the causal filter (``run_batch``) and the RTS smoother
    (``run_batch_smoothed``) with relnav's one configuration for these logs
    (``relnav/data/icra2018.yaml``) plus that calibration;
@@ -35,7 +36,13 @@ from typing import Any
 import numpy as np
 
 from relnav import config as _config
-from relnav.calibrate import Calibration, calibrate_log, merge_calibrations, write_rig
+from relnav.calibrate import (
+    Calibration,
+    calibrate_log,
+    fit_responders,
+    merge_calibrations,
+    write_rig,
+)
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
 from relnav.importers import icra2018
@@ -74,9 +81,17 @@ def calibration_for(
     name: str,
     logs: Mapping[str, Log],
     calibrations: Mapping[str, Calibration],
+    windows: Mapping[str, tuple[float, float] | None] | None = None,
 ) -> tuple[dict[str, Any], str]:
     """The leave-one-out calibration keys for log ``name`` and a note saying
-    which logs they come from (never ``name`` itself)."""
+    which logs they come from (never ``name`` itself).
+
+    The other logs with the same antennas give the responder positions and
+    the per-pair range offsets, fitted jointly to all their ranges
+    (:func:`relnav.calibrate.fit_responders`, each over its ``windows``
+    entry); with none, one common offset from every other log, and the
+    responders as the manifest places them. ``target_height`` is the mean
+    of the other logs' fits."""
     log = logs[name]
     others = [other for other in logs if other != name]
     if not others:
@@ -95,9 +110,18 @@ def calibration_for(
     if heights:
         keys["target_height"] = float(np.mean(heights))
     if same_rig:
-        pooled = merge_calibrations([calibrations[o] for o in same_rig])
-        keys["range_offsets"] = pooled.range_offsets
-        note = f"range offsets per pair from {', '.join(same_rig)}"
+        windows = windows or {}
+        joint = fit_responders([logs[o] for o in same_rig], [windows.get(o) for o in same_rig])
+        keys["range_offsets"] = joint.range_offsets
+        keys["responders_t"] = joint.responders_t
+        moved = ", ".join(
+            f"{np.linalg.norm(np.subtract(a, b)) * 100:.1f} cm"
+            for a, b in zip(joint.responders_t, responders)
+        )
+        note = (
+            f"responder positions (moved {moved}) and range offsets per pair fitted jointly "
+            f"to {', '.join(same_rig)}"
+        )
     else:
         pooled = merge_calibrations([calibrations[o] for o in others])
         fitted = [
@@ -182,7 +206,11 @@ def reproduce(
         log = logs[name]
         bar.set_postfix_str(f"run {name}")
         keys, note = (
-            calibration_for(name, logs, calibrations) if calibrate else ({}, "no calibration")
+            calibration_for(
+                name, logs, calibrations, {n: e.window for n, e in manifest.logs.items()}
+            )
+            if calibrate
+            else ({}, "no calibration")
         )
         write_rig(out / "calibration" / f"{name}.yaml", keys)
         filtered, smoothed, columns, _ = run_log(log, keys, None)
