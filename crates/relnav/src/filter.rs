@@ -255,15 +255,24 @@ impl Ekf {
         if nis > gate {
             return Outcome::Gated(nis);
         }
-        if loss != RobustLoss::None {
-            let mut weight = loss.weight(nis.sqrt()).max(MIN_ROBUST_WEIGHT);
+        let first_weight = match loss {
+            RobustLoss::None => 1.0,
+            _ => loss.weight(nis.sqrt()).max(MIN_ROBUST_WEIGHT),
+        };
+        // An inlier (w = 1) is its own fixed point: S and its factor stand.
+        if first_weight != 1.0 {
+            let mut weight = first_weight;
             for _ in 0..IRLS_ITERATIONS {
                 let s_w = hph + r / weight;
                 let Some(c) = s_w.cholesky() else {
                     return Outcome::Invalid;
                 };
                 let nis_w = innovation.dot(&c.solve(innovation));
-                weight = loss.weight(nis_w.max(0.0).sqrt()).max(MIN_ROBUST_WEIGHT);
+                let next = loss.weight(nis_w.max(0.0).sqrt()).max(MIN_ROBUST_WEIGHT);
+                if next == weight {
+                    break; // the fixed point: further iterations change nothing
+                }
+                weight = next;
             }
             s = hph + r / weight;
             let Some(c) = s.cholesky() else {
@@ -276,19 +285,21 @@ impl Ekf {
         for i in consider.start..consider.end.min(ERR_DIM) {
             k.row_mut(i).fill(0.0);
         }
-        let ks: SMatrix<f64, ERR_DIM, M> = k * s;
+        // P − K Uᵀ − U Kᵀ + K S Kᵀ = P − K Uᵀ − A Kᵀ with A = U − K S.
+        let a: SMatrix<f64, ERR_DIM, M> = u - k * s;
         let dx: ErrVec = k * innovation;
         let entry = |r: usize, c: usize| -> f64 {
             let mut sum = 0.0;
             for m in 0..M {
-                sum += k[(r, m)] * u[(c, m)] + u[(r, m)] * k[(c, m)] - ks[(r, m)] * k[(c, m)];
+                sum += k[(r, m)] * u[(c, m)] + a[(r, m)] * k[(c, m)];
             }
             sum
         };
-        let diagonal_ok = (0..dim).all(|i| {
-            let d = self.p[(i, i)] - entry(i, i);
-            d >= 0.0 && d.is_finite()
-        });
+        let mut diagonal = [0.0f64; ERR_DIM];
+        for (i, d) in diagonal.iter_mut().enumerate().take(dim) {
+            *d = self.p[(i, i)] - entry(i, i);
+        }
+        let diagonal_ok = diagonal[..dim].iter().all(|d| *d >= 0.0 && d.is_finite());
         if !diagonal_ok || !dx.iter().all(|v| v.is_finite()) {
             return Outcome::Invalid;
         }
@@ -300,11 +311,12 @@ impl Ekf {
         self.x = x_new;
         // Upper triangle from the pre-update P, mirrored: exactly symmetric.
         for c in 0..dim {
-            for r in 0..=c {
+            for r in 0..c {
                 let value = 0.5 * (self.p[(r, c)] + self.p[(c, r)]) - entry(r, c);
                 self.p[(r, c)] = value;
                 self.p[(c, r)] = value;
             }
+            self.p[(c, c)] = diagonal[c];
         }
         Outcome::Fused(nis)
     }
