@@ -310,13 +310,13 @@ impl Ekf {
         }
         self.x = x_new;
         // Upper triangle from the pre-update P, mirrored: exactly symmetric.
-        for c in 0..dim {
+        for (c, &on_diagonal) in diagonal.iter().enumerate().take(dim) {
             for r in 0..c {
                 let value = 0.5 * (self.p[(r, c)] + self.p[(c, r)]) - entry(r, c);
                 self.p[(r, c)] = value;
                 self.p[(c, r)] = value;
             }
-            self.p[(c, c)] = diagonal[c];
+            self.p[(c, c)] = on_diagonal;
         }
         Outcome::Fused(nis)
     }

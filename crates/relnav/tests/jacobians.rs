@@ -362,6 +362,59 @@ fn boxminus(x: &NominalState, y: &NominalState) -> ErrVec {
 }
 
 #[test]
+fn imu_covariance_propagation_is_the_dense_f_p_ft() {
+    // The strapdown propagation of P (the fast path the engine runs) against
+    // the dense product with the transition checked above, with range-bias
+    // and target states active so the identity rows are covered too.
+    let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+    let noise = imu::ImuNoise {
+        gyro: 0.0,
+        accel: 0.0,
+        gyro_bias_rw: 0.0,
+        accel_bias_rw: 0.0,
+        target_accel: 0.0,
+    };
+    for dim in [16, 19, ERR_DIM] {
+        for _ in 0..8 {
+            let x = random_state(&mut rng);
+            let gyro_b = random_vec(&mut rng, 1.0);
+            let accel_b = Vector3::new(0.0, 0.0, 9.81) + random_vec(&mut rng, 2.0);
+            let dt = rng.gen_range(0.001..0.02);
+            let mut a = relnav::state::ErrCov::zeros();
+            for r in 0..dim {
+                for c in 0..dim {
+                    a[(r, c)] = rng.gen_range(-1.0..1.0);
+                }
+            }
+            let p0 = a * a.transpose() + relnav::state::ErrCov::identity() * 0.1;
+            let mut p0_active = relnav::state::ErrCov::zeros();
+            p0_active
+                .view_mut((0, 0), (dim, dim))
+                .copy_from(&p0.view((0, 0), (dim, dim)));
+            let f = imu::transition(&x, &gyro_b, &accel_b, dt).dense();
+            let expected = f * p0_active * f.transpose();
+            let mut ekf = relnav::filter::Ekf::new(x.clone(), p0_active);
+            ekf.active_dim = dim;
+            imu::propagate(
+                &mut ekf,
+                &gyro_b,
+                &accel_b,
+                dt,
+                &noise,
+                &imu::RandomWalks::default(),
+            );
+            let scale = expected.abs().max();
+            assert!(
+                (ekf.p - expected).abs().max() < 1e-12 * scale,
+                "dim {dim}: {:e}",
+                (ekf.p - expected).abs().max()
+            );
+            assert_eq!(ekf.p, ekf.p.transpose(), "exactly symmetric");
+        }
+    }
+}
+
+#[test]
 fn imu_transition_matches_finite_differences() {
     let mut rng = rand::rngs::StdRng::seed_from_u64(8);
     let noise = imu::ImuNoise {

@@ -16,7 +16,7 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use crate::filter::{BlockTransition, Ekf};
 use crate::math::{exp_so3, skew};
 use crate::models::kinematic::add_random_walks;
-use crate::state::{idx, NominalState};
+use crate::state::{idx, ErrCov, NominalState, ERR_DIM};
 
 /// Gravity in w, m/s².
 pub const GRAVITY_W: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
@@ -70,22 +70,115 @@ fn transition_with_step(
     dt: f64,
     step: &UnitQuaternion<f64>,
 ) -> BlockTransition {
-    let omega_b = gyro_b - x.b_g;
-    let f_b = accel_b - x.b_a;
-    let r_wb: Matrix3<f64> = *x.q_wb.to_rotation_matrix().matrix();
-    let step_t: Matrix3<f64> = step.to_rotation_matrix().matrix().transpose();
-    let d_vel_d_att = -(r_wb * skew(&f_b));
-    let mut f = BlockTransition::default();
-    f.add(idx::ATT, idx::ATT, step_t - Matrix3::identity());
-    // −J_r(ω dt) dt, the right Jacobian of SO(3) to first order.
-    let right_jacobian = Matrix3::identity() - skew(&(omega_b * dt)) * 0.5;
-    f.add(idx::ATT, idx::GYRO_BIAS, -right_jacobian * dt);
-    f.add(idx::VEL, idx::ATT, d_vel_d_att * dt);
-    f.add(idx::VEL, idx::ACCEL_BIAS, -r_wb * dt);
-    f.add(idx::POS, idx::VEL, Matrix3::identity() * dt);
-    f.add(idx::POS, idx::ATT, d_vel_d_att * (0.5 * dt * dt));
-    f.add(idx::POS, idx::ACCEL_BIAS, -r_wb * (0.5 * dt * dt));
-    f
+    Strapdown::new(x, gyro_b, accel_b, dt, step).blocks()
+}
+
+/// The non-identity blocks of the strapdown transition, from which both the
+/// general [`BlockTransition`] (tests, the Cramér–Rao bound) and the fast
+/// covariance propagation of [`Strapdown::propagate`] are built.
+#[derive(Clone, Copy, Debug)]
+pub struct Strapdown {
+    /// `∂δθ⁺/∂δθ = Exp(ω dt)ᵀ`.
+    pub att_att: Matrix3<f64>,
+    /// `∂δθ⁺/∂δb_g = −J_r(ω dt) dt`, the right Jacobian to first order.
+    pub att_gyro_bias: Matrix3<f64>,
+    /// `∂δv⁺/∂δθ = −R_wb [f]× dt`.
+    pub vel_att: Matrix3<f64>,
+    /// `∂δv⁺/∂δb_a = −R_wb dt`.
+    pub vel_accel_bias: Matrix3<f64>,
+    /// The step, s: `∂δp⁺/∂δv = I dt`, and the position rows are the
+    /// velocity rows' changes times `dt/2`.
+    pub dt: f64,
+}
+
+impl Strapdown {
+    /// The blocks of one step of `dt` from `x` with the step's rotation `step`.
+    pub fn new(
+        x: &NominalState,
+        gyro_b: &Vector3<f64>,
+        accel_b: &Vector3<f64>,
+        dt: f64,
+        step: &UnitQuaternion<f64>,
+    ) -> Self {
+        let omega_b = gyro_b - x.b_g;
+        let f_b = accel_b - x.b_a;
+        let r_wb: Matrix3<f64> = *x.q_wb.to_rotation_matrix().matrix();
+        let right_jacobian = Matrix3::identity() - skew(&(omega_b * dt)) * 0.5;
+        Self {
+            att_att: step.to_rotation_matrix().matrix().transpose(),
+            att_gyro_bias: -right_jacobian * dt,
+            vel_att: -(r_wb * skew(&f_b)) * dt,
+            vel_accel_bias: -r_wb * dt,
+            dt,
+        }
+    }
+
+    /// As a general block transition.
+    pub fn blocks(&self) -> BlockTransition {
+        let half = 0.5 * self.dt;
+        let mut f = BlockTransition::default();
+        f.add(idx::ATT, idx::ATT, self.att_att - Matrix3::identity());
+        f.add(idx::ATT, idx::GYRO_BIAS, self.att_gyro_bias);
+        f.add(idx::VEL, idx::ATT, self.vel_att);
+        f.add(idx::VEL, idx::ACCEL_BIAS, self.vel_accel_bias);
+        f.add(idx::POS, idx::VEL, Matrix3::identity() * self.dt);
+        f.add(idx::POS, idx::ATT, self.vel_att * half);
+        f.add(idx::POS, idx::ACCEL_BIAS, self.vel_accel_bias * half);
+        f
+    }
+
+    /// `F` applied to one vector `w` of the error state (a column of `P`, or
+    /// a row): the attitude, velocity and position parts of `F w`, the rest
+    /// being `w`'s own. 42 multiply-adds, against 63 for the general blocks:
+    /// `δp` takes `dt δv` and half a step of the velocity's change.
+    #[inline(always)]
+    fn apply(&self, w: &[f64]) -> [f64; 9] {
+        let v3 = |k: usize| Vector3::new(w[k], w[k + 1], w[k + 2]);
+        let (att, vel, pos) = (v3(idx::ATT), v3(idx::VEL), v3(idx::POS));
+        let (gyro_bias, accel_bias) = (v3(idx::GYRO_BIAS), v3(idx::ACCEL_BIAS));
+        let att_new = self.att_att * att + self.att_gyro_bias * gyro_bias;
+        let dv = self.vel_att * att + self.vel_accel_bias * accel_bias;
+        let vel_new = vel + dv;
+        let pos_new = pos + vel * self.dt + dv * (0.5 * self.dt);
+        [
+            att_new.x, att_new.y, att_new.z, vel_new.x, vel_new.y, vel_new.z, pos_new.x, pos_new.y,
+            pos_new.z,
+        ]
+    }
+
+    /// `P ← F P Fᵀ` over the first `dim ≥ 15` error states (the rest of `P`
+    /// is zero and stays zero), exactly symmetric on return. `F` changes only
+    /// the rows `S` = attitude, velocity, position: first `F P` column by
+    /// column (contiguous), then the `S × S` block of `(F P) Fᵀ` row by row;
+    /// outside `S`, `(F P Fᵀ)[r, j] = (F P)[j, r]`.
+    pub fn propagate(&self, p: &mut ErrCov, dim: usize) {
+        const S: usize = 9;
+        let dim = dim.clamp(idx::ACCEL_BIAS + 3, ERR_DIM);
+        const { assert!(idx::ATT == 0 && idx::VEL == 3 && idx::POS == 6) };
+        for c in 0..dim {
+            let column = &mut p.as_mut_slice()[c * ERR_DIM..c * ERR_DIM + ERR_DIM];
+            let new = self.apply(column);
+            column[..S].copy_from_slice(&new);
+        }
+        let mut corner = [[0.0f64; S]; S];
+        for (i, out) in corner.iter_mut().enumerate() {
+            let mut row = [0.0f64; idx::ACCEL_BIAS + 3];
+            for (l, v) in row.iter_mut().enumerate() {
+                *v = p[(i, l)];
+            }
+            *out = self.apply(&row);
+        }
+        for i in 0..S {
+            for j in i..S {
+                let value = 0.5 * (corner[i][j] + corner[j][i]);
+                p[(i, j)] = value;
+                p[(j, i)] = value;
+            }
+            for r in S..dim {
+                p[(r, i)] = p[(i, r)];
+            }
+        }
+    }
 }
 
 /// Propagates state and covariance by `dt` (s) with gyro `gyro_b` (rad/s)
@@ -102,7 +195,7 @@ pub fn propagate(
         return;
     }
     let step = exp_so3(&((gyro_b - ekf.x.b_g) * dt));
-    let f = transition_with_step(&ekf.x, gyro_b, accel_b, dt, &step);
+    let f = Strapdown::new(&ekf.x, gyro_b, accel_b, dt, &step);
     let x = &mut ekf.x;
     let f_b = accel_b - x.b_a;
     let a_w = x.q_wb * f_b + GRAVITY_W;
@@ -110,7 +203,7 @@ pub fn propagate(
     x.v_tb_w += a_w * dt;
     x.q_wb *= step;
     x.q_wb.renormalize();
-    f.propagate_active(&mut ekf.p, ekf.active_dim);
+    f.propagate(&mut ekf.p, ekf.active_dim);
 
     let p = &mut ekf.p;
     let q_att = noise.gyro * noise.gyro * dt;
