@@ -32,9 +32,9 @@ needs_data = pytest.mark.skipif(
 LOG_NAMES = list(yaml.safe_load((DATA / "MANIFEST.yaml").read_text())["logs"]) if HAVE_DATA else []
 
 # The issue's bounds on the 3D RMSE ratio to the onboard estimator, for
-# every log (measured: filter 0.36-0.74, smoother 0.31-0.68; the tightest is
-# niv20170812_2's smoother, 0.68, with responder positions calibrated on the
-# other logs).
+# every log (measured: filter 0.35-0.74, smoother 0.30-0.66; the tightest
+# are niv20170821_Tmod's filter, 0.74, and niv20170812_2's smoother, 0.66,
+# with responder positions calibrated on the other logs).
 FILTER_RATIO = 0.8
 SMOOTHER_RATIO = 0.7
 
@@ -366,8 +366,13 @@ def test_fit_responders_recovers_displaced_antennas_and_offsets(tmp_path):
     logs = [_synthetic_log(tmp_path, true_responders, true_offsets, seed) for seed in (1, 2)]
     fitted = fit_responders(logs)
     error = np.asarray(fitted.responders_t) - true_responders
-    assert np.abs(error[:, :2]).max() < 0.01, error  # horizontal: to a centimetre
-    assert np.abs(error).max() < 0.03, error
+    nominal_error = np.asarray(logs[0].rig["responders_t"]) - true_responders
+    # Along the baseline (x), what the cross-baseline position depends on:
+    # to millimetres. Along the line of sight an antenna trades with the
+    # offsets and the prior holds it part way: still better than nominal.
+    assert np.abs(error[:, 0]).max() < 0.005, error
+    assert np.abs(error).max() < 0.02, error
+    assert np.abs(error[:, :2]).max() < 0.5 * np.abs(nominal_error[:, :2]).max(), nominal_error
     assert np.abs(np.asarray(fitted.range_offsets) - true_offsets).max() < 0.02
     assert fitted.rig_keys()["responders_t"] == fitted.responders_t
     # The plain offsets alone cannot absorb a displaced antenna: a worse fit.

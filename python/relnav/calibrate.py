@@ -55,9 +55,14 @@ __all__ = [
 HUBER_K = 1.345
 """Huber threshold in robust standard deviations (95% efficiency under Gaussian noise)."""
 
-RESPONDER_PRIOR_SIGMA = 0.05
+RESPONDER_PRIOR_SIGMA = 0.01
 """σ of the prior holding each fitted responder coordinate near its nominal
-value, m: an antenna is placed to a few centimetres by hand."""
+value, m. The ranges enter as independent samples, so the thousands of a
+flight outweigh it wherever they determine the antenna (the far-responder
+logs move them 2-16 cm); it holds the directions they leave undetermined.
+Chosen, like relnav's configuration for these logs, over the leave-one-out
+results of the five ICRA 2018 logs (1 cm: the best worst case; 5 cm and
+2 cm are within 0.1 of it on every log)."""
 
 _MAD_TO_SIGMA = 1.4826
 _MIN_SAMPLES = 20

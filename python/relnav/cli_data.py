@@ -52,7 +52,7 @@ def register(commands: Any) -> None:
         help="fit range offsets (and more) of a rig against motion capture",
         description="Fit per-pair UWB range offsets to a log's motion capture (Huber "
         "IRLS), and with --responders the responder positions jointly with them "
-        "(Gauss-Newton, Huber weights, a 5 cm prior on each coordinate), and write the "
+        "(Gauss-Newton, Huber weights, a 1 cm prior on each coordinate), and write the "
         "log's rig with them. Several logs of one rig are pooled. Use the result on "
         "other logs (relnav run OTHER --config RIG.yaml with --keys-only), not on the "
         "logs it was fitted to.",
