@@ -18,6 +18,27 @@ def test_static_scenario_is_at_the_bound():
     assert "`static-square-0.9`" in table and "ratio" in table
 
 
+def test_a_driven_target_is_at_the_bound_of_its_process():
+    # The moving target's acceleration is white noise of the density the
+    # engine is configured with; against that process's bound (the default
+    # for a moving target) the RMSE over seeds is at the bound, like a
+    # static target's. Against a genie told the target's path it is not.
+    comparison = crlb.scenario_comparison(
+        names=["moving-3"], seeds=(1, 2, 3), duration=40.0, progress=False
+    )
+    row = comparison["moving-3"]
+    for ratio in row["ratio"]:
+        assert 0.8 < ratio < crlb.RATIO_TARGET, row
+    genie = crlb.scenario_comparison(
+        names=["moving-3"],
+        seeds=(1, 2, 3),
+        duration=40.0,
+        progress=False,
+        target_prior="known_path",
+    )["moving-3"]
+    assert max(genie["ratio"][:2]) > 1.3, genie
+
+
 def test_position_bound_is_positive_and_per_axis():
     bound = crlb.position_bound("far-N", 1, duration=20.0)
     assert len(bound) == 3 and all(0 < b < 0.1 for b in bound)

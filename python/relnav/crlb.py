@@ -15,14 +15,15 @@ means the estimator is as good as the sensors allow.
   seeds next to the bound and their ratio, from ``reproduce``'s results;
 - :func:`scenario_comparison` — all of it in one call (fly, run, score, bound).
 
-A moving target's path is deterministic in the simulation but unknown to the
-MAV, and a Bayesian bound needs a prior on it. ``target_prior="known_path"``
-(the default) gives the estimator the target's true velocity (a "genie"): a
-lower bound for every estimator, but a loose one, since learning the target's
-motion costs accuracy. ``"ground_vehicle"`` takes the target's horizontal
-acceleration as white noise of the density the engine is configured with
-(``noise.target_accel``): the bound of that prior, tighter, but not a bound
-for every path. A static target has neither problem: its bound is exact.
+A moving target is driven at random in the simulation: its horizontal
+acceleration is white noise of the density the engine is configured with
+(``noise.target_accel``), drawn per seed. ``target_prior="ground_vehicle"``
+(the default for a moving target) is the bound of that very process: exact
+for these scenarios, and the one an estimator that does not know the
+target's motion can reach. ``"known_path"`` gives the estimator the target's
+true velocity (a "genie"): lower still, and out of reach; the gap between
+the two is what not knowing the target's motion costs. A static target has
+neither question: its bound is exact.
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ TARGET_PRIORS = ("known_path", "ground_vehicle")
 """Priors on a moving target's motion (see the module's doc)."""
 
 
-def flight_bound(flight: Any, target_prior: str = "known_path") -> list[float]:
+def flight_bound(flight: Any, target_prior: str = "ground_vehicle") -> list[float]:
     """The bound ``[bx, by, bz]`` (m) of a simulated flight over its scored
     window: ``sqrt(mean P_k)`` per axis of ``p_tb_w`` over the truth rows the
     evaluation scores (``flight.window``, s from the first truth row).
@@ -103,7 +104,7 @@ def position_bound(
     closed_loop: bool = True,
     setpoints: str | None = None,
     duration: float | None = None,
-    target_prior: str = "known_path",
+    target_prior: str = "ground_vehicle",
 ) -> list[float]:
     """The bound ``[bx, by, bz]`` (m) of scenario ``scenario`` flown with
     ``seed``, exactly as :func:`relnav.scenarios.simulate` flies it (same
@@ -183,7 +184,7 @@ def scenario_comparison(
     *,
     duration: float | None = None,
     progress: bool = True,
-    target_prior: str = "known_path",
+    target_prior: str = "ground_vehicle",
 ) -> dict[str, dict[str, Any]]:
     """Fly every scenario (closed loop) over ``seeds``, run and score it as
     ``reproduce`` does, bound it, and :func:`compare`."""

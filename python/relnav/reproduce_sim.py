@@ -53,7 +53,7 @@ PAPER_TABLES: dict[str, dict[str, tuple[str, tuple[float, ...], tuple[float, ...
 _TITLES = {
     "I": "Table I — static target, 4 m square at three altitudes",
     "II": "Table II — far responders, letter paths at 0.6 m",
-    "III": "Table III — moving target (rows 1–3 translating, row 4 rotating)",
+    "III": "Table III — moving target (rows 1–3 driven, row 4 turning)",
 }
 
 
@@ -141,8 +141,12 @@ def reproduce_scenarios(
         sources[name] = flight.setpoints
         est, columns = _run(flight)
         run = evaluate(est, columns, flight.truth, flight.window)
-        # The posterior Cramér–Rao bound along this very flight (relnav.crlb).
+        # The posterior Cramér–Rao bound along this very flight (relnav.crlb):
+        # for a moving target, of the random process it is driven by; and,
+        # for comparison, the bound of an estimator told the target's path.
         run["bound"] = crlb.flight_bound(flight)
+        if "target" in flight.streams:
+            run["bound_known_path"] = crlb.flight_bound(flight, "known_path")
         runs[name].append(run)
         if figures and seed == seeds[0]:
             from relnav.plots import plot_flight
@@ -159,10 +163,31 @@ def reproduce_scenarios(
     report += (
         "\n## How close to the limit\n\n"
         "Per scenario and axis, our RMSE over the seeds next to the posterior "
-        "Cramér–Rao lower bound along the same flights (relnav.crlb; for the moving "
-        "targets the bound is given the target's true path, so it is a valid but "
-        "loose bound there):\n\n" + crlb.format_table(comparison)
+        "Cramér–Rao lower bound along the same flights (relnav.crlb; a moving "
+        "target is driven with white horizontal acceleration, and its bound is that "
+        "of this very process, which the estimator is configured with):\n\n"
+        + crlb.format_table(comparison)
     )
+    known = {
+        name: crlb.compare(
+            {name: results[name]},
+            {name: [run["bound_known_path"] for run in runs[name]]},
+        )[name]
+        for name in chosen
+        if all("bound_known_path" in run for run in runs[name])
+    }
+    if known:
+        report += (
+            "\nWhat not knowing the target's motion costs: against the bound of an "
+            "estimator told the target's velocity at every instant, the ratios are "
+            + "; ".join(
+                f"`{name}` {' / '.join(f'{v:.2f}' for v in row['ratio'])}"
+                for name, row in known.items()
+            )
+            + " (x / y / z).\n"
+        )
+        for name, row in known.items():
+            results[name]["bound_known_path"] = row["bound"]
     (out / "scenarios.md").write_text(report, encoding="utf-8")
     return results
 

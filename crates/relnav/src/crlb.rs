@@ -38,11 +38,12 @@
 //! What the bound does *not* know, and the estimator suffers from in a
 //! simulation: the start-up (multilateration), the 30 ms latency of the
 //! target's attitude messages, sub-millimetre clock-drift range biases,
-//! closed-loop motion and linearisation at the estimate. A moving target's
-//! path is deterministic in the simulation but unknown to any estimator; the
-//! bound takes it as the engine's random-acceleration model (`noise.
-//! target_accel`, `noise.target_velocity_rw`), which makes the moving
-//! scenarios' bound one of that model.
+//! closed-loop motion and linearisation at the estimate. A moving target of
+//! the paper's scenarios is driven with white horizontal acceleration
+//! ([`crate::sim::TargetMotion::random_accel`]); [`TargetPrior::GroundVehicle`]
+//! with that density is the bound of that very process, and
+//! [`TargetPrior::KnownPath`] the (unreachable) bound of an estimator told
+//! the target's velocity.
 
 use nalgebra::{DMatrix, Matrix3, SMatrix, UnitQuaternion, Vector3};
 
@@ -89,8 +90,9 @@ pub enum TargetPrior {
     /// for a moving target, and exact for a static one.
     KnownPath,
     /// A ground vehicle on the flat floor whose horizontal acceleration
-    /// `a_t` is white noise of density `accel` (m/s²/√Hz) — for a smooth but
-    /// unknown path, the density the engine is configured with
+    /// `a_t` is white noise of density `accel` (m/s²/√Hz): exactly the
+    /// simulation of a target with [`crate::sim::TargetMotion::random_accel`]
+    /// `= accel`, the density its estimator is configured with
     /// (`noise.target_accel`). It drives the target's velocity by `+a_t`
     /// and the relative velocity by `−a_t` (one process, fully
     /// correlated); vertically the target does not move.

@@ -124,7 +124,8 @@ pub fn fly(config: &FlightConfig, seed: u64) -> Result<Flight, ConfigError> {
     let mut controller = PositionController::new(config.gains.clone());
     let params = &config.vehicle;
 
-    let target0 = config.target.state(0.0);
+    let target_motion = config.target.realize(config.sim.duration, seed);
+    let target0 = target_motion.state(0.0);
     let (p_ref0, _) = config.setpoints.world_at(0.0, &target0.q_wt, 0.0);
     let yaw_of = |target_yaw: f64| {
         config.yaw
@@ -160,11 +161,10 @@ pub fn fly(config: &FlightConfig, seed: u64) -> Result<Flight, ConfigError> {
         vehicle.step(params, &command, t_next - t);
         t = t_next;
         max_tilt = max_tilt.max(vehicle.tilt());
-        let target = config.target.state(t);
+        let target = target_motion.state(t);
         let state = vehicle.true_state(params, &target);
         if sensors.next_time() == t {
-            let q_wt_measured = config
-                .target
+            let q_wt_measured = target_motion
                 .state((t - config.sim.target_latency).max(0.0))
                 .q_wt;
             rows.clear();

@@ -48,7 +48,7 @@ pub use sensors::{
     specific_force_b, uwb_range, NoiseStream, SimRng, FLOW_MIN_HEIGHT, FLOW_QUALITY,
     RANGEFINDER_MIN_COS_TILT,
 };
-pub use target::{PathTerm, TargetMotion, TargetState};
+pub use target::{PathTerm, RealizedTarget, TargetMotion, TargetState};
 pub use trajectory::{
     multirotor_attitude, Harmonic, HarmonicTrajectory, StartRamp, Trajectory, TrueState,
     YawProfile, GRAVITY_W,

@@ -4,8 +4,15 @@
 //! |---|---|---|
 //! | `static-square-0.6/0.9/1.2` | Table I | the 4 m × 4 m square at 0.6, 0.9, 1.2 m around static responders 1 m apart |
 //! | `far-N/T/U/S/G` | Table II | the letter paths at 0.6 m, responders 3.5 m away in y |
-//! | `moving-1/2/3` | Table III rows 1–3 | the target translates (≤ 0.4 m/s), the MAV holds a fixed offset in `w` |
-//! | `rotating` | Table III row 4 | the target translates and turns, the MAV holds `R_wt · [0, −2, 0.75]` |
+//! | `moving-1/2/3` | Table III rows 1–3 | the target is driven about the floor (up to about 0.3–0.6 m/s), the MAV holds a fixed relative position in `w` |
+//! | `rotating` | Table III row 4 | the target is driven and turns ±90°, the MAV holds `R_wt · [0, −2, 0.75]` |
+//!
+//! A moving target's horizontal acceleration is white noise (density
+//! [`TargetMotion::random_accel`], drawn per seed): the paper's model of a
+//! target whose motion the MAV does not know, its (2)–(4), made the truth.
+//! The estimator is configured with that density, and the Cramér–Rao bound
+//! of these scenarios ([`crate::crlb::TargetPrior::GroundVehicle`]) is the
+//! bound of that very process.
 //!
 //! Setpoints: the dataset's files (`shared/data/setpoints/`, read by the
 //! front end and passed in as points, at [`SETPOINT_FILE_RATE`] Hz, the
@@ -18,13 +25,13 @@
 //! paper's setup ([`crate::sim::SimConfig`] defaults) with the dataset's MAV
 //! antenna positions.
 
-use std::f64::consts::{FRAC_PI_2, TAU};
+use std::f64::consts::FRAC_PI_2;
 
 use super::config::SimConfig;
 use super::controller::{ControllerGains, SetpointFrame, Setpoints};
 use super::flight::{FeedbackSource, FlightConfig};
 use super::quadrotor::QuadrotorParams;
-use super::target::{PathTerm, TargetMotion};
+use super::target::TargetMotion;
 use crate::config::Config;
 use crate::ranging::TwoWayRanging;
 use crate::synthetic;
@@ -46,17 +53,13 @@ const MOVING_DURATION: f64 = 60.0;
 /// Duration of the rotating-target flight, s.
 const ROTATING_DURATION: f64 = 75.0;
 
-/// Process noise of the target's acceleration per m/s² of its largest
-/// acceleration, in m/s²/√Hz per m/s² (tuned for a consistent NEES).
-const TARGET_ACCEL_MARGIN: f64 = 1.25;
-/// Floor of that process noise, m/s²/√Hz.
-const MIN_TARGET_ACCEL: f64 = 0.04;
-
-/// Random walk of the target velocity state per m/s² of the target's
-/// largest acceleration, √s.
-const TARGET_VELOCITY_RW_PER_ACCEL: f64 = 0.6;
-/// Floor of that random walk, m/s/√s.
-const MIN_TARGET_VELOCITY_RW: f64 = 0.02;
+/// Density of the moving targets' white horizontal acceleration, m/s²/√Hz,
+/// per Table III row: the paper's third translating run was the fastest
+/// (about 0.4 m/s, its Fig. 9); over the 55 s they move these reach about
+/// 0.3, 0.4 and 0.6 m/s at most.
+const MOVING_TARGET_ACCEL: [f64; 3] = [0.015, 0.02, 0.03];
+/// The same for the rotating target, which creeps while it turns.
+const ROTATING_TARGET_ACCEL: f64 = 0.015;
 
 /// The MAV's requester antennas in `b`, m: the dataset's
 /// (`shared/data/icra2018/MANIFEST.yaml`, `rig.requesters_b`).
@@ -151,28 +154,28 @@ pub const SCENARIOS: [ScenarioInfo; 12] = [
         "III",
         "1",
         None,
-        "target shuttles along x at up to 0.24 m/s, MAV holds (0, -1.5, 0.8)",
+        "target driven at random (0.015 m/s^2/sqrt(Hz)), MAV holds (0, -1.5, 0.8)",
     ),
     info(
         "moving-2",
         "III",
         "2",
         None,
-        "target drives an ellipse at up to 0.21 m/s, MAV holds (1.5, -1, 1.0)",
+        "target driven at random (0.02 m/s^2/sqrt(Hz)), MAV holds (1.5, -1, 1.0)",
     ),
     info(
         "moving-3",
         "III",
         "3",
         None,
-        "target shuttles along x at up to 0.4 m/s, MAV holds (-1, -2, 0.9)",
+        "target driven at random (0.03 m/s^2/sqrt(Hz)), MAV holds (-1, -2, 0.9)",
     ),
     info(
         "rotating",
         "III",
         "4",
         None,
-        "target turns +-90 deg while creeping, MAV holds R_wt [0, -2, 0.75]",
+        "target turns +-90 deg while driven slowly, MAV holds R_wt [0, -2, 0.75]",
     ),
 ];
 
@@ -357,24 +360,18 @@ fn sensor_setup(responders: &[[f64; 3]], moving: bool, duration: f64) -> SimConf
     sim
 }
 
-fn translating(terms: Vec<PathTerm>, yaw_amplitude: f64, yaw_period: f64) -> TargetMotion {
+/// A target driven with white horizontal acceleration of density
+/// `random_accel` after the start hover, its heading a sinusoid.
+fn driven(random_accel: f64, yaw_amplitude: f64, yaw_period: f64) -> TargetMotion {
     TargetMotion {
         start_w: [0.0, 0.0],
         yaw_start: 0.0,
-        path: terms,
+        path: Vec::new(),
         yaw_amplitude,
         yaw_period,
         wait: START_HOVER,
         ramp: 5.0,
-    }
-}
-
-fn term(period: f64, cos_w: [f64; 2], sin_w: [f64; 2]) -> PathTerm {
-    PathTerm {
-        period,
-        phase: 0.0,
-        cos_w,
-        sin_w,
+        random_accel,
     }
 }
 
@@ -464,20 +461,12 @@ pub fn scenario(
             )
         }
         "moving-1" | "moving-2" | "moving-3" => {
-            let (offset, target) = match name {
-                "moving-1" => (
-                    [0.0, -1.5, 0.8],
-                    translating(vec![term(40.0, [-1.5, 0.0], [0.0, 0.0])], 0.08, 25.0),
-                ),
-                "moving-2" => (
-                    [1.5, -1.0, 1.0],
-                    translating(vec![term(45.0, [0.0, -1.0], [1.5, 0.0])], 0.1, 45.0),
-                ),
-                _ => (
-                    [-1.0, -2.0, 0.9],
-                    translating(vec![term(TAU / 0.2, [-2.0, 0.0], [0.0, 0.0])], 0.05, 20.0),
-                ),
+            let (offset, q) = match name {
+                "moving-1" => ([0.0, -1.5, 0.8], MOVING_TARGET_ACCEL[0]),
+                "moving-2" => ([1.5, -1.0, 1.0], MOVING_TARGET_ACCEL[1]),
+                _ => ([-1.0, -2.0, 0.9], MOVING_TARGET_ACCEL[2]),
             };
+            let target = driven(q, 0.05, 20.0);
             let setpoints = Setpoints {
                 points: vec![offset],
                 rate: 1.0,
@@ -487,8 +476,7 @@ pub fn scenario(
             (&MOVING_RESPONDERS_T, setpoints, target, true, false)
         }
         "rotating" => {
-            let mut target =
-                translating(vec![term(60.0, [0.0, -0.5], [1.0, 0.0])], FRAC_PI_2, 60.0);
+            let mut target = driven(ROTATING_TARGET_ACCEL, FRAC_PI_2, 60.0);
             target.ramp = 8.0;
             let setpoints = Setpoints {
                 points: vec![[0.0, -2.0, 0.75]],
@@ -514,19 +502,15 @@ pub fn scenario(
     let mut estimator = synthetic::estimator_config(&sim);
     if moving {
         // The target's motion is unknown to the MAV: its acceleration is
-        // process noise, sized to how hard this target can accelerate, and
-        // its velocity a state so that flow (velocity over the ground)
-        // stays usable.
-        estimator.noise.target_accel =
-            (TARGET_ACCEL_MARGIN * target.acceleration_bound()).max(MIN_TARGET_ACCEL);
+        // process noise of the density it is drawn with, and its velocity
+        // a state so that flow (velocity over the ground) stays usable.
+        estimator.noise.target_accel = target.random_accel;
         estimator.filter.estimate_target_velocity = true;
         // Target attitude arrives at 10 Hz: between messages, extrapolate at
         // the target's rate of turn rather than hold (a held attitude lags
         // by up to 0.13 s, ~1.5 cm at the responders of a turning target).
         estimator.filter.target_extrapolate = true;
-        estimator.noise.target_velocity_rw = (TARGET_VELOCITY_RW_PER_ACCEL
-            * target.acceleration_bound())
-        .max(MIN_TARGET_VELOCITY_RW);
+        estimator.noise.target_velocity_rw = target.random_accel;
     }
     let mut in_loop = estimator.clone();
     in_loop.filter.lag = 0.0;

@@ -88,6 +88,11 @@ pub struct TargetMotion {
     pub wait: f64,
     /// Time over which it ramps from rest to full speed, s (> 0).
     pub ramp: f64,
+    /// Density of a white horizontal acceleration added after the wait,
+    /// m/s²/√Hz (0: none): a driven vehicle whose motion nobody on the MAV
+    /// knows, the paper's process-noise model of the target (its (2)–(4)).
+    /// Drawn per flight seed by [`TargetMotion::realize`].
+    pub random_accel: f64,
 }
 
 impl Default for TargetMotion {
@@ -100,6 +105,7 @@ impl Default for TargetMotion {
             yaw_period: 60.0,
             wait: 0.0,
             ramp: 5.0,
+            random_accel: 0.0,
         }
     }
 }
@@ -129,7 +135,36 @@ impl TargetMotion {
 
     /// True when the target never moves nor turns.
     pub fn is_static(&self) -> bool {
-        self.path.is_empty() && self.yaw_amplitude == 0.0
+        self.path.is_empty() && self.yaw_amplitude == 0.0 && self.random_accel == 0.0
+    }
+
+    /// One realisation over `[0, duration]` s: the path, plus the random
+    /// acceleration drawn from `seed` as a constant per
+    /// [`RANDOM_ACCEL_STEP`] (variance `q²/Δ`, white of density `q` below
+    /// 1/(2Δ)), integrated exactly.
+    pub fn realize(&self, duration: f64, seed: u64) -> RealizedTarget {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut knots = Vec::new();
+        if self.random_accel > 0.0 {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x7A26_E7A6_C0DE_0001);
+            let sigma = self.random_accel / RANDOM_ACCEL_STEP.sqrt();
+            let steps = ((duration - self.wait).max(0.0) / RANDOM_ACCEL_STEP).ceil() as usize + 1;
+            let (mut p, mut v) = (Vector3::zeros(), Vector3::zeros());
+            for _ in 0..steps {
+                let ax: f64 = StandardNormal.sample(&mut rng);
+                let ay: f64 = StandardNormal.sample(&mut rng);
+                let a = Vector3::new(ax, ay, 0.0) * sigma;
+                knots.push(Knot { p, v, a });
+                let h = RANDOM_ACCEL_STEP;
+                p += v * h + a * (0.5 * h * h);
+                v += a * h;
+            }
+        }
+        RealizedTarget {
+            motion: self.clone(),
+            knots,
+        }
     }
 
     /// Upper bound of the target's speed over the ground, m/s.
@@ -177,9 +212,77 @@ impl TargetMotion {
     }
 }
 
+/// Step of the realised random acceleration, s.
+pub const RANDOM_ACCEL_STEP: f64 = 0.01;
+
+#[derive(Clone, Copy, Debug)]
+struct Knot {
+    p: Vector3<f64>,
+    v: Vector3<f64>,
+    a: Vector3<f64>,
+}
+
+/// A [`TargetMotion`] with its random acceleration drawn: what one flight's
+/// target does.
+#[derive(Clone, Debug)]
+pub struct RealizedTarget {
+    motion: TargetMotion,
+    knots: Vec<Knot>,
+}
+
+impl RealizedTarget {
+    /// The target's state at time `t`, s.
+    pub fn state(&self, t: f64) -> TargetState {
+        let mut state = self.motion.state(t);
+        let since = t - self.motion.wait;
+        if self.knots.is_empty() || since <= 0.0 {
+            return state;
+        }
+        let k = ((since / RANDOM_ACCEL_STEP) as usize).min(self.knots.len() - 1);
+        let knot = &self.knots[k];
+        let h = since - k as f64 * RANDOM_ACCEL_STEP;
+        state.p_wt_w += knot.p + knot.v * h + knot.a * (0.5 * h * h);
+        state.v_wt_w += knot.v + knot.a * h;
+        state.a_wt_w += knot.a;
+        state
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_driven_target_has_the_velocity_spread_of_its_white_acceleration() {
+        // v(T) of white acceleration of density q is N(0, q² T) per axis;
+        // over 400 seeds the sample variance is within 15% of it, the path
+        // is continuous and the same seed draws the same path.
+        let (q, t_end) = (0.03, 40.0);
+        let motion = TargetMotion {
+            random_accel: q,
+            wait: 5.0,
+            ..TargetMotion::default()
+        };
+        let mut sum_sq = 0.0;
+        for seed in 0..400 {
+            let target = motion.realize(t_end + 1.0, seed);
+            let v = target.state(t_end).v_wt_w;
+            assert_eq!(v.z, 0.0);
+            sum_sq += v.x * v.x + v.y * v.y;
+            assert_eq!(target.state(3.0).p_wt_w, Vector3::zeros(), "still waiting");
+            let (a, b) = (target.state(20.0 - 1e-9), target.state(20.0 + 1e-9));
+            assert!((a.p_wt_w - b.p_wt_w).norm() < 1e-9 && (a.v_wt_w - b.v_wt_w).norm() < 1e-6);
+        }
+        let variance = sum_sq / 800.0;
+        let expected = q * q * (t_end - 5.0);
+        assert!(
+            (variance / expected - 1.0).abs() < 0.15,
+            "{variance} vs {expected}"
+        );
+        let (one, again) = (motion.realize(50.0, 7), motion.realize(50.0, 7));
+        assert_eq!(one.state(33.3), again.state(33.3));
+        assert_ne!(one.state(33.3), motion.realize(50.0, 8).state(33.3));
+    }
 
     #[test]
     fn velocity_and_acceleration_are_the_derivatives_of_the_path() {
