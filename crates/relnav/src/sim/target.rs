@@ -5,10 +5,14 @@
 //! responders on tripods: the target frame is `w`), translating at up to
 //! 0.4 m/s with little change of heading (Table III, rows 1–3), and
 //! translating while turning (row 4). A translating target follows a sum of
-//! sinusoids in `w` on a flat floor; its heading is a sinusoid about `w`'s
-//! z. Both start from rest and ramp in over [`TargetMotion::ramp`] seconds
-//! along a quintic smoothstep of the path's clock, so velocity and
-//! acceleration stay continuous.
+//! sinusoids in `w` on a flat floor, plus, when [`TargetMotion::random_accel`]
+//! is set, a white horizontal acceleration drawn per flight
+//! ([`TargetMotion::realize`]): the scenarios of Table III drive their
+//! targets that way, a motion the MAV cannot know. The heading is a sinusoid
+//! about `w`'s z. Path and heading start from rest and ramp in over
+//! [`TargetMotion::ramp`] seconds along a quintic smoothstep of the path's
+//! clock, so velocity and acceleration stay continuous; the random part
+//! starts after the wait.
 
 use std::f64::consts::TAU;
 
