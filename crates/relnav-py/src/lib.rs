@@ -54,28 +54,7 @@ fn run_batch<'py>(
     streams: HashMap<String, PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyDict>)> {
     let config = parse_config(config_json)?;
-    let mut events = Vec::new();
-    for (name, array) in &streams {
-        let sensor = sensor_of(name)?;
-        let width = sensor.columns().len();
-        let shape = array.shape();
-        if shape[1] != width {
-            return Err(PyValueError::new_err(format!(
-                "{name}: expected {width} columns ({}), got {}",
-                sensor.columns().join(", "),
-                shape[1]
-            )));
-        }
-        let view = array.as_array();
-        events.reserve(shape[0]);
-        let mut row = vec![0.0; width];
-        for r in view.rows() {
-            for (dst, src) in row.iter_mut().zip(r.iter()) {
-                *dst = *src;
-            }
-            events.push(Event::from_row(sensor, &row).expect("width checked"));
-        }
-    }
+    let events = events_of_streams(&streams)?;
     let result = py
         .allow_threads(|| relnav::batch::run(config, events))
         .map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
@@ -100,8 +79,11 @@ fn events_of_streams(streams: &HashMap<String, PyReadonlyArray2<'_, f64>>) -> Py
             )));
         }
         events.reserve(shape[0]);
+        let mut row = vec![0.0; width];
         for r in array.as_array().rows() {
-            let row: Vec<f64> = r.iter().copied().collect();
+            for (dst, src) in row.iter_mut().zip(r.iter()) {
+                *dst = *src;
+            }
             events.push(Event::from_row(sensor, &row).expect("width checked"));
         }
     }

@@ -74,9 +74,6 @@ const INIT_HEIGHT_SIGMA: f64 = 0.05;
 /// EKF that estimates them there linearises its way to an overconfident,
 /// wrong split between the two.
 pub const BIAS_LEARNING_TRAVEL: f64 = 1.0;
-/// Smallest horizontal share of the magnetic field (and of its reading)
-/// that gives a heading at the start.
-const MIN_HORIZONTAL_FIELD: f64 = 0.2;
 /// Target attitude is not extrapolated further than this past its last message, s.
 const TARGET_EXTRAPOLATION_LIMIT: f64 = 0.5;
 /// Gyro readings beyond this are not a multirotor's, rad/s (≈ 5700°/s).
@@ -860,18 +857,11 @@ impl Engine {
         }
     }
 
-    /// Yaw ψ with `Rz(ψ) · level · m_b` along the field `m_w` horizontally,
-    /// from the last magnetometer reading since `since`; `None` without one
-    /// or when the field or the reading is (nearly) vertical.
+    /// The start's heading from the last magnetometer reading since
+    /// `since` ([`magnetometer::heading`]), or `None`.
     fn heading_from_mag(&self, level: &UnitQuaternion<f64>, since: f64) -> Option<f64> {
         let (_, mag_b) = self.latest_mag.filter(|(t, _)| *t >= since)?;
-        let m_l = level * mag_b;
-        let m_w = self.settings.mag_field_w;
-        let horizontal = |v: &Vector3<f64>| v.x.hypot(v.y) / v.norm().max(f64::MIN_POSITIVE);
-        if horizontal(&m_w) < MIN_HORIZONTAL_FIELD || horizontal(&m_l) < MIN_HORIZONTAL_FIELD {
-            return None;
-        }
-        Some(m_w.y.atan2(m_w.x) - m_l.y.atan2(m_l.x))
+        magnetometer::heading(level, &mag_b, &self.settings.mag_field_w)
     }
 
     fn collect_for_start(&mut self, t: f64, pair: PairGeometry, range: f64) {

@@ -361,19 +361,22 @@ fn boxminus(x: &NominalState, y: &NominalState) -> ErrVec {
     dx
 }
 
+/// An IMU model without noise: the transition alone.
+const NO_IMU_NOISE: imu::ImuNoise = imu::ImuNoise {
+    gyro: 0.0,
+    accel: 0.0,
+    gyro_bias_rw: 0.0,
+    accel_bias_rw: 0.0,
+    target_accel: 0.0,
+};
+
 #[test]
 fn imu_covariance_propagation_is_the_dense_f_p_ft() {
     // The strapdown propagation of P (the fast path the engine runs) against
     // the dense product with the transition checked above, with range-bias
     // and target states active so the identity rows are covered too.
     let mut rng = rand::rngs::StdRng::seed_from_u64(9);
-    let noise = imu::ImuNoise {
-        gyro: 0.0,
-        accel: 0.0,
-        gyro_bias_rw: 0.0,
-        accel_bias_rw: 0.0,
-        target_accel: 0.0,
-    };
+    let noise = NO_IMU_NOISE;
     for dim in [16, 19, ERR_DIM] {
         for _ in 0..8 {
             let x = random_state(&mut rng);
@@ -417,13 +420,7 @@ fn imu_covariance_propagation_is_the_dense_f_p_ft() {
 #[test]
 fn imu_transition_matches_finite_differences() {
     let mut rng = rand::rngs::StdRng::seed_from_u64(8);
-    let noise = imu::ImuNoise {
-        gyro: 0.0,
-        accel: 0.0,
-        gyro_bias_rw: 0.0,
-        accel_bias_rw: 0.0,
-        target_accel: 0.0,
-    };
+    let noise = NO_IMU_NOISE;
     let dt = 0.01;
     for _ in 0..STATES {
         let x = random_state(&mut rng);
@@ -466,13 +463,7 @@ fn imu_gravity_sign() {
     // At rest the accelerometer reads +g up (specific force); the velocity
     // must not change.
     let mut ekf = relnav::filter::Ekf::new(NominalState::default(), relnav::state::ErrCov::zeros());
-    let noise = imu::ImuNoise {
-        gyro: 0.0,
-        accel: 0.0,
-        gyro_bias_rw: 0.0,
-        accel_bias_rw: 0.0,
-        target_accel: 0.0,
-    };
+    let noise = NO_IMU_NOISE;
     for _ in 0..100 {
         imu::propagate(
             &mut ekf,

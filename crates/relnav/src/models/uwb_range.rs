@@ -23,11 +23,9 @@
 //! crossing direction) it keeps the filter from taking the range's slope
 //! at the estimate for information it does not have.
 
-use nalgebra::{SVector, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 
 use crate::math::skew;
-use nalgebra::Matrix3;
-
 use crate::state::{idx, ErrCov, ErrJac, NominalState, MAX_BIAS_PAIRS};
 
 /// Below this antenna separation the range has no usable direction, m.
@@ -48,13 +46,17 @@ pub struct PairGeometry {
     pub bias_slot: Option<usize>,
 }
 
-/// Predicted range `h(x)`, m, or `None` in the singular case.
-pub fn predict(x: &NominalState, pair: &PairGeometry) -> Option<(f64, Vector3<f64>)> {
+/// The antenna-to-antenna vector `r` in w and its length, m, or `None` in
+/// the singular case.
+fn antenna_vector_w(x: &NominalState, pair: &PairGeometry) -> Option<(Vector3<f64>, f64)> {
     let r_w = x.p_tb_w + x.q_wb * pair.a_i_b - pair.q_wt * pair.a_j_t;
     let distance = r_w.norm();
-    if distance < MIN_SEPARATION {
-        return None;
-    }
+    (distance >= MIN_SEPARATION).then_some((r_w, distance))
+}
+
+/// Predicted range `h(x)`, m, or `None` in the singular case.
+pub fn predict(x: &NominalState, pair: &PairGeometry) -> Option<(f64, Vector3<f64>)> {
+    let (r_w, distance) = antenna_vector_w(x, pair)?;
     let bias = pair
         .bias_slot
         .filter(|&k| k < MAX_BIAS_PAIRS)
@@ -88,11 +90,7 @@ pub fn innovation(
 /// `E[r − r̂] = R_wb ½ (P_θθ − tr(P_θθ) I) a_i_b` the mean of the rotated
 /// lever arm. `None` in the singular case.
 pub fn second_order(x: &NominalState, pair: &PairGeometry, p: &ErrCov) -> Option<(f64, f64)> {
-    let r_w = x.p_tb_w + x.q_wb * pair.a_i_b - pair.q_wt * pair.a_j_t;
-    let distance = r_w.norm();
-    if distance < MIN_SEPARATION {
-        return None;
-    }
+    let (r_w, distance) = antenna_vector_w(x, pair)?;
     let u = r_w / distance;
     let j_theta = -(x.q_wb.to_rotation_matrix().matrix() * skew(&pair.a_i_b));
     let p_pp = p.fixed_view::<3, 3>(idx::POS, idx::POS).into_owned();

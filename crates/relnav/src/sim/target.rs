@@ -92,10 +92,11 @@ pub struct TargetMotion {
     pub wait: f64,
     /// Time over which it ramps from rest to full speed, s (> 0).
     pub ramp: f64,
-    /// Density of a white horizontal acceleration added after the wait,
-    /// m/s²/√Hz (0: none): a driven vehicle whose motion nobody on the MAV
-    /// knows, the paper's process-noise model of the target (its (2)–(4)).
-    /// Drawn per flight seed by [`TargetMotion::realize`].
+    /// Density of a white acceleration added after the wait along `w`'s x
+    /// and y, each axis independent, m/s²/√Hz (0: none; z never moves): a
+    /// driven vehicle whose motion nobody on the MAV knows, the paper's
+    /// process-noise model of the target (its (2)–(4)). Drawn per flight
+    /// seed by [`TargetMotion::realize`].
     pub random_accel: f64,
 }
 
