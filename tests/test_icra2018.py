@@ -375,11 +375,13 @@ def test_fit_responders_recovers_displaced_antennas_and_offsets(tmp_path):
     assert np.abs(error[:, :2]).max() < 0.5 * np.abs(nominal_error[:, :2]).max(), nominal_error
     assert np.abs(np.asarray(fitted.range_offsets) - true_offsets).max() < 0.02
     assert fitted.rig_keys()["responders_t"] == fitted.responders_t
-    # The plain offsets alone cannot absorb a displaced antenna: a worse fit.
-    from relnav.calibrate import range_residuals
+    # Offsets alone cannot absorb a displaced antenna: fitted per pair, they
+    # leave more scatter than the joint fit (the 2 cm noise is the floor).
+    from relnav.calibrate import calibrate_log, merge_calibrations
 
-    plain = range_residuals(logs[0])[:, 3]
-    assert np.median(np.abs(plain - np.median(plain))) > 0.015
+    offsets_only = merge_calibrations([calibrate_log(log) for log in logs])
+    joint_scatter = np.nanmean(fitted.range_sigma)
+    assert 0.019 < joint_scatter < 0.97 * np.nanmean(offsets_only.range_sigma)
 
 
 def test_cli_calibrate_fits_responders_of_several_logs(tmp_path, run_relnav):

@@ -46,6 +46,7 @@ __all__ = [
     "HUBER_K",
     "Calibration",
     "calibrate_log",
+    "check_one_rig",
     "fit_responders",
     "huber_location",
     "huber_scale_fit",
@@ -176,6 +177,42 @@ def _truth_at(log: Log, t: np.ndarray) -> _TruthAt:
     return _TruthAt(p, v, r_wb, r_wt, inside)
 
 
+@dataclass
+class _RangeRows:
+    """Every UWB range of some logs inside their truth's span (and windows),
+    with the truth the range model needs, one row per range."""
+
+    t: np.ndarray
+    requester: np.ndarray
+    responder: np.ndarray
+    pair: np.ndarray  # requester · n_responders + responder
+    measured: np.ndarray
+    base_w: np.ndarray  # p_tb_w + R_wb a_i_b, the requester antenna in w
+    r_wt: np.ndarray
+
+    def distance(self, responders_t: np.ndarray) -> np.ndarray:
+        """``‖p_tb_w + R_wb a_i_b − R_wt a_j_t‖`` with responders ``responders_t``."""
+        a_j_w = np.einsum("nab,nb->na", self.r_wt, responders_t[self.responder])
+        return np.linalg.norm(self.base_w - a_j_w, axis=1)
+
+
+def _range_rows(logs: list[Log], windows: list[tuple[float, float] | None]) -> _RangeRows:
+    parts = []
+    for log, window in zip(logs, windows):
+        uwb = log.streams["uwb"]
+        t = uwb[:, 0]
+        at = _truth_at(log, t)
+        keep = at.inside & _window_mask(log, t, window)
+        requesters_b = np.asarray(log.rig["requesters_b"], dtype=np.float64)
+        i = uwb[:, 1].astype(int)
+        j = uwb[:, 2].astype(int)
+        base = at.p_tb_w + np.einsum("nab,nb->na", at.r_wb, requesters_b[i])
+        pair = i * len(log.rig["responders_t"]) + j
+        parts.append([t, i, j, pair, uwb[:, 3], base, at.r_wt])
+        parts[-1] = [column[keep] for column in parts[-1]]
+    return _RangeRows(*(np.concatenate([part[k] for part in parts]) for k in range(7)))
+
+
 def range_residuals(log: Log, window: tuple[float, float] | None = None) -> np.ndarray:
     """``d_meas − d_truth`` (m) of every UWB range inside the truth's span
     (and ``window``, s from the first truth row), with no offsets applied.
@@ -183,21 +220,25 @@ def range_residuals(log: Log, window: tuple[float, float] | None = None) -> np.n
     Returns:
         (n, 4): t, requester, responder, residual.
     """
-    uwb = log.streams["uwb"]
-    t = uwb[:, 0]
-    at = _truth_at(log, t)
-    keep = at.inside
-    if window is not None and log.truth is not None:
-        since = t - log.truth[0, 0]
-        keep &= (since >= window[0]) & (since <= window[1])
-    requesters_b = np.asarray(log.rig["requesters_b"], dtype=np.float64)
+    rows = _range_rows([log], [window])
     responders_t = np.asarray(log.rig["responders_t"], dtype=np.float64)
-    i = uwb[:, 1].astype(int)
-    j = uwb[:, 2].astype(int)
-    a_i_w = np.einsum("nab,nb->na", at.r_wb, requesters_b[i])
-    a_j_w = np.einsum("nab,nb->na", at.r_wt, responders_t[j])
-    d_truth = np.linalg.norm(at.p_tb_w + a_i_w - a_j_w, axis=1)
-    return np.column_stack([t, i, j, uwb[:, 3] - d_truth])[keep]
+    residual = rows.measured - rows.distance(responders_t)
+    return np.column_stack([rows.t, rows.requester, rows.responder, residual])
+
+
+def check_one_rig(logs: list[Log]) -> None:
+    """Raise unless every log has the first log's antennas (both sets).
+
+    Raises:
+        RelnavError: naming the first log that differs.
+    """
+    first = logs[0].rig
+    for log in logs[1:]:
+        if (
+            log.rig["responders_t"] != first["responders_t"]
+            or log.rig["requesters_b"] != first["requesters_b"]
+        ):
+            raise RelnavError("the logs do not share one rig", log.path)
 
 
 # --------------------------------------------------------------------------
@@ -339,36 +380,6 @@ def _fit_flow_scale(log: Log, window: tuple[float, float] | None) -> float:
     return huber_scale_fit(model, flow[keep, 1:3])
 
 
-@dataclass
-class _RangeRows:
-    """Everything the range model needs, one row per range of every log."""
-
-    measured: np.ndarray
-    pair: np.ndarray
-    responder: np.ndarray
-    base_w: np.ndarray  # p_tb_w + R_wb a_i_b
-    r_wt: np.ndarray
-
-
-def _range_rows(logs: list[Log], windows: list[tuple[float, float] | None]) -> _RangeRows:
-    parts = []
-    for log, window in zip(logs, windows):
-        uwb = log.streams["uwb"]
-        t = uwb[:, 0]
-        at = _truth_at(log, t)
-        keep = at.inside
-        if window is not None and log.truth is not None:
-            since = t - log.truth[0, 0]
-            keep &= (since >= window[0]) & (since <= window[1])
-        requesters_b = np.asarray(log.rig["requesters_b"], dtype=np.float64)
-        n_resp = len(log.rig["responders_t"])
-        i = uwb[:, 1].astype(int)
-        j = uwb[:, 2].astype(int)
-        base = at.p_tb_w + np.einsum("nab,nb->na", at.r_wb, requesters_b[i])
-        parts.append((uwb[keep, 3], (i * n_resp + j)[keep], j[keep], base[keep], at.r_wt[keep]))
-    return _RangeRows(*(np.concatenate([part[k] for part in parts]) for k in range(5)))
-
-
 def fit_responders(
     logs: list[Log],
     windows: list[tuple[float, float] | None] | None = None,
@@ -386,13 +397,8 @@ def fit_responders(
     """
     if not logs:
         raise ValueError("no logs to fit")
+    check_one_rig(logs)
     rig = logs[0].rig
-    for log in logs[1:]:
-        if (
-            log.rig["responders_t"] != rig["responders_t"]
-            or log.rig["requesters_b"] != rig["requesters_b"]
-        ):
-            raise RelnavError("fit_responders: the logs do not share one rig", log.path)
     windows = list(windows) if windows is not None else [None] * len(logs)
     rows = _range_rows(logs, windows)
     nominal = np.asarray(rig["responders_t"], dtype=np.float64)
@@ -407,7 +413,7 @@ def fit_responders(
         prior[3 * n_resp + k, 3 * n_resp + k] = 1e12  # an absent pair stays at 0
     for _ in range(_IRLS_ITERATIONS):
         r_w = rows.base_w - np.einsum("nab,nb->na", rows.r_wt, responders[rows.responder])
-        distance = np.linalg.norm(r_w, axis=1)
+        distance = np.linalg.norm(r_w, axis=1)  # rows.distance(), with r_w kept for u
         residual = rows.measured - distance - offsets[rows.pair]
         sigma = max(_robust_sigma(residual), 1e-6)
         e = np.abs(residual) / sigma
@@ -429,8 +435,7 @@ def fit_responders(
         if np.max(np.abs(step)) < 1e-7:
             break
     n_req = len(rig["requesters_b"])
-    r_w = rows.base_w - np.einsum("nab,nb->na", rows.r_wt, responders[rows.responder])
-    residual = rows.measured - np.linalg.norm(r_w, axis=1) - offsets[rows.pair]
+    residual = rows.measured - rows.distance(responders) - offsets[rows.pair]
     sigmas = [
         float(_robust_sigma(residual[rows.pair == k])) if fitted[k] else float("nan")
         for k in range(n_pairs)

@@ -154,6 +154,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from relnav.calibrate import (
         calibrate_log,
         calibrated_rig,
+        check_one_rig,
         fit_responders,
         format_calibration,
         merge_calibrations,
@@ -162,6 +163,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from relnav.logio import read_log
 
     logs = [read_log(path) for path in args.log]
+    check_one_rig(logs)
     window = None if args.window is None else tuple(args.window)
     per_log = [
         calibrate_log(
@@ -178,13 +180,6 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         joint.target_height, joint.flow_scale = calibration.target_height, calibration.flow_scale
         joint.notes += calibration.notes[1:] if len(per_log) == 1 else calibration.notes
         calibration = joint
-    elif len(logs) > 1:
-        for log in logs[1:]:
-            if (
-                log.rig["responders_t"] != logs[0].rig["responders_t"]
-                or log.rig["requesters_b"] != logs[0].rig["requesters_b"]
-            ):
-                raise RelnavError("the logs do not share one rig", log.path)
     print(format_calibration(calibration))
     rig = calibration.rig_keys() if args.keys_only else calibrated_rig(logs[0], calibration)
     write_rig(args.out, rig)

@@ -334,11 +334,10 @@ def _nees_windows(flight: _Flight, columns: Sequence[str], duration: float) -> l
     """NEES over consecutive windows of ``NEES_WINDOW_S`` from ``SETTLE_S``,
     each with the band of the independent samples it is worth."""
     edges = [*np.arange(SETTLE_S, duration, NEES_WINDOW_S), duration]
+    if len(edges) > 2 and edges[-1] - edges[-2] < 0.5 * NEES_WINDOW_S:
+        del edges[-2]  # a short tail joins the last full window
     windows = []
     for start, end in zip(edges[:-1], edges[1:]):
-        if end - start < 0.5 * NEES_WINDOW_S and windows:
-            windows[-1]["to"] = float(end)  # a short tail joins the last window
-            start = windows.pop()["from"]
         scores = evaluate(flight.est, columns, flight.truth, [float(start), float(end)])
         windows.append(
             {
