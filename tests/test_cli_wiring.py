@@ -38,7 +38,7 @@ class StandInEngine(types.ModuleType):
         super().__init__("relnav._core")
         self.ESTIMATE_COLUMNS = COLUMNS
         self.STREAMS = {name: list(columns) for name, columns in STREAM_COLUMNS.items()}
-        self.Estimator = object
+        self.Estimator = lambda config_json: StandInEstimator(self, config_json)
         self.calls: list[tuple[dict, dict]] = []
 
     def simulate_flight(self, sim_json: str, seed: int) -> tuple[dict, str]:
@@ -87,6 +87,35 @@ class StandInEngine(types.ModuleType):
             for name, rows in streams.items()
         }
         return est, counters
+
+
+class StandInEstimator:
+    """The streaming estimator of the stand-in: collects the blocks pushed,
+    and on flush runs them through the stand-in's run_batch."""
+
+    def __init__(self, engine: StandInEngine, config_json: str) -> None:
+        self.engine, self.config_json = engine, config_json
+        self.blocks: dict[str, list[np.ndarray]] = {}
+        self.rows = np.zeros((0, len(COLUMNS)))
+        self.counts: dict = {}
+
+    def push_block(self, codes: np.ndarray, rows: np.ndarray) -> None:
+        names = list(self.engine.STREAMS)
+        for code in np.unique(codes):
+            name = names[int(code)]
+            width = len(self.engine.STREAMS[name])
+            self.blocks.setdefault(name, []).append(rows[codes == code][:, :width])
+
+    def take_rows(self) -> np.ndarray:
+        rows, self.rows = self.rows, np.zeros((0, len(COLUMNS)))
+        return rows
+
+    def flush(self) -> None:
+        streams = {name: np.vstack(blocks) for name, blocks in self.blocks.items()}
+        self.rows, self.counts = self.engine.run_batch(self.config_json, streams)
+
+    def counters(self) -> dict:
+        return self.counts
 
 
 @pytest.fixture

@@ -96,12 +96,16 @@ def test_extra_columns_and_blank_lines_are_ignored(tmp_path: Path) -> None:
     np.testing.assert_array_equal(log.streams["baro"], [[1.0, 100.5], [2.0, 100.7]])
 
 
-def test_write_log_refuses_a_stream_file_of_another_log(tmp_path: Path) -> None:
+def test_write_log_replaces_a_previous_log_whole(tmp_path: Path) -> None:
     streams = _streams()
-    write_log(tmp_path, RIG, streams)
+    write_log(tmp_path / "log", RIG, streams)
     del streams["imu"]
-    with pytest.raises(RelnavError, match=r"imu\.csv: the folder already holds imu\.csv"):
-        write_log(tmp_path, RIG, streams)
+    write_log(tmp_path / "log", RIG, streams)
+    assert not (tmp_path / "log" / "imu.csv").exists()
+    (tmp_path / "log" / "notes.txt").write_text("mine")
+    with pytest.raises(RelnavError, match=r"already holds notes\.txt"):
+        write_log(tmp_path / "log", RIG, streams)
+    assert (tmp_path / "log" / "notes.txt").read_text() == "mine"
 
 
 def test_write_log_rejects_bad_arrays(tmp_path: Path) -> None:

@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import relnav
+
 pytest.importorskip("relnav._core")
 
 from relnav.cli_flow import camera_from_rig
@@ -26,11 +28,6 @@ from relnav.scenarios import list_scenarios, simulate
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("RELNAV_DATA", REPO.parent / "shared" / "data"))
-needs_setpoints = pytest.mark.skipif(
-    not (DATA / "setpoints" / "pathG.csv").is_file(),
-    reason=f"setpoint files not found at {DATA / 'setpoints'} "
-    "(set RELNAV_DATA to the folder holding setpoints/)",
-)
 NAMES = [
     "static-square-0.6",
     "static-square-0.9",
@@ -150,11 +147,11 @@ def test_open_loop_differs_from_closed_loop_only_in_what_steers() -> None:
     assert not np.array_equal(closed.truth, opened.truth)
 
 
-@needs_setpoints
-def test_letter_scenarios_fly_the_dataset_files_when_present() -> None:
+def test_letter_scenarios_fly_the_packaged_setpoint_files() -> None:
     flight = simulate("far-G", 1, duration=10.0)
-    assert flight.setpoints.endswith("pathG.csv")
-    first = np.loadtxt(DATA / "setpoints" / "pathG.csv", delimiter=",", max_rows=1)
+    assert flight.setpoints.startswith("pathG.csv") and "packaged" in flight.setpoints
+    packaged = Path(relnav.__file__).parent / "data" / "setpoints" / "pathG.csv"
+    first = np.loadtxt(packaged, delimiter=",", max_rows=1)
     # the flight starts in hover at the file's first setpoint, at 0.6 m
     np.testing.assert_allclose(flight.reference[0, 1:3], first[:2], atol=1e-9)
     assert flight.reference[0, 3] == pytest.approx(0.6)

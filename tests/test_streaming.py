@@ -32,7 +32,8 @@ def test_stream_matches_the_batch_run(log_dir, tmp_path, capsys):
     # Small chunks, so that the merge across chunk boundaries is exercised.
     from relnav.streaming import stream_run
 
-    written, counters, _ = stream_run(log_dir, stream, chunk_rows=97)
+    result = stream_run(log_dir, stream, chunk_bytes=997)
+    written, counters = result["rows"], result["counters"]
     assert written > 1500
     # The same events fused, gated and skipped as the batch run.
     log = read_log(log_dir)
@@ -52,7 +53,7 @@ def test_stream_matches_the_batch_run(log_dir, tmp_path, capsys):
 def test_stream_from_the_command_line(log_dir, tmp_path, capsys):
     assert main(["run", str(log_dir), "--out", str(tmp_path / "e.csv"), "--stream"]) == 0
     out = capsys.readouterr().out
-    assert "streamed" in out and "uwb" in out and "wrote" in out
+    assert "uwb" in out and "wrote" in out
 
 
 def test_stream_names_file_and_line_of_a_bad_row(log_dir, tmp_path, capsys):

@@ -109,7 +109,7 @@ def test_cli_sweep_runs_and_reports(tmp_path, capsys):
     [
         ("parameters: {antenna_size: [1]}\n", "parameters.antenna_size: unknown"),
         ("parameters: {uwb_noise: [-0.1]}\n", "parameters.uwb_noise: must be > 0"),
-        ("seeds: 0\nparameters: {flow: [true]}\n", "seeds: must be >= 1"),
+        ("seeds: 0\nparameters: {flow: [true]}\n", "seeds: must be in .1, 100000."),
         ("design: random\nparameters: {flow: [true]}\n", "design: expected grid"),
         ("parameters: {flow: [1]}\n", "parameters.flow: expected true or false"),
         ("bogus: 1\nparameters: {flow: [true]}\n", "bogus: unknown key"),

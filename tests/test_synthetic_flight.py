@@ -76,20 +76,25 @@ def test_wrong_antenna_frame_is_caught_by_eval(tmp_path):
 
 
 def test_streaming_matches_batch(tmp_path):
-    """One event at a time through the streaming API gives the batch result."""
+    """One event at a time through the streaming API gives the batch rows,
+    on the same regular grid, exactly."""
     _, streams, _, config_json = _paper_flight(tmp_path, 4, duration=15.0)
-    config = json.loads(config_json)
-    config["filter"]["output_rate"] = 1.0e6  # a row after every fused event
-    rows, counters = core.run_batch(json.dumps(config), streams)
-    estimator = core.Estimator(json.dumps(config))
+    rows, counters = core.run_batch(config_json, streams)
+    estimator = core.Estimator(config_json)
     events = [(row[0], name, row) for name, values in streams.items() for row in values.tolist()]
     events.sort(key=lambda e: e[0])
-    for _, name, row in events:
+    taken = []
+    for k, (_, name, row) in enumerate(events):
         estimator.push(name, row)
+        if k % 997 == 0:
+            taken.append(estimator.take_rows())
     estimator.flush()
+    taken.append(estimator.take_rows())
     assert estimator.initialized
     assert estimator.counters() == counters
-    np.testing.assert_array_equal(estimator.estimate(), rows[-1])
+    np.testing.assert_array_equal(np.vstack(taken), rows)
+    period = 1.0 / json.loads(config_json).get("filter", {}).get("output_rate", 100.0)
+    np.testing.assert_allclose(np.diff(rows[:, 0]), period, rtol=0, atol=1e-9)
 
 
 def test_bad_configuration_names_the_key():

@@ -32,7 +32,7 @@ attitudes by normalised linear interpolation of the quaternion components
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -533,12 +533,18 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def write_rig(path: str | os.PathLike[str], rig: Mapping[str, Any]) -> Path:
-    """Write a rig (or a partial one, for ``--config``) as YAML."""
+def write_rig(
+    path: str | os.PathLike[str],
+    rig: Mapping[str, Any],
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> Path:
+    """Write a rig (or a partial one, for ``--config``) as YAML, atomically;
+    ``path`` must not be one of ``inputs``."""
     import yaml
 
+    from relnav.safeio import atomic_file
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8") as stream:
+    with atomic_file(path, inputs=inputs) as stream:
         yaml.safe_dump(_plain(dict(rig)), stream, sort_keys=False, default_flow_style=None)
     return path

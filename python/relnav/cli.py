@@ -63,7 +63,7 @@ def _build_parser() -> _Parser:
         prog="relnav",
         description="Target-relative localization of a drone from UWB ranging, "
         "IMU, optical flow and altimeters (Nguyen et al., ICRA 2018).",
-        epilog="Formats: docs/log-format.md. Commands: docs/cli.md.",
+        epilog=_docs_epilog(),
     )
     parser.add_argument("--version", action="version", version=f"relnav {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -85,6 +85,18 @@ def _build_parser() -> _Parser:
         metavar="FILE",
         type=Path,
         help="YAML of engine settings merged over the log's rig.yaml",
+    )
+    run.add_argument(
+        "--json",
+        metavar="FILE",
+        type=Path,
+        help="also write the counters, row counts and warnings as JSON",
+    )
+    run.add_argument(
+        "--plot",
+        metavar="DIR",
+        type=Path,
+        help="also draw the estimate (against the log's truth.csv when it has one) into DIR",
     )
     run.set_defaults(handler=_cmd_run)
 
@@ -113,6 +125,9 @@ def _build_parser() -> _Parser:
     )
     evaluate_parser.add_argument(
         "--json", metavar="FILE", type=Path, help="also write the result as JSON"
+    )
+    evaluate_parser.add_argument(
+        "--plot", metavar="DIR", type=Path, help="also draw the estimate against the truth into DIR"
     )
     evaluate_parser.set_defaults(handler=_cmd_eval)
 
@@ -158,23 +173,83 @@ def _build_parser() -> _Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (0 ok, 2 bad input)."""
-    args = _build_parser().parse_args(argv)
+    """Run the command line; returns the exit status (0 ok, 2 bad input,
+    130 interrupted)."""
     try:
+        args = _build_parser().parse_args(argv)
         return args.handler(args)
-    except (RelnavError, ValueError) as exc:
-        return _report(str(exc))
+    except (RelnavError, ValueError, OverflowError, MemoryError, RecursionError) as exc:
+        return _report(_problem(exc))
+    except BrokenPipeError:
+        return _broken_pipe()
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         return _report(f"{where}{exc.strerror or exc}")
     except KeyboardInterrupt:
-        print("relnav: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
+    except BaseException as exc:
+        # A Rust panic reaches Python as pyo3's PanicException; one caused by
+        # Ctrl-C (the interrupt arriving while the engine called back into
+        # Python) is an interrupt, anything else a bug to report.
+        if type(exc).__name__ == "PanicException":
+            if "KeyboardInterrupt" in str(exc):
+                return _interrupted()
+            return _report(f"internal error in the engine: {_problem(exc)}")
+        raise
+
+
+MAX_MESSAGE = 400
+"""Characters of an error message printed, at most (a hostile file can make
+a parser echo megabytes back)."""
+
+
+def _problem(exc: BaseException) -> str:
+    if isinstance(exc, MemoryError):
+        return "out of memory reading the input (is it a log?)"
+    if isinstance(exc, RecursionError):
+        return "input nested too deeply"
+    return str(exc)
 
 
 def _report(message: str) -> int:
-    print(f"relnav: {' '.join(message.split()) or 'failed'}", file=sys.stderr)
+    text = " ".join(message.split()) or "failed"
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
+    if len(text) > MAX_MESSAGE:
+        text = f"{text[:MAX_MESSAGE]} ... ({len(text)} characters)"
+    print(f"relnav: {text}", file=sys.stderr)
     return EXIT_BAD_INPUT
+
+
+def warn(message: str) -> None:
+    """A warning: one line ``relnav: warning: ...`` on stderr."""
+    print(f"relnav: warning: {message}", file=sys.stderr, flush=True)
+
+
+def _interrupted() -> int:
+    print("relnav: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def _broken_pipe() -> int:
+    # The reader of stdout went away (`relnav ... | head`): stop quietly.
+    # Python would report the failed flush of stdout at exit; point stdout at
+    # /dev/null so it has nothing left to complain about.
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return EXIT_BROKEN_PIPE
+
+
+EXIT_BROKEN_PIPE = 141
+"""Exit status when stdout is closed under us, as a shell reports SIGPIPE."""
+
+
+def _docs_epilog() -> str:
+    return "Every command has --help. Bad input: one line FILE:LINE: problem, exit status 2."
 
 
 # --------------------------------------------------------------------------
@@ -183,36 +258,56 @@ def _report(message: str) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from relnav.logio import read_log, write_estimate
+    from relnav.streaming import stream_run
 
-    log = read_log(args.log)
-    print(_describe_log(log))
-    est, columns, counters = _run_engine(log, args.config)
-    if len(est) == 0:
-        print(_format_counters(counters))
-        uwb = counters.get("uwb", {})
-        raise RelnavError(
-            "the filter never started: no burst of ranges gave a multilateration start "
-            f"({uwb.get('skipped', 0)} ranges waited for it, {uwb.get('invalid', 0)} invalid); "
-            "check rig.yaml's antennas and range_offsets against the ranges",
-            args.log,
-        )
-    write_estimate(args.out, est, columns)
-    print(_format_counters(counters))
-    print(f"wrote {args.out} ({len(est)} rows)")
+    if args.json is not None:
+        from relnav.safeio import refuse_inputs
+
+        refuse_inputs(args.json, [args.log / "rig.yaml", args.log / "uwb.csv"], "--json")
+    result = stream_run(args.log, args.out, args.config)
+    parts = [f"{name} {count}" for name, count in result["streams"].items()]
+    print(f"log {args.log}: {result['duration']:.1f} s; rows: {', '.join(parts)}")
+    print(_format_counters(result["counters"]))
+    for message in result["warnings"]:
+        warn(message)
+    print(f"wrote {args.out} ({result['rows']} rows)")
+    if args.json is not None:
+        _write_json(args.json, dict(result), inputs=result["inputs"])
+        print(f"wrote {args.json}")
+    if args.plot is not None:
+        from relnav.logio import read_estimate, read_truth
+        from relnav.plots import plot_flight
+
+        est, columns = read_estimate(args.out)
+        truth_path = Path(args.log) / "truth.csv"
+        truth = read_truth(truth_path) if truth_path.exists() else None
+        figures = plot_flight(est, columns, truth, args.plot)
+        print(f"figures:  {', '.join(str(path) for path in figures)}")
     return 0
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     from relnav.logio import read_estimate, read_truth
 
+    truth_path = args.truth / "truth.csv" if args.truth.is_dir() else args.truth
+    if args.json is not None:
+        from relnav.safeio import refuse_inputs
+
+        refuse_inputs(args.json, [args.estimate, truth_path], "--json")
     est, columns = read_estimate(args.estimate)
     truth = read_truth(args.truth)
     result = evaluate(est, columns, truth, args.window)
     print(format_table(result))
+    for message in result.get("warnings", []):
+        warn(message)
     if args.json is not None:
-        _write_json(args.json, result)
+        _write_json(args.json, result, inputs=[args.estimate, truth_path])
         print(f"wrote {args.json}")
+    if args.plot is not None:
+        from relnav.plots import plot_flight
+
+        figures = plot_flight(est, columns, truth, args.plot)
+        print(f"figures:  {', '.join(str(path) for path in figures)}")
     return 0
 
 
@@ -330,6 +425,8 @@ def _format_counters(counters: Mapping[str, Mapping[str, int]]) -> str:
     return "\n".join(lines)
 
 
-def _write_json(path: Path, result: Mapping[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+def _write_json(path: Path, result: Mapping[str, Any], inputs: Sequence[Path] = ()) -> None:
+    from relnav.safeio import atomic_file
+
+    with atomic_file(path, inputs=inputs, option="--json") as stream:
+        stream.write(json.dumps(result, indent=2, allow_nan=False) + "\n")

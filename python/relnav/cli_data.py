@@ -16,6 +16,7 @@ import numpy as np
 
 from relnav import config as _config
 from relnav.errors import RelnavError
+from relnav.safeio import write_text
 
 __all__ = ["register"]
 
@@ -28,7 +29,7 @@ def register(commands: Any) -> None:
     importer = commands.add_parser(
         "import",
         help="convert another tool's recording into a relnav log",
-        description="Convert a recording into a relnav log folder (docs/log-format.md). "
+        description="Convert a recording into a relnav log folder. "
         "icra2018: a flight of the ICRA 2018 dataset (28- or 38-column CSV); the rig "
         "comes from the dataset's MANIFEST.yaml, the engine settings from relnav's "
         "packaged configuration for these logs; the onboard estimate is written as "
@@ -160,8 +161,11 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         merge_calibrations,
         write_rig,
     )
-    from relnav.logio import read_log
+    from relnav.logio import STREAM_COLUMNS, read_log
+    from relnav.safeio import log_inputs, refuse_inputs
 
+    for log in args.log:
+        refuse_inputs(args.out, log_inputs(log, STREAM_COLUMNS))
     logs = [read_log(path) for path in args.log]
     check_one_rig(logs)
     window = None if args.window is None else tuple(args.window)
@@ -182,7 +186,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         calibration = joint
     print(format_calibration(calibration))
     rig = calibration.rig_keys() if args.keys_only else calibrated_rig(logs[0], calibration)
-    write_rig(args.out, rig)
+    inputs = [path for log in args.log for path in log_inputs(log, STREAM_COLUMNS)]
+    write_rig(args.out, rig, inputs)
     print(f"wrote {args.out}")
     return 0
 
@@ -231,10 +236,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 + "".join(f"  {v:9.3f}" for v in values)
                 + f"   {values[1] / values[0]:.2f}, {values[2] / values[0]:.2f}"
             )
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(
-        json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"
-    )
+    write_text(args.out / "results.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
     reports = [name for name in ("scenarios.md", "report.md") if (args.out / name).is_file()]
     print(
         f"wrote {args.out / 'results.json'}; reports: {', '.join(str(args.out / r) for r in reports)}"
@@ -257,16 +259,21 @@ def _smoothable(
 
 def _cmd_run_smoothed(args: argparse.Namespace) -> int:
     from relnav import cli
-    from relnav.logio import read_log, write_estimate
+    from relnav.logio import STREAM_COLUMNS, check_log_folder, read_log, write_estimate
+    from relnav.safeio import input_exists, log_inputs, refuse_inputs
 
+    check_log_folder(args.log)
+    inputs = log_inputs(args.log, STREAM_COLUMNS) + ([args.config] if args.config else [])
+    refuse_inputs(args.out, inputs)
+    # The configuration is checked before the log is read.
+    engine_config = _config.engine_config(
+        args.log / "rig.yaml", args.config, has_imu=input_exists(args.log / "imu.csv")
+    )
     log = read_log(args.log)
     print(cli._describe_log(log))
-    engine_config = _config.engine_config(
-        log.path / "rig.yaml", args.config, has_imu="imu" in log.streams
-    )
     core = cli._core()
     _, smoothed, counters = core.run_batch_smoothed(_config.to_json(engine_config), log.streams)
-    write_estimate(args.out, np.asarray(smoothed), list(core.ESTIMATE_COLUMNS))
+    write_estimate(args.out, np.asarray(smoothed), list(core.ESTIMATE_COLUMNS), inputs=inputs)
     print(cli._format_counters(counters))
     print(f"wrote {args.out} ({len(smoothed)} rows, RTS-smoothed)")
     return 0

@@ -35,13 +35,14 @@ import csv
 import json
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from relnav.errors import RelnavError
+from relnav.safeio import atomic_file
 
 __all__ = [
     "CAMERA_KEYS",
@@ -77,7 +78,7 @@ def register(commands: Any) -> None:
         "peak-to-sidelobe ratio and the log format's flow (body velocity over "
         "ground / height) to FLOW.csv, one row per frame after the first. "
         "The focal length and camera mounting come from --focal or the "
-        "camera: keys of --rig. See docs/flow.md.",
+        "camera: keys of --rig.",
     )
     flow.add_argument("frames", metavar="FRAMES", type=Path, help="folder with frames.csv")
     flow.add_argument("--out", metavar="FLOW.csv", type=Path, required=True, help="file to write")
@@ -157,15 +158,22 @@ def _cmd_flow(args: argparse.Namespace) -> int:
         options["subpixel"] = False
 
     index = read_frames_index(args.frames)
+    inputs = [Path(args.frames) / "frames.csv", *index.files]
+    inputs += [path for path in (args.imu, args.rig) if path is not None]
+    from relnav.safeio import refuse_inputs
+
+    refuse_inputs(args.out, inputs)
+    if args.log_out is not None:
+        refuse_inputs(args.log_out, inputs, "--log-out")
     gyro = None if args.imu is None else read_gyro(args.imu)
     print(f"frames {args.frames}: {len(index.times)} frames over {index.span:.1f} s")
     rows, columns, summary = correlation_flow(index, options, camera, gyro)
-    write_flow(args.out, rows, columns)
+    write_flow(args.out, rows, columns, inputs)
     print(summary)
     print(f"wrote {args.out} ({len(rows)} rows)")
     if args.log_out is not None:
         log_rows = log_flow_rows(rows, columns)
-        write_flow(args.log_out, log_rows, list(_LOG_FLOW_COLUMNS))
+        write_flow(args.log_out, log_rows, list(_LOG_FLOW_COLUMNS), inputs)
         print(f"wrote {args.log_out} ({len(log_rows)} valid rows, the log format's flow.csv)")
     return 0
 
@@ -201,7 +209,7 @@ def camera_from_rig(path: str | os.PathLike[str]) -> dict[str, Any]:
     lines = rig.lines
     camera = rig.data.get("camera")
     if camera is None:
-        raise RelnavError("no camera: keys (camera: focal_px, q_bc; docs/flow.md)", rig.path)
+        raise RelnavError("no camera: keys (camera: focal_px, q_bc)", rig.path)
     if not isinstance(camera, dict):
         raise RelnavError(
             "camera: expected a mapping of focal_px, q_bc", rig.path, lines.get(("camera",))
@@ -331,6 +339,15 @@ def load_frame(path: str | os.PathLike[str]) -> np.ndarray:
 
     try:
         with Image.open(path) as image:
+            # The size is in the header: refuse a huge image (a decompression
+            # bomb, or not a camera frame) before decoding a pixel of it.
+            width, height = image.size
+            if width * height > MAX_FRAME_PIXELS:
+                raise RelnavError(
+                    f"image of {width} x {height} pixels is larger than a camera frame "
+                    f"(at most {MAX_FRAME_PIXELS} pixels)",
+                    path,
+                )
             image.load()
             if image.mode in ("I;16", "I;16B", "I;16L", "I"):
                 pixels = np.asarray(image, dtype=np.float32) / 65535.0
@@ -338,9 +355,13 @@ def load_frame(path: str | os.PathLike[str]) -> np.ndarray:
                 pixels = np.asarray(image, dtype=np.float32)
             else:
                 pixels = np.asarray(image.convert("L"), dtype=np.float32) / 255.0
-    except (UnidentifiedImageError, OSError) as exc:
-        raise RelnavError(f"cannot read the image: {exc}", path) from None
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as exc:
+        raise RelnavError(f"cannot read the image: {str(exc)[:200]}", path) from None
     return np.ascontiguousarray(pixels, dtype=np.float32)
+
+
+MAX_FRAME_PIXELS = 4096 * 4096
+"""Largest camera frame read, pixels (16.8 Mpx)."""
 
 
 def read_gyro(path: str | os.PathLike[str]) -> np.ndarray:
@@ -487,12 +508,16 @@ def log_flow_rows(rows: np.ndarray, columns: list[str]) -> np.ndarray:
     return picked[rows[:, columns.index("psr")] >= _core().PSR_VALID]
 
 
-def write_flow(path: str | os.PathLike[str], rows: np.ndarray, columns: list[str]) -> Path:
-    """Write the flow rows as CSV with a header; the folder is created."""
+def write_flow(
+    path: str | os.PathLike[str],
+    rows: np.ndarray,
+    columns: list[str],
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> Path:
+    """Write the flow rows as CSV with a header, atomically; the folder is
+    created; ``path`` must not be one of ``inputs``."""
     path = Path(path)
-    if path.parent != Path():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8", newline="") as stream:
+    with atomic_file(path, inputs=inputs) as stream:
         stream.write(",".join(columns) + "\n")
         stream.writelines(",".join(f"{value:.10g}" for value in row) + "\n" for row in rows)
     return path

@@ -33,9 +33,9 @@ def register(commands: Any) -> None:
         description="Fly a scenario of the paper's Tables I-III with a simulated "
         "quadrotor, closed loop on relnav's own estimate (the paper's feedback "
         "flight) unless --open-loop, and write every stream, the rig and the "
-        "truth as a log folder. Table I/II scenarios fly the dataset's setpoint "
-        "files from $RELNAV_DATA/setpoints (default ../shared/data) when found, "
-        "else a generated equivalent. Deterministic per seed.",
+        "truth as a log folder. Table I/II scenarios fly the paper's setpoint "
+        "files (shipped with relnav). "
+        "Deterministic per seed.",
     )
     simulate.add_argument("scenario", metavar="SCENARIO", nargs="?", help="scenario name")
     simulate.add_argument("--list", action="store_true", help="list the scenarios and exit")
@@ -63,10 +63,16 @@ def register(commands: Any) -> None:
         help="take the flow from a simulated downward camera's rendered frames "
         "through the correlation flow instead of the ideal flow sensor; CAMERA.yaml "
         "holds camera settings (width, height, focal_px, q_bc, rate, exposure, "
-        "noise, texture, correlator, ...; docs/flow.md), none for the defaults "
+        "noise, texture, correlator, ...), none for the defaults "
         "(320x240, 30 Hz). Give SCENARIO before a bare --camera",
     )
     simulate.set_defaults(handler=_cmd_simulate)
+
+
+MAX_SEED = 2**64 - 1
+"""The largest seed (the engine's seeds are 64-bit)."""
+MAX_DURATION_S = 86_400.0
+"""The longest flight simulated, s (a day)."""
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -88,8 +94,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise RelnavError(f"simulate: give a SCENARIO (see `relnav simulate --list`){hint}")
     if args.out is None:
         raise RelnavError("simulate: --out LOG is required")
-    if args.seed < 0:
-        raise RelnavError(f"simulate: --seed must be >= 0, got {args.seed}")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise RelnavError(f"simulate: --seed must be in [0, {MAX_SEED}], got {args.seed}"[:300])
+    if args.duration is not None and args.duration > MAX_DURATION_S:
+        raise RelnavError(
+            f"simulate: --duration must be <= {MAX_DURATION_S:g} s, got {args.duration:g}"
+        )
     if args.duration is not None and not args.duration > 0:
         raise RelnavError(f"simulate: --duration must be > 0, got {args.duration}")
     camera, camera_file = _camera(args.camera)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Optional, Union
@@ -41,6 +42,7 @@ __all__ = [
     "load_rig",
     "load_yaml",
     "merge",
+    "parse_yaml",
     "to_json",
     "validate",
 ]
@@ -169,6 +171,10 @@ class _Vector3:
         return vector
 
 
+DUPLICATE_ANTENNA_M = 1e-3
+"""Two antennas of one list closer than this, m, are the same antenna listed twice."""
+
+
 @dataclass(frozen=True)
 class _Vector3List:
     def check(self, value: Any) -> list[list[float]]:
@@ -176,12 +182,22 @@ class _Vector3List:
             raise _Invalid(
                 f"expected a non-empty list of [x, y, z] in metres, got {_describe(value)}"
             )
+        if len(value) > 256:
+            raise _Invalid(f"expected at most 256 antennas, got {len(value)}")
         out = []
         for index, item in enumerate(value):
             try:
                 out.append(_vector3(item))
             except _Invalid as exc:
                 raise _Invalid(exc.problem, (index, *exc.at)) from None
+            for other, earlier in enumerate(out[:-1]):
+                if math.dist(earlier, out[-1]) < DUPLICATE_ANTENNA_M:
+                    raise _Invalid(
+                        f"the same antenna as [{other}] ([{', '.join(f'{c:g}' for c in earlier)}]): "
+                        "an antenna "
+                        "listed twice makes every range of one of them look wrong",
+                        (index,),
+                    )
         return out
 
 
@@ -247,7 +263,7 @@ ENGINE_KEYS: dict[str, Any] = {
     },
     "filter": {
         "lag": _NONNEG,
-        "output_rate": _POSITIVE,
+        "output_rate": _Number(low=0.0, low_open=True, high=1000.0, unit="Hz"),
         "gate": {
             name: _PROBABILITY for name in ("uwb", "flow", "rangefinder", "baro", "mag", "attitude")
         },
@@ -308,34 +324,104 @@ class YamlFile:
         return {key: (self.path, line) for key, line in self.lines.items()}
 
 
+MAX_YAML_BYTES = 1 << 20
+"""Largest YAML file read, bytes: a rig or a spec is a few kB."""
+MAX_YAML_DEPTH = 32
+"""Deepest nesting of mappings and lists in a YAML file."""
+MAX_YAML_ALIASES = 64
+"""Most aliases (``*name``) in a YAML file."""
+MAX_YAML_VALUES = 200_000
+"""Most values a YAML file may expand to, aliases followed."""
+
+_FLOAT_ANY_FORM = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with limits on nesting and aliases, and floats in
+    every form a person writes (``3e-2`` as well as YAML 1.1's ``3.0e-2``)."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_YAML_ALIASES:
+                raise _YamlLimit(
+                    f"more than {MAX_YAML_ALIASES} aliases (*name): refused", self.peek_event()
+                )
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise _YamlLimit(
+                    f"nested more than {MAX_YAML_DEPTH} levels deep: refused", self.peek_event()
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+_BoundedLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", _FLOAT_ANY_FORM, list("-+0123456789")
+)
+
+
+class _YamlLimit(Exception):
+    def __init__(self, problem: str, event: Any) -> None:
+        super().__init__(problem)
+        self.problem = problem
+        mark = getattr(event, "start_mark", None)
+        self.line = None if mark is None else mark.line + 1
+
+
 def load_yaml(path: str | os.PathLike[str]) -> YamlFile:
     """Read a YAML file whose top level is a mapping (or which is empty).
 
+    The one YAML loader of relnav (rig files, ``--config``, sweep specs,
+    camera settings): safe (plain data only), and bounded — at most
+    ``MAX_YAML_BYTES``, nested at most ``MAX_YAML_DEPTH`` deep, at most
+    ``MAX_YAML_ALIASES`` aliases and ``MAX_YAML_VALUES`` values with the
+    aliases expanded — so a hostile file fails fast with one line.
+
     Raises:
-        RelnavError: the file is missing or unreadable, is not valid YAML
-            (with the parser's line), repeats a key, or is not a mapping.
+        RelnavError: the file is missing, not a regular file or unreadable,
+            too large, is not valid YAML (with the parser's line), breaks a
+            limit, repeats a key, or is not a mapping.
     """
+    from relnav.safeio import check_input_file
+
     path = os.fspath(path)
+    check_input_file(path, "YAML file")
     try:
         with open(path, "rb") as stream:
-            raw = stream.read()
-    except FileNotFoundError:
-        raise RelnavError("file not found", path) from None
-    except IsADirectoryError:
-        raise RelnavError("is a folder, expected a YAML file", path) from None
+            raw = stream.read(MAX_YAML_BYTES + 1)
     except OSError as exc:
         raise RelnavError(f"cannot read: {exc.strerror}", path) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw.count(b"\n", 0, exc.start) + 1
+    if len(raw) > MAX_YAML_BYTES:
         raise RelnavError(
-            f"not UTF-8 text (byte {raw[exc.start]:#04x}: {exc.reason})", path, line
-        ) from None
+            f"larger than {MAX_YAML_BYTES // 1024} kB: not a configuration file", path
+        )
+    return parse_yaml(raw, path)
+
+
+def parse_yaml(raw: bytes | str, path: str) -> YamlFile:
+    """:func:`load_yaml` on the contents of a file named ``path``."""
+    if isinstance(raw, str):
+        text = raw
+    else:
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            line = raw.count(b"\n", 0, exc.start) + 1
+            raise RelnavError(
+                f"not UTF-8 text (byte {raw[exc.start]:#04x}: {exc.reason})", path, line
+            ) from None
 
     try:
         # A str is checked for control characters here, before any parsing.
-        loader = yaml.SafeLoader(text)
+        loader = _BoundedLoader(text)
     except yaml.reader.ReaderError as exc:
         raise RelnavError(
             f"invalid YAML: character {exc.character:#04x} is not allowed in YAML",
@@ -344,7 +430,11 @@ def load_yaml(path: str | os.PathLike[str]) -> YamlFile:
         ) from None
     try:
         node = loader.get_single_node()
+        if node is not None:
+            _count_values(node, path)
         data = None if node is None else loader.construct_document(node)
+    except _YamlLimit as exc:
+        raise RelnavError(f"invalid YAML: {exc.problem}", path, exc.line) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         problem = exc.problem or exc.context or "invalid YAML"
@@ -353,9 +443,11 @@ def load_yaml(path: str | os.PathLike[str]) -> YamlFile:
         ) from None
     except yaml.YAMLError as exc:
         raise RelnavError(f"invalid YAML: {exc}", path) from None
+    except RecursionError:
+        raise RelnavError("invalid YAML: nested too deeply", path) from None
     except ValueError as exc:  # a scalar Python will not convert (an int of > 4300 digits)
         problem = "an integer too long to read" if "digits" in str(exc) else str(exc)
-        raise RelnavError(f"invalid YAML: {problem}", path) from None
+        raise RelnavError(f"invalid YAML: {problem[:200]}", path) from None
     finally:
         loader.dispose()
 
@@ -370,6 +462,28 @@ def load_yaml(path: str | os.PathLike[str]) -> YamlFile:
     lines: dict[KeyPath, int] = {}
     _collect_lines(node, (), lines, path)
     return YamlFile(path, data, lines)
+
+
+def _count_values(root: yaml.Node, path: str) -> None:
+    """Refuse a document that expands to more than MAX_YAML_VALUES values
+    with its aliases followed (a "billion laughs" file is small until then)."""
+    count = 0
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        count += 1
+        if count > MAX_YAML_VALUES:
+            raise RelnavError(
+                f"invalid YAML: expands to more than {MAX_YAML_VALUES} values through its "
+                "aliases: refused",
+                path,
+            )
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                stack.append(key)
+                stack.append(value)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
 
 
 def _collect_lines(node: yaml.Node, at: KeyPath, lines: dict[KeyPath, int], path: str) -> None:

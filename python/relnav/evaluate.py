@@ -146,7 +146,9 @@ def evaluate(
         sample, for reference) and ``nees_covariance`` ("full" or
         "diagonal") — all None when the estimate has no variances. A
         covariance that is not positive definite also gives None, with
-        ``nees_note`` saying where.
+        ``nees_note`` saying where. ``warnings``: one line each when the
+        estimate covers less of the truth than asked for (with how much was
+        scored) or has gaps longer than ``MAX_GAP_S`` in the scored span.
 
     Raises:
         ValueError: missing position columns or wrongly shaped arrays.
@@ -172,13 +174,14 @@ def evaluate(
     t_truth = truth[:, 0]
     t_zero = float(t_truth[0])
 
-    keep = (t_truth >= t_est[0]) & (t_truth <= t_est[-1])
+    keep_window = np.ones(len(t_truth), dtype=bool)
     if window is not None:
         start, end = (float(value) for value in window)
         if not start < end:
             raise RelnavError(f"window [{start:g}, {end:g}]: the start must be before the end")
         since = t_truth - t_zero
-        keep &= (since >= start) & (since <= end)
+        keep_window = (since >= start) & (since <= end)
+    keep = keep_window & (t_truth >= t_est[0]) & (t_truth <= t_est[-1])
     rows = np.flatnonzero(keep)
     if rows.size == 0:
         where = "" if window is None else f" and the window [{start:g}, {end:g}] s"
@@ -205,7 +208,47 @@ def evaluate(
         ),
     }
     result.update(_nees(est, columns, t, t_est, error_w, t_zero))
+    result["warnings"] = _coverage_warnings(t_est, t_truth, rows, keep_window, t_zero)
     return result
+
+
+MAX_GAP_S = 0.5
+"""An estimate gap longer than this, s, is interpolated across with a warning."""
+
+
+def _coverage_warnings(
+    t_est: np.ndarray,
+    t_truth: np.ndarray,
+    rows: np.ndarray,
+    wanted: np.ndarray,
+    t_zero: float,
+) -> list[str]:
+    """Why a score may flatter the estimate: truth it did not cover, gaps
+    it was interpolated across."""
+    warnings = []
+    n_wanted = int(np.count_nonzero(wanted))
+    span = float(t_truth[wanted][-1] - t_truth[wanted][0]) if n_wanted > 1 else 0.0
+    scored = float(t_truth[rows[-1]] - t_truth[rows[0]]) if rows.size > 1 else 0.0
+    if rows.size < n_wanted and span - scored > MAX_GAP_S:
+        warnings.append(
+            f"the estimate covers {scored:.1f} s of the {span:.1f} s of truth asked for: "
+            f"scored {rows.size} of {n_wanted} truth rows ({100.0 * rows.size / n_wanted:.0f}%)"
+        )
+    t_first, t_last = t_truth[rows[0]], t_truth[rows[-1]]
+    inside = (t_est >= t_first) & (t_est <= t_last)
+    # the steps of the estimate over the scored span, with its ends
+    lo = max(int(np.searchsorted(t_est, t_first, side="right")) - 1, 0)
+    hi = min(int(np.searchsorted(t_est, t_last, side="left")) + 1, len(t_est))
+    steps = np.diff(t_est[lo:hi])
+    long = np.flatnonzero(steps > MAX_GAP_S)
+    if long.size and inside.any():
+        worst = int(long[np.argmax(steps[long])])
+        warnings.append(
+            f"the estimate has {long.size} gap(s) longer than {MAX_GAP_S:g} s inside the scored "
+            f"span, interpolated across (longest {steps[worst]:.2f} s from "
+            f"t = {t_est[lo + worst] - t_zero:.2f} s after the first truth row)"
+        )
+    return warnings
 
 
 def _nees(

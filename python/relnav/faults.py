@@ -40,6 +40,7 @@ import numpy as np
 
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
+from relnav.safeio import save_figure, write_text
 
 __all__ = [
     "CLEAN",
@@ -241,16 +242,14 @@ def run_study(
         bar.close()
 
     table = format_table(results, seeds)
-    (out / "faults.md").write_text(table + "\n", encoding="utf-8")
+    write_text(out / "faults.md", table + "\n")
     document = {
         "seeds": [int(seed) for seed in seeds],
         "window": [SETTLE_S, results[0].duration],
         "recovery_bound_m": RECOVERY_BOUND_M,
         "scenarios": {result.name: result.to_json() for result in results},
     }
-    (out / "faults.json").write_text(
-        json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"
-    )
+    write_text(out / "faults.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
     return results, figures
 
 
@@ -561,7 +560,7 @@ def plot_fault(
             panel.axvline(0.5 * result.duration, color="0.5", linestyle="--", linewidth=0.6)
         panel.grid(True, linewidth=0.3)
         panel.legend(loc="upper right", fontsize=7)
-    figure.savefig(path, dpi=_DPI)
+    save_figure(figure, path, dpi=_DPI)
     return path
 
 

@@ -20,18 +20,20 @@ microsecond, also for Unix times ~1.5e9 s), other values with ``%.9g``.
 
 from __future__ import annotations
 
+import csv
+import math
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 import yaml
 
 from relnav import config as _config
 from relnav.errors import RelnavError
+from relnav.safeio import atomic_file, atomic_folder, check_input_file, input_exists
 
 __all__ = [
     "ESTIMATE_COVARIANCE_COLUMNS",
@@ -143,25 +145,28 @@ def read_log(folder: str | os.PathLike[str]) -> Log:
             pair twice at the same time in ``uwb.csv``; a zero quaternion.
     """
     folder = Path(folder)
-    if not folder.exists():
-        raise RelnavError("log folder not found", folder)
-    if not folder.is_dir():
-        raise RelnavError("not a folder (a log is a folder with rig.yaml and uwb.csv)", folder)
+    check_log_folder(folder)
     rig = _config.load_rig(folder / "rig.yaml")
 
     streams: dict[str, np.ndarray] = {}
     for name, columns in STREAM_COLUMNS.items():
         path = folder / f"{name}.csv"
-        if not path.exists():
-            if name == "uwb":
-                raise RelnavError("file not found (every log needs uwb.csv)", path)
+        if not input_exists(path):
             continue
-        values, _ = _read_table(path, columns)
-        _check_rows(name, values, rig, path, _FileLines(path))
-        streams[name] = values
+        streams[name] = CsvReader(path, columns, name, rig).read_all()
 
-    truth = read_truth(folder) if (folder / "truth.csv").exists() else None
+    truth = read_truth(folder) if input_exists(folder / "truth.csv") else None
     return Log(folder, rig, streams, truth)
+
+
+def check_log_folder(folder: Path) -> None:
+    """A log folder with its ``uwb.csv``, or a one-line error."""
+    if not folder.exists():
+        raise RelnavError("log folder not found", folder)
+    if not folder.is_dir():
+        raise RelnavError("not a folder (a log is a folder with rig.yaml and uwb.csv)", folder)
+    if not input_exists(folder / "uwb.csv"):
+        raise RelnavError("file not found (every log needs uwb.csv)", folder / "uwb.csv")
 
 
 def read_truth(path: str | os.PathLike[str]) -> np.ndarray:
@@ -174,11 +179,9 @@ def read_truth(path: str | os.PathLike[str]) -> np.ndarray:
     path = Path(path)
     if path.is_dir():
         path = path / "truth.csv"
-    if not path.exists():
+    if not input_exists(path):
         raise RelnavError("file not found (needed for the truth)", path)
-    values, _ = _read_table(path, TRUTH_COLUMNS)
-    _check_rows("truth", values, None, path, _FileLines(path))
-    return values
+    return CsvReader(path, TRUTH_COLUMNS, "truth").read_all()
 
 
 def read_estimate(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str]]:
@@ -193,65 +196,283 @@ def read_estimate(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str]]:
         (values (n, k) float64, the k column names).
     """
     path = Path(path)
-    if not path.exists():
-        raise RelnavError("file not found", path)
-    values, header = _read_table(path, TRUTH_COLUMNS, keep_extra=True)
-    _check_rows("estimate", values, None, path, _FileLines(path))
-    return values, header
+    reader = CsvReader(path, TRUTH_COLUMNS, "estimate", keep_extra=True)
+    return reader.read_all(), reader.names
 
 
-class _FileLines:
-    """Maps a data row index to its 1-based file line, skipping blank lines
-    as pandas does. Scans the file only when asked, i.e. on an error."""
+# Physical bounds of the documented columns: a value beyond them is a
+# corrupt file (a power-loss pattern, a unit slip), not a measurement, and is
+# reported at its line before any arithmetic overflows on it.
+_TIME_BOUND = 1.0e10  # s: Unix time in seconds until the year 2286
+_COLUMN_BOUNDS: dict[str, tuple[float, str]] = {
+    "px": (1.0e5, "m"),
+    "py": (1.0e5, "m"),
+    "pz": (1.0e5, "m"),
+    "vx": (1.0e4, "m/s"),
+    "vy": (1.0e4, "m/s"),
+    "vz": (1.0e4, "m/s"),
+    "qw": (1.0e3, ""),
+    "qx": (1.0e3, ""),
+    "qy": (1.0e3, ""),
+    "qz": (1.0e3, ""),
+    "gyro_x": (1.0e3, "rad/s"),
+    "gyro_y": (1.0e3, "rad/s"),
+    "gyro_z": (1.0e3, "rad/s"),
+    "acc_x": (1.0e4, "m/s^2"),
+    "acc_y": (1.0e4, "m/s^2"),
+    "acc_z": (1.0e4, "m/s^2"),
+    "flow_x": (1.0e4, "1/s"),
+    "flow_y": (1.0e4, "1/s"),
+    "quality": (1.0e6, ""),
+    "altitude": (1.0e5, "m"),
+    "mag_x": (1.0e9, ""),
+    "mag_y": (1.0e9, ""),
+    "mag_z": (1.0e9, ""),
+    "requester": (1.0e6, ""),
+    "responder": (1.0e6, ""),
+}
+_RANGEFINDER_BOUND = (1.0e4, "m")
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def __call__(self, row: int) -> int | None:
-        seen = -1
-        with open(self.path, encoding="utf-8-sig", errors="replace") as stream:
-            stream.readline()  # header, line 1
-            for line_number, line in enumerate(stream, start=2):
-                if line.strip():
-                    seen += 1
-                    if seen == row:
-                        return line_number
-        return None
+CHUNK_BYTES = 1 << 20
+"""Bytes of a CSV file parsed at a time (a block of whole lines)."""
+MAX_LINE_BYTES = 1 << 20
+"""A line longer than this is not a row of numbers: the file is refused."""
+_SHOWN = 200
+"""Characters of an offending field quoted in a message, at most."""
 
 
-def _read_header(path: Path) -> list[str]:
-    try:
-        with open(path, encoding="utf-8-sig") as stream:
-            first = stream.readline()
-    except IsADirectoryError:
-        raise RelnavError("is a folder, expected a CSV file", path) from None
-    except UnicodeDecodeError as exc:
-        raise _not_utf8(path, exc) from None
-    except OSError as exc:
-        raise RelnavError(f"cannot read: {exc.strerror}", path) from None
-    if not first:
-        raise RelnavError("empty file (expected a header row)", path, 1)
-    return [name.strip().strip('"').strip() for name in first.rstrip("\r\n").split(",")]
+def _shown(text: str) -> str:
+    """A field for a message: control characters escaped, at most _SHOWN long."""
+    cut = text[:_SHOWN]
+    shown = repr(cut)
+    if len(text) > _SHOWN:
+        shown += f" ... ({len(text)} characters)"
+    return shown
 
 
-def _not_utf8(path: Path, exc: UnicodeDecodeError) -> RelnavError:
-    """The error for a file that is not UTF-8, at the line of the first bad byte.
+class CsvReader:
+    """One CSV file of the log format, read and checked a block at a time.
 
-    ``exc`` may come from a decoder fed one buffer of the file, so the line
-    is found by decoding the file's lines in turn.
+    The one reader of relnav's CSV files: :func:`read_log`, :func:`read_truth`,
+    :func:`read_estimate` concatenate its blocks, and the engine runs
+    (:func:`relnav.streaming.stream_run`) merge the blocks of all streams in
+    time order without holding the log. Each block is whole lines: the
+    engine's parser (``relnav._core.parse_csv_block``) reads a regular block
+    in one call; a block it declines (a blank line, text, a short row) is
+    read line by line here, which names the file, line and problem.
+
+    Args:
+        path: the file.
+        columns: the documented leading columns, in order.
+        kind: a stream name, ``"truth"`` or ``"estimate"`` (the row rules).
+        rig: the checked rig (for the uwb antenna indices).
+        keep_extra: read every header column (estimate files), not only
+            ``columns``.
+        chunk_bytes: bytes per block.
     """
-    with open(path, "rb") as stream:
-        for line_number, raw in enumerate(stream, start=1):
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        columns: Sequence[str],
+        kind: str,
+        rig: Mapping[str, Any] | None = None,
+        *,
+        keep_extra: bool = False,
+        chunk_bytes: int = CHUNK_BYTES,
+    ) -> None:
+        self.path = Path(path)
+        check_input_file(self.path, "CSV file")
+        self.kind = kind
+        self.chunk_bytes = max(1, int(chunk_bytes))
+        self.bytes_read = 0
+        self._stream = open(self.path, "rb")  # noqa: SIM115 - closed by close()/chunks()
+        try:
+            header = self._read_header()
+            try:
+                _check_header(self.path, header, columns)
+            except RelnavError:
+                # A header that is not one is often a binary file: say that.
+                self._raise_if_binary()
+                raise
+        except BaseException:
+            self._stream.close()
+            raise
+        self.width = len(header)
+        self.names = list(header if keep_extra else columns)
+        self._checker = _RowChecker(kind, rig, self.path)
+        self.on_block: Callable[[np.ndarray, np.ndarray], None] | None = None
+        """Called with each checked block (values, lines) before it is yielded."""
+
+    def close(self) -> None:
+        self._stream.close()
+
+    def _raise_if_binary(self) -> None:
+        self._stream.seek(0)
+        limit = 1 << 16
+        head = self._stream.read(limit)
+        pieces = head.split(b"\n")
+        if len(head) == limit and len(pieces) > 1:
+            pieces = pieces[:-1]  # the last may be cut inside a character
+        for number, raw in enumerate(pieces, start=1):
             try:
                 raw.decode("utf-8")
             except UnicodeDecodeError as bad:
-                column = bad.start + 1
-                return RelnavError(
-                    f"not UTF-8 text (byte {raw[bad.start]:#04x} at column {column}: {bad.reason})",
-                    path,
-                    line_number,
+                raise _bad_utf8(self.path, number, raw, bad) from None
+
+    def _read_header(self) -> list[str]:
+        raw = self._stream.readline(MAX_LINE_BYTES)
+        self.bytes_read += len(raw)
+        if not raw:
+            raise RelnavError("empty file (expected a header row)", self.path, 1)
+        if not raw.endswith(b"\n") and len(raw) >= MAX_LINE_BYTES:
+            raise RelnavError(
+                f"the header is longer than {MAX_LINE_BYTES} bytes: not a CSV header", self.path, 1
+            )
+        if raw.startswith(b"\xef\xbb\xbf"):
+            raw = raw[3:]
+        try:
+            first = raw.decode("utf-8")
+        except UnicodeDecodeError as bad:
+            raise _bad_utf8(self.path, 1, raw, bad) from None
+        return [name.strip().strip('"').strip() for name in first.rstrip("\r\n").split(",")]
+
+    def chunks(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """(values (n, k) float64, their 1-based file lines (n,)) per block,
+        each checked; the file is closed at the end."""
+        try:
+            yield from self._chunks()
+        finally:
+            self._stream.close()
+
+    def _chunks(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        line = 2
+        rows = 0
+        pending = b""
+        parse = _fast_parser()
+        while True:
+            data = self._stream.read(self.chunk_bytes)
+            self.bytes_read += len(data)
+            at_end = not data
+            buffer = pending + data
+            if at_end:
+                block, pending = buffer, b""
+            else:
+                cut = buffer.rfind(b"\n")
+                if cut < 0:
+                    if len(buffer) > MAX_LINE_BYTES:
+                        raise RelnavError(
+                            f"line longer than {MAX_LINE_BYTES} bytes: not a row of numbers "
+                            "(a damaged file?)",
+                            self.path,
+                            line,
+                        )
+                    pending = buffer
+                    continue
+                block, pending = buffer[: cut + 1], buffer[cut + 1 :]
+            if block:
+                n_lines = block.count(b"\n") + (0 if block.endswith(b"\n") else 1)
+                values = None if parse is None else parse(block, self.width, len(self.names))
+                if values is not None and values.size and not np.isfinite(values).all():
+                    values = None  # located, with its text, line by line
+                if values is not None:
+                    lines = np.arange(line, line + len(values), dtype=np.int64)
+                else:
+                    values, lines = self._parse_lines(block, line)
+                line += n_lines
+                if len(values):
+                    values = np.ascontiguousarray(values, dtype=np.float64)
+                    self._checker.check(values, lines)
+                    rows += len(values)
+                    if self.on_block is not None:
+                        self.on_block(values, lines)
+                    yield values, lines
+            if at_end:
+                break
+        if rows == 0:
+            raise RelnavError("no data rows (the file has only its header)", self.path, 2)
+
+    def _parse_lines(self, block: bytes, first_line: int) -> tuple[np.ndarray, np.ndarray]:
+        """The slow, exact path: one line at a time, every problem located."""
+        keep = len(self.names)
+        values: list[list[float]] = []
+        lines: list[int] = []
+        for offset, raw in enumerate(block.split(b"\n")):
+            number = first_line + offset
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError as bad:
+                raise _bad_utf8(self.path, number, raw, bad) from None
+            text = text.rstrip("\r")
+            if not text.strip():
+                continue
+            if "\x00" in text:
+                raise RelnavError(
+                    f"the line holds {text.count(chr(0))} NUL bytes, not numbers (a file padded "
+                    "with zeros by a power loss?)",
+                    self.path,
+                    number,
                 )
-    return RelnavError(f"not UTF-8 text ({exc.reason})", path)
+            try:
+                fields = next(csv.reader([text]), [])
+            except csv.Error as exc:
+                raise RelnavError(f"not valid CSV: {str(exc)[:_SHOWN]}", self.path, number) from None
+            if len(fields) > self.width:
+                raise RelnavError(
+                    f"the row has {len(fields)} fields, the header {self.width}",
+                    self.path,
+                    number,
+                )
+            row = []
+            for column in range(keep):
+                name = self.names[column]
+                raw_value = fields[column].strip() if column < len(fields) else ""
+                if not raw_value:
+                    short = (
+                        f" (the row has {len(fields)} of the {keep} columns: cut short?)"
+                        if len(fields) < keep
+                        else ""
+                    )
+                    raise RelnavError(f"column '{name}': missing value{short}", self.path, number)
+                try:
+                    value = float(raw_value) if "_" not in raw_value else float("x")
+                except ValueError:
+                    raise RelnavError(
+                        f"column '{name}': not a number: {_shown(raw_value)}", self.path, number
+                    ) from None
+                if not math.isfinite(value):
+                    spelled_out = raw_value.lower().lstrip("+-") in ("nan", "inf", "infinity")
+                    reads_as = "" if spelled_out else f" (reads as {value})"
+                    raise RelnavError(
+                        f"column '{name}': {_shown(raw_value)} is not finite{reads_as}",
+                        self.path,
+                        number,
+                    )
+                row.append(value)
+            values.append(row)
+            lines.append(number)
+        return np.array(values, dtype=np.float64).reshape(-1, keep), np.array(lines, np.int64)
+
+    def read_all(self) -> np.ndarray:
+        """Every row, checked, as one (n, k) float64 array."""
+        blocks = [values for values, _ in self.chunks()]
+        return blocks[0] if len(blocks) == 1 else np.ascontiguousarray(np.vstack(blocks))
+
+
+def _fast_parser() -> Callable[[bytes, int, int], np.ndarray | None] | None:
+    try:
+        from relnav import _core
+    except ImportError:  # the engine is not built: the line-by-line path only
+        return None
+    return getattr(_core, "parse_csv_block", None)
+
+
+def _bad_utf8(path: Path, line: int, raw: bytes, bad: UnicodeDecodeError) -> RelnavError:
+    return RelnavError(
+        f"not UTF-8 text (byte {raw[bad.start]:#04x} at column {bad.start + 1}: {bad.reason})",
+        path,
+        line,
+    )
 
 
 def _check_header(path: Path, header: Sequence[str], columns: Sequence[str]) -> None:
@@ -271,137 +492,89 @@ def _check_header(path: Path, header: Sequence[str], columns: Sequence[str]) -> 
         )
 
 
-def _read_table(
-    path: Path, columns: Sequence[str], *, keep_extra: bool = False
-) -> tuple[np.ndarray, list[str]]:
-    """Parse a CSV whose header starts with ``columns`` into finite float64."""
-    header = _read_header(path)
-    _check_header(path, header, columns)
-    names = list(header if keep_extra else columns)
-    try:
-        frame = pd.read_csv(
-            path,
-            engine="c",
-            header=0,
-            usecols=range(len(names)),
-            dtype=np.float64,
-            skip_blank_lines=True,
-            encoding="utf-8",
-        )
-        values = frame.to_numpy(dtype=np.float64)
-        clean = bool(np.isfinite(values).all())
-    except pd.errors.ParserError as exc:
-        raise RelnavError(f"not valid CSV: {_first_line(exc)}", path) from None
-    except UnicodeDecodeError as exc:
-        raise _not_utf8(path, exc) from None
-    except ValueError:  # text where a number belongs; located below
-        values, clean = None, False
-    if not clean:
-        _raise_first_bad_value(path, names)
-    if len(values) == 0:
-        raise RelnavError("no data rows (the file has only its header)", path, 2)
-    return np.ascontiguousarray(values), names
+class _RowChecker:
+    """The log format's rules on rows, beyond "finite numbers", block by
+    block: the state at the end of one block (its last time, the uwb rows
+    of that instant) carries to the next."""
 
+    def __init__(self, name: str, rig: Mapping[str, Any] | None, path: Path) -> None:
+        self.name = name
+        self.rig = rig
+        self.path = path
+        self.previous: tuple[float, int] | None = None  # (t, line) of the last row
+        self.instant: tuple[np.ndarray, np.ndarray] | None = None  # uwb rows at that t
 
-def _raise_first_bad_value(path: Path, names: Sequence[str]) -> None:
-    """Find the first value that is not a finite number and raise for it."""
-    text = pd.read_csv(
-        path,
-        engine="c",
-        header=0,
-        usecols=range(len(names)),
-        dtype=str,
-        keep_default_na=False,
-        na_filter=False,
-        skip_blank_lines=True,
-        encoding="utf-8",
-    )
-    first_row, first_column = None, None
-    for column in range(len(names)):
-        raw = text.iloc[:, column]
-        numbers = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=np.float64)
-        bad = np.flatnonzero(~np.isfinite(numbers))
-        if bad.size and (first_row is None or bad[0] < first_row):
-            first_row, first_column = int(bad[0]), column
-    if first_row is None:
-        raise RelnavError("cannot parse the numbers in this file", path)
-
-    raw_value = text.iat[first_row, first_column]
-    name = names[first_column]
-    line = _FileLines(path)(first_row)
-    if not isinstance(raw_value, str) or not raw_value.strip():
-        fields = _field_count(path, line)
-        short = (
-            f" (the row has {fields} of the {len(names)} columns: cut short?)"
-            if fields < len(names)
-            else ""
-        )
-        problem = f"column '{name}': missing value{short}"
-    else:
-        shown = raw_value.strip()
-        try:
-            number = float(shown)
-        except ValueError:
-            problem = f"column '{name}': not a number: {shown!r}"
+    def check(self, values: np.ndarray, lines: np.ndarray) -> None:
+        name, path = self.name, self.path
+        self._check_bounds(values, lines)
+        t = values[:, 0]
+        if self.previous is not None:
+            t_all = np.concatenate([[self.previous[0]], t])
+            lines_all = np.concatenate([[self.previous[1]], lines])
         else:
-            spelled_out = shown.lower().lstrip("+-") in ("nan", "inf", "infinity")
-            reads_as = "" if spelled_out else f" (reads as {number})"
-            problem = f"column '{name}': {shown!r} is not finite{reads_as}"
-    raise RelnavError(problem, path, line)
+            t_all, lines_all = t, lines
+        step = np.diff(t_all)
+        if name == "uwb":
+            # Several antenna pairs may range in the same instant; never backwards.
+            backwards = np.flatnonzero(step < 0)
+            if backwards.size:
+                row = int(backwards[0]) + 1
+                raise RelnavError(
+                    f"t = {float(t_all[row])!r} s is before the previous row's t = "
+                    f"{float(t_all[row - 1])!r} s (time must not go backwards)",
+                    path,
+                    int(lines_all[row]),
+                )
+        else:
+            stalled = np.flatnonzero(step <= 0)
+            if stalled.size:
+                row = int(stalled[0]) + 1
+                raise RelnavError(
+                    f"t = {float(t_all[row])!r} s is not after the previous row's t = "
+                    f"{float(t_all[row - 1])!r} s (time must strictly increase)",
+                    path,
+                    int(lines_all[row]),
+                )
+        self.previous = (float(t[-1]), int(lines[-1]))
 
+        if name == "uwb":
+            self._check_uwb(values, lines)
 
-def _field_count(path: Path, line: int | None) -> int:
-    """How many comma-separated fields line ``line`` of ``path`` has (0: unknown)."""
-    if line is not None:
-        with open(path, encoding="utf-8-sig", errors="replace") as stream:
-            for line_number, text in enumerate(stream, start=1):
-                if line_number == line:
-                    return len(text.rstrip("\r\n").split(","))
-    return 0
+        if name in ("attitude", "target", "truth", "estimate"):
+            start = 7 if name in ("truth", "estimate") else 1
+            norm = np.linalg.norm(values[:, start : start + 4], axis=1)
+            zero = np.flatnonzero(norm < 1e-12)
+            if zero.size:
+                raise RelnavError(
+                    "quaternion (qw, qx, qy, qz) is zero", path, int(lines[int(zero[0])])
+                )
 
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
-
-
-def _check_rows(
-    name: str,
-    values: np.ndarray,
-    rig: Mapping[str, Any] | None,
-    path: Path,
-    line_of: Callable[[int], int | None],
-) -> None:
-    """The log format's rules on rows, beyond "finite numbers".
-
-    ``name`` is a stream name, ``"truth"`` or ``"estimate"``; ``line_of``
-    maps a row index to its file line for the message.
-    """
-    t = values[:, 0]
-    step = np.diff(t)
-    if name == "uwb":
-        # Several antenna pairs may range in the same instant; never backwards.
-        backwards = np.flatnonzero(step < 0)
-        if backwards.size:
-            row = int(backwards[0]) + 1
+    def _check_bounds(self, values: np.ndarray, lines: np.ndarray) -> None:
+        columns = STREAM_COLUMNS.get(self.name, TRUTH_COLUMNS)
+        bounds = [(0, _TIME_BOUND, "s")]
+        for k, column in enumerate(columns[1:], start=1):
+            if self.name == "rangefinder" and column == "range":
+                bounds.append((k, *_RANGEFINDER_BOUND))
+            elif column in _COLUMN_BOUNDS:
+                bounds.append((k, *_COLUMN_BOUNDS[column]))
+        first: tuple[int, int, float, str] | None = None
+        for k, bound, unit in bounds:
+            bad = np.flatnonzero(np.abs(values[:, k]) > bound)
+            if bad.size and (first is None or bad[0] < first[0]):
+                first = (int(bad[0]), k, bound, unit)
+        if first is not None:
+            row, k, bound, unit = first
+            column = columns[k]
+            unit = f" {unit}" if unit else ""
             raise RelnavError(
-                f"t = {float(t[row])!r} s is before the previous row's t = {float(t[row - 1])!r} s "
-                "(time must not go backwards)",
-                path,
-                line_of(row),
-            )
-    else:
-        stalled = np.flatnonzero(step <= 0)
-        if stalled.size:
-            row = int(stalled[0]) + 1
-            raise RelnavError(
-                f"t = {float(t[row])!r} s is not after the previous row's t = {float(t[row - 1])!r} s "
-                "(time must strictly increase)",
-                path,
-                line_of(row),
+                f"column '{column}': {values[row, k]:g} is beyond the physical bound "
+                f"of +-{bound:g}{unit} (a corrupt value)",
+                self.path,
+                int(lines[row]),
             )
 
-    if name == "uwb":
+    def _check_uwb(self, values: np.ndarray, lines: np.ndarray) -> None:
+        rig, path = self.rig, self.path
         assert rig is not None
         for column, (index_name, rig_key) in enumerate(_UWB_INDEX_COLUMNS.items(), 1):
             index = values[:, column]
@@ -418,11 +591,11 @@ def _check_rows(
                     f"unknown {index_name} {index[first]:g}: rig.yaml has {count} "
                     f"{rig_key} (indices 0..{count - 1})"
                 )
-            raise RelnavError(problem, path, line_of(first))
+            raise RelnavError(problem, path, int(lines[first]))
         negative = np.flatnonzero(values[:, 3] < 0)
         if negative.size:
             row = int(negative[0])
-            raise RelnavError(f"negative range {values[row, 3]:g} m", path, line_of(row))
+            raise RelnavError(f"negative range {values[row, 3]:g} m", path, int(lines[row]))
         absurd = np.flatnonzero(values[:, 3] > MAX_RANGE_M)
         if absurd.size:
             row = int(absurd[0])
@@ -430,21 +603,21 @@ def _check_rows(
                 f"range {values[row, 3]:g} m is beyond {MAX_RANGE_M:g} m (a corrupt value, "
                 "not a UWB range)",
                 path,
-                line_of(row),
+                int(lines[row]),
             )
-        _check_duplicate_pairs(values, path, line_of)
+        # The rows of the previous block's last instant join this block's, so
+        # a repeat across the boundary is found too.
+        if self.instant is not None and values[0, 0] == self.instant[0][0, 0]:
+            both = np.vstack([self.instant[0], values])
+            both_lines = np.concatenate([self.instant[1], lines])
+        else:
+            both, both_lines = values, lines
+        _check_duplicate_pairs(both, path, both_lines)
+        last = both[:, 0] == values[-1, 0]
+        self.instant = (both[last], both_lines[last])
 
-    if name in ("attitude", "target", "truth", "estimate"):
-        start = 7 if name in ("truth", "estimate") else 1
-        norm = np.linalg.norm(values[:, start : start + 4], axis=1)
-        zero = np.flatnonzero(norm < 1e-12)
-        if zero.size:
-            raise RelnavError("quaternion (qw, qx, qy, qz) is zero", path, line_of(int(zero[0])))
 
-
-def _check_duplicate_pairs(
-    values: np.ndarray, path: Path, line_of: Callable[[int], int | None]
-) -> None:
+def _check_duplicate_pairs(values: np.ndarray, path: Path, lines: np.ndarray) -> None:
     """One antenna pair ranges once per instant: a repeat is a duplicated row."""
     if not (np.diff(values[:, 0]) == 0).any():  # the usual case: no shared instant
         return
@@ -460,9 +633,9 @@ def _check_duplicate_pairs(
     row, first = int(repeats[at]), int(firsts[at])
     raise RelnavError(
         f"requester {values[row, 1]:g} -> responder {values[row, 2]:g} at t = "
-        f"{float(t[row])!r} s again (first on line {line_of(first)}): a duplicated row",
+        f"{float(t[row])!r} s again (first on line {int(lines[first])}): a duplicated row",
         path,
-        line_of(row),
+        int(lines[row]),
     )
 
 
@@ -476,17 +649,24 @@ def write_log(
     rig: Mapping[str, Any],
     streams: Mapping[str, np.ndarray],
     truth: np.ndarray | None = None,
+    *,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+    extra: Callable[[Path], None] | None = None,
 ) -> Path:
-    """Write a log folder that :func:`read_log` reads back.
+    """Write a log folder that :func:`read_log` reads back, atomically: it is
+    built under a temporary name beside ``folder`` and renamed into place.
 
     Args:
-        folder: created if needed. The files written replace any of the same
-            name; another log's stream file left there is an error.
+        folder: the log folder. An existing one is replaced whole if it holds
+            only log files (``LOG_FOLDER_NAMES``), else it is an error.
         rig: the ``rig.yaml`` contents (engine keys, docs/engine-api.md);
             numpy arrays and scalars are fine.
         streams: stream name -> (n, k) array with exactly the columns of
             ``STREAM_COLUMNS[name]``; ``"uwb"`` is required.
         truth: (n, 11) array of ``TRUTH_COLUMNS``, or None.
+        inputs: the command's input files, which ``folder`` must not be or hold.
+        extra: called with the temporary folder to write further files into
+            it before the rename (an importer's ``onboard.csv``).
 
     Returns:
         The folder.
@@ -518,34 +698,48 @@ def write_log(
     for name, path, columns, data in tables:
         values = _as_table(name, data, len(columns))
         _check_finite(values, columns, path)
-        _check_rows(name, values, checked_rig, path, lambda row: row + 2)
+        _RowChecker(name, checked_rig, path).check(values, np.arange(2, len(values) + 2))
         arrays.append(values)
 
-    # A file left from another log would silently become part of this one.
-    written = {path.name for _, path, _, _ in tables}
-    for other in [*STREAM_COLUMNS, "truth"]:
-        stale = folder / f"{other}.csv"
-        if stale.name not in written and stale.exists():
-            raise RelnavError(
-                f"the folder already holds {stale.name}, which this log does not have "
-                "(remove it or write the log elsewhere)",
-                stale,
+    with atomic_folder(folder, inputs=inputs, replaceable=LOG_FOLDER_NAMES) as tmp:
+        with open(tmp / "rig.yaml", "w", encoding="utf-8") as stream:
+            yaml.dump(
+                plain_rig, stream, Dumper=_RigDumper, sort_keys=False, default_flow_style=False
             )
-
-    folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / "rig.yaml", "w", encoding="utf-8") as stream:
-        yaml.dump(plain_rig, stream, Dumper=_RigDumper, sort_keys=False, default_flow_style=False)
-    for (name, path, columns, _), values in zip(tables, arrays):
-        formats = [_column_format(name, column) for column in columns]
-        _write_table(path, columns, values, formats)
+        for (name, path, columns, _), values in zip(tables, arrays):
+            formats = [_column_format(name, column) for column in columns]
+            with open(tmp / path.name, "w", encoding="utf-8", newline="\n") as stream:
+                _write_rows(stream, columns, values, formats)
+        if extra is not None:
+            extra(tmp)
     return folder
 
 
-def write_estimate(path: str | os.PathLike[str], est: np.ndarray, columns: Sequence[str]) -> Path:
-    """Write an estimate file: ``TRUTH_COLUMNS``, then variances and extras.
+LOG_FOLDER_NAMES = (
+    "rig.yaml",
+    *(f"{name}.csv" for name in STREAM_COLUMNS),
+    "truth.csv",
+    "onboard.csv",
+    "scenario",
+    "frames",
+)
+"""What a log folder written by relnav may hold: an existing folder holding
+only these is replaced whole by a new log; anything else stops the write."""
+
+
+def write_estimate(
+    path: str | os.PathLike[str],
+    est: np.ndarray,
+    columns: Sequence[str],
+    *,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> Path:
+    """Write an estimate file, atomically: ``TRUTH_COLUMNS``, then variances
+    and extras.
 
     Args:
-        path: the CSV file; its folder is created if needed.
+        path: the CSV file; its folder is created if needed. It must not be
+            one of ``inputs`` (the command's input files).
         est: (m, k) float array, one row per output time.
         columns: the k column names, starting with ``TRUTH_COLUMNS`` (the
             engine's ``ESTIMATE_COLUMNS``).
@@ -567,9 +761,9 @@ def write_estimate(path: str | os.PathLike[str], est: np.ndarray, columns: Seque
             f"{values[row, column]} (the engine produced a non-finite value)",
             path,
         )
-    path.parent.mkdir(parents=True, exist_ok=True)
     formats = [_TIME_FORMAT] + [_VALUE_FORMAT] * (len(columns) - 1)
-    _write_table(path, columns, values, formats)
+    with atomic_file(path, inputs=inputs) as stream:
+        _write_rows(stream, columns, values, formats)
     return path
 
 
@@ -601,17 +795,18 @@ def _column_format(stream: str, column: str) -> str:
     return _VALUE_FORMAT
 
 
-def _write_table(
-    path: Path, columns: Sequence[str], values: np.ndarray, formats: Sequence[str]
+def _write_rows(
+    stream: Any, columns: Sequence[str] | None, values: np.ndarray, formats: Sequence[str]
 ) -> None:
+    """The header (unless ``columns`` is None) and rows of a CSV file."""
     # One %-format over a whole block of rows runs in C; np.savetxt formats
     # row by row in Python and takes about twice as long on large logs.
     row_format = ",".join(formats) + "\n"
-    with open(path, "w", encoding="utf-8", newline="\n") as stream:
+    if columns is not None:
         stream.write(",".join(columns) + "\n")
-        for start in range(0, len(values), _ROWS_PER_BLOCK):
-            block = values[start : start + _ROWS_PER_BLOCK]
-            stream.write((row_format * len(block)) % tuple(block.ravel().tolist()))
+    for start in range(0, len(values), _ROWS_PER_BLOCK):
+        block = values[start : start + _ROWS_PER_BLOCK]
+        stream.write((row_format * len(block)) % tuple(block.ravel().tolist()))
 
 
 class _RigDumper(yaml.SafeDumper):

@@ -16,6 +16,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from relnav.safeio import save_figure
+
 __all__ = ["euler_zyx_from_quaternion", "plot_flight"]
 
 _TRUTH_STYLE = {"color": "black", "linewidth": 1.0, "label": "truth"}
@@ -134,7 +136,7 @@ def plot_flight(
 
 def _save(figure: Figure, path: Path) -> Path:
     FigureCanvasAgg(figure)
-    figure.savefig(path, dpi=_DPI)
+    save_figure(figure, path, dpi=_DPI)
     return path
 
 

@@ -47,6 +47,7 @@ from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
 from relnav.importers import icra2018
 from relnav.logio import Log, read_estimate, read_log, write_estimate
+from relnav.safeio import save_figure, write_text
 
 __all__ = ["LogResult", "calibration_for", "reproduce", "run_log"]
 
@@ -241,12 +242,8 @@ def reproduce(
         "scenarios": {},
     }
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(
-        json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"
-    )
-    (out / "report.md").write_text(
-        _report(results, manifest, calibrate, data, out), encoding="utf-8"
-    )
+    write_text(out / "results.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
+    write_text(out / "report.md", _report(results, manifest, calibrate, data, out))
     return document
 
 
@@ -357,7 +354,7 @@ def _figures(result: LogResult, folder: Path) -> list[Path]:
     axes.set_title(f"{result.name}: p_tb_w")
     axes.legend(loc="upper left", fontsize=8)
     figure.tight_layout()
-    figure.savefig(path_png, dpi=110)
+    save_figure(figure, path_png, dpi=110)
     plt.close(figure)
 
     error_png = folder / f"{result.name}_error.png"
@@ -381,6 +378,6 @@ def _figures(result: LogResult, folder: Path) -> list[Path]:
     axes_list[-1].set_xlabel("t from the first data row [s]")
     axes_list[0].set_title(f"{result.name}: motion capture − estimate")
     figure.tight_layout()
-    figure.savefig(error_png, dpi=110)
+    save_figure(figure, error_png, dpi=110)
     plt.close(figure)
     return [path_png, error_png]

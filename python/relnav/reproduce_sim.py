@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from relnav.evaluate import evaluate
+from relnav.safeio import write_text
 from relnav.scenarios import SimulatedFlight, list_scenarios, simulate
 
 __all__ = ["DEFAULT_SEEDS", "PAPER_TABLES", "format_report", "reproduce_scenarios"]
@@ -188,7 +189,7 @@ def reproduce_scenarios(
         )
         for name, row in known.items():
             results[name]["bound_known_path"] = row["bound"]
-    (out / "scenarios.md").write_text(report, encoding="utf-8")
+    write_text(out / "scenarios.md", report)
     return results
 
 

@@ -3,10 +3,10 @@
 Each scenario (``relnav simulate --list``) flies the quadrotor of
 ``relnav::sim`` closed loop on relnav's own estimate, as in the paper's
 feedback-controlled flights, or open loop on truth (``--open-loop``).
-Scenarios of Tables I and II fly the dataset's setpoint files when they are
-found (``$RELNAV_DATA/setpoints/``, default ``../shared/data``); without
-them they fly a generated equivalent (the file's path simplified to its
-vertices, at the file's speed) and say so. With a camera (``--camera``) the
+Scenarios of Tables I and II fly the paper's setpoint files, which ship in
+the package (``relnav/data/setpoints``), so a scenario flies the same path
+wherever relnav is installed; a scenario with no file flies a generated
+path and says so. With a camera (``--camera``) the
 flow stream is the correlation flow of frames rendered by a simulated
 downward camera instead of the ideal flow sensor (docs/flow.md).
 Deterministic per seed.
@@ -17,7 +17,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -53,6 +53,12 @@ def _core() -> ModuleType:
     except ImportError as exc:
         raise RelnavError(str(exc)) from None
     return importlib.import_module("relnav._core")
+
+
+def packaged_setpoints(name: str) -> Path | None:
+    """The paper's setpoint file ``name``, shipped in ``relnav/data/setpoints``."""
+    path = Path(__file__).resolve().parent / "data" / "setpoints" / name
+    return path if path.is_file() else None
 
 
 def data_dir() -> Path | None:
@@ -140,8 +146,8 @@ def simulate(
         seed: noise seed; the same seed gives the same flight.
         closed_loop: feed the controller relnav's estimate (else truth).
         setpoints: a setpoint file for a Table I/II scenario; None takes the
-            scenario's file from :func:`data_dir` when present, else flies the
-            generated equivalent; ``"generated"`` forces the latter.
+            scenario's packaged file (:func:`packaged_setpoints`);
+            ``"generated"`` flies the generated equivalent.
         duration: cut the flight short, s.
         camera: settings of a simulated downward camera (the keys of
             ``relnav::sim::camera::CameraConfig``, docs/flow.md; ``{}`` for
@@ -160,10 +166,12 @@ def simulate(
             raise RelnavError(f"scenario {name} flies generated setpoints and takes no file")
         points, source = load_setpoints(setpoints), str(setpoints)
     elif setpoints is None and info["setpoint_file"] is not None:
-        root = data_dir()
-        if root is not None and (root / "setpoints" / info["setpoint_file"]).is_file():
-            path = root / "setpoints" / info["setpoint_file"]
-            points, source = load_setpoints(path), str(path)
+        path = packaged_setpoints(info["setpoint_file"])
+        if path is not None:
+            points, source = (
+                load_setpoints(path),
+                f"{info['setpoint_file']} (the paper's, packaged)",
+            )
     if camera is None:
         flight, config_json = _core().simulate_scenario(name, seed, points, closed_loop, duration)
     else:
@@ -199,7 +207,11 @@ def simulate(
     )
 
 
-def write_flight(flight: SimulatedFlight, folder: str | os.PathLike[str]) -> Path:
+def write_flight(
+    flight: SimulatedFlight,
+    folder: str | os.PathLike[str],
+    extra_files: Callable[[Path], None] | None = None,
+) -> Path:
     """Write ``flight`` as a log folder, plus ``scenario/`` with what is not
     part of the log format: ``reference.csv`` (the setpoints flown),
     ``target_path.csv`` and ``scenario.json`` (name, seed, loop, setpoints,
@@ -208,25 +220,6 @@ def write_flight(flight: SimulatedFlight, folder: str | os.PathLike[str]) -> Pat
     rig = dict(flight.rig)
     if flight.camera_mount is not None:
         rig["camera"] = flight.camera_mount
-    folder = write_log(folder, rig, flight.streams, flight.truth)
-    extra = folder / "scenario"
-    extra.mkdir(exist_ok=True)
-    np.savetxt(
-        extra / "reference.csv",
-        flight.reference,
-        delimiter=",",
-        header="t,px,py,pz",
-        comments="",
-        fmt="%.6f",
-    )
-    np.savetxt(
-        extra / "target_path.csv",
-        flight.target_path,
-        delimiter=",",
-        header="t,px,py,pz,yaw",
-        comments="",
-        fmt="%.6f",
-    )
     meta: Mapping[str, Any] = {
         "scenario": flight.name,
         "seed": flight.seed,
@@ -236,5 +229,17 @@ def write_flight(flight: SimulatedFlight, folder: str | os.PathLike[str]) -> Pat
         **({} if flight.camera is None else {"camera": flight.camera}),
         "scored_window": flight.window,
     }
-    (extra / "scenario.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
-    return folder
+
+    def scenario_files(tmp: Path) -> None:
+        extra = tmp / "scenario"
+        extra.mkdir(exist_ok=True)
+        for name, values, header in (
+            ("reference.csv", flight.reference, "t,px,py,pz"),
+            ("target_path.csv", flight.target_path, "t,px,py,pz,yaw"),
+        ):
+            np.savetxt(extra / name, values, delimiter=",", header=header, comments="", fmt="%.6f")
+        (extra / "scenario.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+        if extra_files is not None:
+            extra_files(tmp)
+
+    return write_log(folder, rig, flight.streams, flight.truth, extra=scenario_files)

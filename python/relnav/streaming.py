@@ -1,29 +1,25 @@
-"""``relnav run LOG --out EST.csv --stream``: a log of any length in bounded
-memory.
+"""``relnav run``: a log of any length through the engine in bounded memory.
 
-The default ``relnav run`` reads every file into memory and runs the engine
-once over the whole log (fastest). ``--stream`` instead reads each CSV in
-chunks (the standard library's csv reader, no pandas), merges the streams in time order, pushes one
-event at a time into the engine (``relnav._core.Estimator``, which holds
-only the reorder window, ``filter.lag``) and writes estimate rows as they
-come, in blocks. Memory is a few chunks per stream, whatever the length of
-the log (docs/benchmarks.md measures it).
-
-Rows are written on the batch run's grid, at most one per
-``1 / filter.output_rate``: the engine's latest estimate once it has passed
-the next grid time (checked when the events up to ``filter.lag`` later have
-been offered, so a row can come a few events after its grid time).
+Each stream's CSV file is read a block at a time by the one reader of the
+log format (:class:`relnav.logio.CsvReader`, which checks every row and names
+the file and line of a bad one); the blocks of all streams are merged in
+time order (a k-way merge: every row up to the earliest last time among the
+streams' current blocks goes to the engine, sorted by the engine's event
+order) and pushed into ``relnav._core.Estimator`` a block per call. The
+engine holds only its reorder window (``filter.lag``) and hands back
+estimate rows on its regular grid (one every ``1 / filter.output_rate``
+from the first estimate on, exactly as ``run_batch``), which are written as
+they come into a temporary file renamed into place at the end. Memory is a
+few blocks per stream, whatever the length of the log (docs/benchmarks.md
+measures it); speed is that of the whole-log run.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import heapq
 import importlib
-import itertools
-import math
-from collections.abc import Callable, Iterator
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,13 +27,12 @@ import numpy as np
 
 from relnav import config as _config
 from relnav.errors import RelnavError
+from relnav.logio import CHUNK_BYTES, TRUTH_COLUMNS, CsvReader, check_log_folder
+from relnav.plausibility import RangePlausibility, sensor_warnings
+from relnav.safeio import atomic_file, input_exists, log_inputs
 
-__all__ = ["CHUNK_ROWS", "register", "stream_run"]
+__all__ = ["StreamResult", "register", "stream_run"]
 
-CHUNK_ROWS = 2_000
-"""Rows read at a time from each CSV file."""
-_WRITE_BLOCK = 2_000
-"""Estimate rows formatted and written at a time."""
 _TIME_FORMAT = "%.6f"
 _VALUE_FORMAT = "%.9g"
 
@@ -52,190 +47,205 @@ def _core() -> Any:
     return importlib.import_module("relnav._core")
 
 
-def _rows(
-    path: Path, columns: list[str], chunk_rows: int, n_requesters: int, n_responders: int
-) -> Iterator[tuple[float, list[float]]]:
-    """(t, row) of one CSV file, in file order, checked as they are read:
-    the documented columns first, numbers only, finite, time not going
-    backwards, antenna indices inside the rig (uwb).
-
-    Parsed with the standard library's csv reader, a block of rows at a
-    time: no pandas, so the whole command stays small in memory."""
-    width = len(columns)
-    is_uwb = path.stem == "uwb"
-    with path.open("r", encoding="utf-8", newline="") as handle:
-        reader = csv.reader(handle)
-        header = [name.strip() for name in next(reader, [])]
-        if header[:width] != columns:
-            raise RelnavError(
-                f"expected the header to start with {', '.join(columns)}, got {', '.join(header)}",
-                path,
-                1,
-            )
-        first_line = 2
-        previous = -math.inf
-        while True:
-            block = list(itertools.islice(reader, chunk_rows))
-            if not block:
-                return
-            values = np.empty((len(block), width))
-            for k, row in enumerate(block):
-                if len(row) < width:
-                    raise RelnavError(
-                        f"the row has {len(row)} of the {width} columns (cut short?)",
-                        path,
-                        first_line + k,
-                    )
-                for c in range(width):
-                    try:
-                        values[k, c] = float(row[c])
-                    except ValueError:
-                        raise RelnavError(
-                            f"{columns[c]}: not a number: {row[c].strip()!r}", path, first_line + k
-                        ) from None
-            bad = ~np.isfinite(values)
-            if bad.any():
-                row_index, column = (int(i) for i in np.argwhere(bad)[0])
-                raise RelnavError(
-                    f"{columns[column]} is missing or not finite", path, first_line + row_index
-                )
-            t = values[:, 0]
-            steps = np.diff(np.concatenate([[previous], t]))
-            if (steps < 0).any():
-                row_index = int(np.argmax(steps < 0))
-                raise RelnavError("time goes backwards", path, first_line + row_index)
-            if is_uwb:
-                for column, limit, what in (
-                    (1, n_requesters, "requester"),
-                    (2, n_responders, "responder"),
-                ):
-                    index = values[:, column]
-                    wrong = (index != np.round(index)) | (index < 0) | (index >= limit)
-                    if wrong.any():
-                        row_index = int(np.argmax(wrong))
-                        raise RelnavError(
-                            f"unknown {what} {index[row_index]:g}: rig.yaml has "
-                            f"{limit} (indices 0..{limit - 1})",
-                            path,
-                            first_line + row_index,
-                        )
-            previous = float(t[-1])
-            first_line += len(values)
-            yield from zip(t.tolist(), values.tolist())
+class StreamResult(dict):
+    """What :func:`stream_run` reports: ``rows`` (estimate rows written),
+    ``counters`` (per sensor), ``duration`` (s of log), ``streams``
+    (rows read per stream), ``plausibility`` (the range checks' counts),
+    ``warnings`` (one line each), ``inputs`` (the files read)."""
 
 
-def _tagged(
-    rows: Iterator[tuple[float, list[float]]], rank: int, name: str
-) -> Iterator[tuple[float, int, str, list[float]]]:
-    for t, row in rows:
-        yield t, rank, name, row
+def merged_blocks(
+    readers: Sequence[CsvReader], ranks: Sequence[int], uwb_rank: int
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The rows of every reader in the engine's event order, a block at a time.
+
+    Yields (sensor ranks (n,) int64, rows (n, widest stream) float64): the
+    rows of every stream up to the earliest last time of the blocks at hand,
+    sorted by (t, sensor rank, requester, responder) as the engine orders
+    events. Each stream is in time order (the reader checks it), so no later
+    block can hold an earlier row.
+    """
+    width = max(len(reader.names) for reader in readers)
+    sources = [reader.chunks() for reader in readers]
+    held: list[np.ndarray | None] = [None] * len(readers)
+    done = [False] * len(readers)
+    while True:
+        for k, source in enumerate(sources):
+            if held[k] is None and not done[k]:
+                block = next(source, None)
+                if block is None:
+                    done[k] = True
+                else:
+                    held[k] = block[0]
+        active = [k for k in range(len(readers)) if held[k] is not None]
+        if not active:
+            return
+        frontier = min(float(held[k][-1, 0]) for k in active)
+        parts: list[tuple[int, np.ndarray]] = []
+        for k in active:
+            values = held[k]
+            cut = int(np.searchsorted(values[:, 0], frontier, side="right"))
+            if cut:
+                parts.append((ranks[k], values[:cut]))
+                held[k] = values[cut:] if cut < len(values) else None
+        total = sum(len(part) for _, part in parts)
+        rows = np.zeros((total, width))
+        codes = np.empty(total, dtype=np.int64)
+        start = 0
+        for rank, part in parts:
+            rows[start : start + len(part), : part.shape[1]] = part
+            codes[start : start + len(part)] = rank
+            start += len(part)
+        is_uwb = codes == uwb_rank
+        requester = np.where(is_uwb, rows[:, 1], 0.0)
+        responder = np.where(is_uwb, rows[:, 2], 0.0)
+        order = np.lexsort((responder, requester, codes, rows[:, 0]))
+        yield codes[order], rows[order]
 
 
 def stream_run(
     log_dir: str | Path,
     out_path: str | Path,
-    override: Path | None = None,
+    override: str | Path | None = None,
     *,
-    chunk_rows: int = CHUNK_ROWS,
-) -> tuple[int, dict[str, Any], float]:
-    """Stream the log folder ``log_dir`` through the engine into ``out_path``.
+    chunk_bytes: int = CHUNK_BYTES,
+    progress: bool | None = None,
+) -> StreamResult:
+    """Run the log folder ``log_dir`` through the engine into ``out_path``.
 
-    Returns:
-        (estimate rows written, per-sensor counters, seconds of log).
+    The configuration (rig and override) is checked before any log file is
+    read; ``out_path`` must not be one of the log's files. ``progress``:
+    a progress bar on stderr (None: only on a terminal).
 
     Raises:
         RelnavError: a missing folder, rig or ``uwb.csv``; a bad header,
-            value, antenna index or time going backwards (``file:LINE``).
+            value, antenna index or time going backwards (``file:LINE``);
+            a filter that never started (no estimate: nothing is written).
     """
     core = _core()
     log_dir = Path(log_dir)
-    if not log_dir.is_dir():
-        raise RelnavError("log folder not found", log_dir)
-    if not (log_dir / "uwb.csv").is_file():
-        raise RelnavError("file not found (every log needs uwb.csv)", log_dir / "uwb.csv")
-    rig = _config.load_rig(log_dir / "rig.yaml")
-    has_imu = (log_dir / "imu.csv").is_file()
-    engine_config = _config.engine_config(log_dir / "rig.yaml", override, has_imu=has_imu)
-    n_requesters = len(rig["requesters_b"])
-    n_responders = len(rig["responders_t"])
-    period = 1.0 / float(engine_config.get("filter", {}).get("output_rate", 100.0))
-    lag = float(engine_config.get("filter", {}).get("lag", 0.2))
+    check_log_folder(log_dir)
+    names = [name for name in core.STREAMS if input_exists(log_dir / f"{name}.csv")]
+    engine_config = _config.engine_config(log_dir / "rig.yaml", override, has_imu="imu" in names)
+    rig = engine_config
+    inputs = log_inputs(log_dir, names) + ([Path(override)] if override is not None else [])
+    ranks = {name: k for k, name in enumerate(core.STREAMS)}
 
-    # Equal times are offered in the engine's sensor order (targets and IMU
-    # first), as the batch run sorts them.
-    order = {name: k for k, name in enumerate(core.STREAMS)}
-    sources = [
-        _tagged(
-            _rows(log_dir / f"{name}.csv", list(columns), chunk_rows, n_requesters, n_responders),
-            order[name],
-            name,
-        )
-        for name, columns in core.STREAMS.items()
-        if (log_dir / f"{name}.csv").is_file()
-    ]
-    events = heapq.merge(*sources, key=lambda event: (event[0], event[1]))
-
-    estimator = core.Estimator(_config.to_json(engine_config))
     columns = list(core.ESTIMATE_COLUMNS)
-    formats = [_TIME_FORMAT] + [_VALUE_FORMAT] * (len(columns) - 1)
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
+    formats = ",".join([_TIME_FORMAT] + [_VALUE_FORMAT] * (len(columns) - 1)) + "\n"
+    estimator = core.Estimator(_config.to_json(engine_config))
     written = 0
     first_t: float | None = None
     last_t = 0.0
-    with out_path.open("w", encoding="utf-8", newline="\n") as out:
+    counts = dict.fromkeys(names, 0)
+
+    with atomic_file(out_path, inputs=inputs) as out:
+        readers = [
+            CsvReader(
+                log_dir / f"{name}.csv", core.STREAMS[name], name, rig, chunk_bytes=chunk_bytes
+            )
+            for name in names
+        ]
+        plausibility = RangePlausibility(rig)
+        for reader in readers:
+            if reader.kind == "uwb":
+                reader.on_block = plausibility.add
+        total_bytes = sum((log_dir / f"{name}.csv").stat().st_size for name in names)
+        bar = _progress(total_bytes, progress)
         out.write(",".join(columns) + "\n")
-        block: list[np.ndarray] = []
-        next_output = -math.inf
-        check_at = -math.inf
 
-        last_written = -math.inf
-
-        def take(row: np.ndarray | None) -> None:
-            nonlocal next_output, written, last_written
-            # Also at least a microsecond (the written precision of t) apart.
-            if row is None or row[0] < next_output or row[0] < last_written + 1e-6:
+        def write(rows: np.ndarray) -> None:
+            nonlocal written
+            if len(rows) == 0:
                 return
-            block.append(row)
-            written += 1
-            last_written = float(row[0])
-            next_output = (math.floor(row[0] / period) + 1.0) * period
-            if len(block) >= _WRITE_BLOCK:
-                flush_block()
+            bad = ~np.isfinite(rows)
+            if bad.any():
+                row, column = (int(i) for i in np.argwhere(bad)[0])
+                raise RelnavError(
+                    f"estimate at t = {float(rows[row, 0])!r} s has {columns[column]} = "
+                    f"{rows[row, column]} (the engine produced a non-finite value)",
+                    out_path,
+                )
+            out.write((formats * len(rows)) % tuple(rows.ravel().tolist()))
+            written += len(rows)
 
-        def flush_block() -> None:
-            if block:
-                np.savetxt(out, np.vstack(block), fmt=formats, delimiter=",")
-                block.clear()
-
-        push = estimator.push
-        for t, _, name, row in events:
-            if first_t is None:
-                first_t = t
-            last_t = t
-            push(name, row)
-            # The engine fuses an event once `lag` of newer ones have been
-            # offered: only then can an estimate past the grid time exist.
-            if t >= check_at:
-                take(estimator.estimate())
-                check_at = next_output + lag
-        estimator.flush()
-        take(estimator.estimate())
-        flush_block()
+        by_rank = {ranks[name]: name for name in names}
+        try:
+            for codes, rows in merged_blocks(
+                readers, [ranks[name] for name in names], ranks["uwb"]
+            ):
+                if first_t is None:
+                    first_t = float(rows[0, 0])
+                last_t = float(rows[-1, 0])
+                for rank, count in zip(*np.unique(codes, return_counts=True)):
+                    counts[by_rank[int(rank)]] += int(count)
+                estimator.push_block(codes, rows)
+                write(np.asarray(estimator.take_rows()))
+                if bar is not None:
+                    bar.update(sum(reader.bytes_read for reader in readers) - bar.n)
+            estimator.flush()
+            write(np.asarray(estimator.take_rows()))
+        finally:
+            if bar is not None:
+                bar.close()
+            for reader in readers:
+                reader.close()
+        counters = dict(estimator.counters())
+        truth_path = log_dir / "truth.csv"
+        if input_exists(truth_path):
+            # Not an input of the engine, but part of the log: a damaged
+            # truth.csv is reported now, not at the first `relnav eval`.
+            for _ in CsvReader(
+                truth_path, TRUTH_COLUMNS, "truth", chunk_bytes=chunk_bytes
+            ).chunks():
+                pass
+        if written == 0:
+            uwb = counters.get("uwb", {})
+            raise RelnavError(
+                "the filter never started: no burst of ranges gave a multilateration start "
+                f"({uwb.get('skipped', 0)} ranges waited for it, {uwb.get('invalid', 0)} "
+                "invalid); check rig.yaml's antennas and range_offsets against the ranges",
+                log_dir,
+            )
     duration = 0.0 if first_t is None else last_t - first_t
-    return written, dict(estimator.counters()), duration
+    return StreamResult(
+        rows=written,
+        counters=counters,
+        duration=duration,
+        streams=counts,
+        plausibility=plausibility.summary(),
+        warnings=plausibility.warnings() + sensor_warnings(counters),
+        inputs=[str(path) for path in inputs],
+    )
+
+
+def _progress(total: int, wanted: bool | None) -> Any:
+    """A tqdm bar over bytes read, on stderr; None when not wanted."""
+    if wanted is False:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        unit="B",
+        unit_scale=True,
+        desc="reading",
+        file=sys.stderr,
+        leave=False,
+        disable=None if wanted is None else False,
+        delay=2.0,
+    )
 
 
 def register(commands: Any) -> None:
-    """Add ``--stream`` to ``relnav run``."""
+    """Add ``--stream`` to ``relnav run`` (the default run streams already)."""
     run = commands.choices.get("run")
     if run is None:
         return
     run.add_argument(
         "--stream",
         action="store_true",
-        help="read the log in chunks and write estimates as they come: bounded memory "
-        "for logs of any length (slower than the default whole-log run)",
+        help="kept for scripts that pass it: every run reads the log in blocks in bounded memory",
     )
     run.set_defaults(handler=_streamable(run.get_default("handler")))
 
@@ -244,20 +254,8 @@ def _streamable(
     run_handler: Callable[[argparse.Namespace], int],
 ) -> Callable[[argparse.Namespace], int]:
     def handler(args: argparse.Namespace) -> int:
-        if not getattr(args, "stream", False):
-            return run_handler(args)
-        if getattr(args, "smooth", False):
+        if getattr(args, "smooth", False) and getattr(args, "stream", False):
             raise RelnavError("run: --stream and --smooth cannot be combined")
-        return _cmd_run_stream(args)
+        return run_handler(args)
 
     return handler
-
-
-def _cmd_run_stream(args: argparse.Namespace) -> int:
-    from relnav.cli import _format_counters
-
-    written, counters, duration = stream_run(args.log, args.out, args.config)
-    print(f"log {args.log}: {duration:.1f} s, streamed")
-    print(_format_counters(counters))
-    print(f"wrote {args.out} ({written} rows)")
-    return 0

@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from relnav.errors import RelnavError
+from relnav.safeio import save_figure, write_text
 
 __all__ = ["PARAMETERS", "SweepSpec", "load_spec", "register", "run_sweep", "runs_of"]
 
@@ -103,9 +104,12 @@ class SweepSpec:
         unknown = sorted(set(raw) - _SPEC_KEYS)
         if unknown:
             raise fail(unknown[0], f"unknown key (known: {', '.join(sorted(_SPEC_KEYS))})")
-        self.duration = float(raw.get("duration", 150.0))
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise fail("duration", f"must be > 0 s, got {raw.get('duration')}")
+        duration = raw.get("duration", 150.0)
+        if isinstance(duration, bool) or not isinstance(duration, (int, float)):
+            raise fail("duration", f"expected a number of seconds, got {duration!r}"[:200])
+        self.duration = float(duration)
+        if not (math.isfinite(self.duration) and 0 < self.duration <= MAX_DURATION_S):
+            raise fail("duration", f"must be in (0, {MAX_DURATION_S:g}] s, got {duration!r}")
         self.settle = float(raw.get("settle", 5.0))
         if not (0 <= self.settle < self.duration):
             raise fail("settle", "must be in [0, duration)")
@@ -113,13 +117,15 @@ class SweepSpec:
         if isinstance(seeds, bool):
             raise fail("seeds", "expected a count or a list of seeds")
         if isinstance(seeds, int):
-            if seeds < 1:
-                raise fail("seeds", f"must be >= 1, got {seeds}")
+            if not 1 <= seeds <= MAX_RUNS:
+                raise fail("seeds", f"must be in [1, {MAX_RUNS}], got {seeds}"[:200])
             self.seeds = list(range(1, seeds + 1))
         elif (
             isinstance(seeds, list)
-            and seeds
-            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+            and 0 < len(seeds) <= MAX_RUNS
+            and all(
+                isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**64 for s in seeds
+            )
         ):
             self.seeds = list(seeds)
         else:
@@ -149,6 +155,18 @@ class SweepSpec:
             if name not in PARAMETERS:
                 raise fail(f"baseline.{name}", f"unknown (known: {', '.join(PARAMETERS)})")
             self.baseline[name] = _check_value(name, value, fail)
+        points = (
+            math.prod(len(values) for values in self.parameters.values())
+            if self.design == "grid"
+            else 1 + sum(len(values) for values in self.parameters.values())
+        )
+        runs = points * len(self.seeds)
+        if runs > MAX_RUNS:
+            raise fail(
+                "parameters",
+                f"{runs} runs ({points} parameter points x {len(self.seeds)} seeds) is more "
+                f"than {MAX_RUNS}: split the study",
+            )
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -179,14 +197,10 @@ def _check_value(name: str, value: Any, fail: Any) -> Any:
 
 def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
     """Read and validate a YAML spec; errors name the file and key."""
-    import yaml
+    from relnav.config import load_yaml
 
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise RelnavError(f"not a YAML spec: {exc}".splitlines()[0], path) from None
-    return SweepSpec(raw if raw is not None else {}, source=str(path))
+    return SweepSpec(load_yaml(path).data, source=str(path))
 
 
 def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
@@ -376,11 +390,11 @@ def run_sweep(
         except ImportError as exc:
             raise RelnavError(f"--format parquet needs pyarrow ({exc})") from None
     else:
-        frame.to_csv(out / "results.csv", index=False, float_format="%.6g")
+        write_text(out / "results.csv", frame.to_csv(index=False, float_format="%.6g"))
     summary = summarize(frame, spec)
-    summary.to_csv(out / "summary.csv", index=False, float_format="%.6g")
+    write_text(out / "summary.csv", summary.to_csv(index=False, float_format="%.6g"))
     meta = {**spec.as_dict(), "runs": len(runs), "wall_seconds": wall}
-    (out / "spec.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    write_text(out / "spec.json", json.dumps(meta, indent=2) + "\n")
     if figures:
         plot_sweep(frame, spec, out / "figures")
     frame.attrs["wall_seconds"] = wall
@@ -452,7 +466,7 @@ def plot_sweep(frame: Any, spec: SweepSpec, folder: Path) -> list[Path]:
         ax.legend(fontsize=8)
         fig.tight_layout()
         path = folder / f"{name}.png"
-        fig.savefig(path, dpi=100)
+        save_figure(fig, path, dpi=100)
         plt.close(fig)
         paths.append(path)
     return paths
@@ -470,8 +484,7 @@ def register(commands: Any) -> None:
         help="Monte Carlo rig study on Dask: accuracy against rig parameters",
         description="Run the simulate + estimate + score runs of a YAML spec (parameters to "
         "vary, seeds) on Dask: a local cluster by default, an existing scheduler with "
-        "--scheduler. Writes results.csv, summary.csv and a figure per parameter. "
-        "Spec format: docs/cli.md.",
+        "--scheduler. Writes results.csv, summary.csv and a figure per parameter.",
     )
     parser.add_argument("spec", metavar="SPEC", type=Path, help="YAML spec")
     parser.add_argument("--out", metavar="DIR", type=Path, required=True, help="output folder")
@@ -488,7 +501,17 @@ def register(commands: Any) -> None:
     parser.set_defaults(handler=_cmd_sweep)
 
 
+MAX_RUNS = 100_000
+"""Most runs in one sweep (points x seeds)."""
+MAX_DURATION_S = 86_400.0
+"""Longest simulated flight of a sweep, s (a day)."""
+MAX_WORKERS = 1024
+"""Most local worker processes."""
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise RelnavError(f"sweep: --workers must be in [1, {MAX_WORKERS}], got {args.workers}")
     spec = load_spec(args.spec)
     n_runs = len(points_of(spec)) * len(spec.seeds)
     where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} workers"

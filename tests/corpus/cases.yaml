@@ -71,6 +71,13 @@
 - {name: rangefinder-missing-column, reader: log, file: log/rangefinder-missing-column.csv,
    as: rangefinder.csv, line: 1, error: "missing column 'range'"}
 
+- {name: uwb-nul-padding, reader: log, file: log/uwb-nul-padding.csv, as: uwb.csv, line: 62,
+   error: "the line holds 20000 NUL bytes, not numbers"}
+- {name: uwb-long-digits, reader: log, file: log/uwb-long-digits.csv, as: uwb.csv, line: 4,
+   error: "(60000 characters) is not finite (reads as inf)"}
+- {name: truth-beyond-bound, reader: log, file: log/truth-beyond-bound.csv, as: truth.csv,
+   line: 5, error: "column 'px': 1e+308 is beyond the physical bound of +-100000 m"}
+
 # ---- relnav run: the log's rig.yaml (config.load_rig) -------------------
 - {name: rig-responders-not-a-list, reader: log, file: rig/responders-not-a-list.yaml,
    as: rig.yaml, line: 4,
@@ -112,6 +119,13 @@
 - {name: rig-missing, reader: log, file: null, remove: rig.yaml, where: log/rig.yaml, line: null,
    error: "file not found"}
 
+- {name: rig-billion-laughs, reader: log, file: rig/billion-laughs.yaml, as: rig.yaml,
+   line: 17, error: "invalid YAML: more than 64 aliases (*name): refused"}
+- {name: rig-deep-nesting, reader: log, file: rig/deep-nesting.yaml, as: rig.yaml, line: 8,
+   error: "invalid YAML: nested more than 32 levels deep: refused"}
+- {name: rig-duplicate-antenna, reader: log, file: rig/duplicate-antenna.yaml, as: rig.yaml,
+   line: 7, error: "responders_t[2]: the same antenna as [0] ([2, 0, 0.5])"}
+
 # ---- relnav run --config FILE (config.engine_config) --------------------
 - {name: config-wrong-type, reader: config, file: config/wrong-type.yaml, line: 2,
    error: "filter.lag: expected a number, got 'fast' (text)"}
@@ -133,6 +147,11 @@
    error: "no keys in the file (empty, or only comments)"}
 - {name: config-missing, reader: config, file: config/no-such-file.yaml, line: null,
    error: "file not found"}
+
+- {name: config-float-any-form, reader: config, file: config/float-any-form.yaml, line: 5,
+   error: "filter.lag: expected a finite number, got inf"}
+- {name: config-output-rate-too-high, reader: config, file: config/output-rate-too-high.yaml,
+   line: 2, error: "filter.output_rate: must be <= 1000, got 1e+06"}
 
 # ---- relnav eval EST.csv (logio.read_estimate) --------------------------
 - {name: estimate-truncated-file, reader: estimate, file: estimate/truncated-file.csv, line: 8,

@@ -4,18 +4,20 @@
 // The pyo3 0.22 macros expand to a conversion newer clippy calls useless.
 #![allow(clippy::useless_conversion)]
 
+mod csv;
 mod flow;
 mod json;
 mod sweep; // issue 7: Monte Carlo runs and the Cramér–Rao bound
 
 use std::collections::HashMap;
 
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use json::{parse_config, parse_sim};
+use relnav::batch::Grid;
 use relnav::event::{Event, Sensor};
 use relnav::fusion::{Counters, Engine, ESTIMATE_COLUMNS};
 use relnav::Config;
@@ -118,10 +120,12 @@ fn run_batch_smoothed<'py>(
     ))
 }
 
-/// Streaming estimator: one event at a time.
+/// Streaming estimator: one event (or one block of events) at a time;
+/// estimate rows on the same regular grid as `run_batch` (`take_rows`).
 #[pyclass(module = "relnav._core")]
 struct Estimator {
     engine: Engine,
+    grid: Grid,
 }
 
 #[pymethods]
@@ -129,9 +133,10 @@ impl Estimator {
     #[new]
     fn new(config_json: &str) -> PyResult<Self> {
         let config = parse_config(config_json)?;
+        let grid = Grid::new(config.filter.output_rate);
         let engine =
             Engine::new(config).map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
-        Ok(Self { engine })
+        Ok(Self { engine, grid })
     }
 
     /// Offers one row of stream `stream` (columns of the log format).
@@ -145,13 +150,74 @@ impl Estimator {
                 row.len()
             ))
         })?;
-        self.engine.push(event);
+        let grid = &mut self.grid;
+        self.engine
+            .push_observed(event, |t, ekf| grid.observe(t, ekf));
         Ok(())
     }
 
-    /// Fuses everything held in the lag window.
+    /// Offers a block of rows in one call: `sensors[i]` is the index of row
+    /// `i`'s stream in `STREAMS` (the engine's sensor order) and `rows[i]`
+    /// holds that stream's columns first (further columns are ignored).
+    fn push_block(
+        &mut self,
+        py: Python<'_>,
+        sensors: PyReadonlyArray1<'_, i64>,
+        rows: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<()> {
+        let sensors = sensors.as_array();
+        let rows = rows.as_array();
+        if sensors.len() != rows.nrows() {
+            return Err(PyValueError::new_err(format!(
+                "push_block: {} sensor indices for {} rows",
+                sensors.len(),
+                rows.nrows()
+            )));
+        }
+        let mut values = Vec::with_capacity(rows.ncols());
+        for (k, (&code, row)) in sensors.iter().zip(rows.rows()).enumerate() {
+            let sensor = usize::try_from(code)
+                .ok()
+                .and_then(|c| Sensor::ALL.get(c).copied())
+                .ok_or_else(|| {
+                    PyValueError::new_err(format!(
+                        "push_block: row {k}: sensor index {code} is not in 0..{}",
+                        Sensor::COUNT
+                    ))
+                })?;
+            let width = sensor.columns().len();
+            if row.len() < width {
+                return Err(PyValueError::new_err(format!(
+                    "push_block: row {k}: {} needs {width} values, the block has {}",
+                    sensor.name(),
+                    row.len()
+                )));
+            }
+            values.clear();
+            values.extend(row.iter().take(width).copied());
+            let event = Event::from_row(sensor, &values).expect("width checked");
+            let grid = &mut self.grid;
+            self.engine
+                .push_observed(event, |t, ekf| grid.observe(t, ekf));
+            if k % 65_536 == 65_535 {
+                py.check_signals()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Fuses everything held in the lag window and ends the grid at the
+    /// last state: call once, at the end of the log.
     fn flush(&mut self) {
-        self.engine.flush();
+        let grid = &mut self.grid;
+        self.engine.flush_observed(|t, ekf| grid.observe(t, ekf));
+        self.grid.finish();
+    }
+
+    /// The grid's estimate rows produced since the last call, (m, k) with
+    /// the columns of `ESTIMATE_COLUMNS`.
+    fn take_rows<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        rows_array(py, &self.grid.take())
     }
 
     /// The latest estimate row (20 values), or None before initialisation.
@@ -403,6 +469,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(list_scenarios, m)?)?;
     m.add_class::<Estimator>()?;
+    csv::register(m)?;
     flow::register(m)?;
     sweep::register(m)?;
     Ok(())

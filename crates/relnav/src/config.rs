@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::state::MAX_BIAS_PAIRS;
 
+/// The highest `filter.output_rate`, Hz: a row per millisecond.
+pub const MAX_OUTPUT_RATE: f64 = 1000.0;
+
 /// A configuration value that cannot be used.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConfigError {
@@ -202,7 +205,8 @@ pub struct FilterSettings {
     /// Reorder window, s: events up to this much older than the newest one
     /// are still fused in time order; older ones are dropped and counted late.
     pub lag: f64,
-    /// Estimate rows per second written by batch runs, Hz.
+    /// Estimate rows per second, Hz: one row every `1 / output_rate` from
+    /// the first estimate on (at most [`MAX_OUTPUT_RATE`]).
     pub output_rate: f64,
     /// χ² gates.
     pub gate: Gates,
@@ -435,6 +439,12 @@ impl Config {
             check_positive(key, value)?;
         }
         let f = &self.filter;
+        if f.output_rate > MAX_OUTPUT_RATE {
+            return Err(error(
+                "filter.output_rate",
+                "at most 1000 Hz (a row per millisecond)",
+            ));
+        }
         if f.restart_after > 64 {
             return Err(error(
                 "filter.restart_after",

@@ -282,13 +282,38 @@ fn a_sign_error_in_the_lever_arms_is_caught() {
 }
 
 #[test]
-fn batch_rows_strictly_increase_in_time_at_the_output_rate() {
+fn batch_rows_are_on_a_regular_grid_at_the_output_rate() {
     let sim = SimConfig::default();
     let log = simulate(&sim, 1);
     let (rows, _) = run_log(&sim, &log);
-    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]));
-    let rate = (rows.len() - 1) as f64 / (rows.last().unwrap()[0] - rows[0][0]);
-    assert!(rate > 90.0 && rate <= 100.0, "output rate {rate}");
+    let config = synthetic::estimator_config(&sim);
+    let period = 1.0 / config.filter.output_rate;
+    let t0 = rows[0][0];
+    // Exactly one row at every t0 + k period, from the first estimate to the last.
+    for (k, row) in rows.iter().enumerate() {
+        assert!((row[0] - (t0 + k as f64 * period)).abs() < 1e-9, "row {k} at {}", row[0]);
+    }
+    let last_event = log.uwb.last().map_or(0.0, |r| r[0]);
+    assert!(rows.last().unwrap()[0] > last_event - 0.05);
+}
+
+#[test]
+fn grid_rows_carry_the_latest_state_to_their_time() {
+    // A row between events is the state before it carried at its velocity:
+    // against truth it is as good as the rows at event times.
+    let sim = SimConfig::default();
+    let log = simulate(&sim, 2);
+    let mut config = synthetic::estimator_config(&sim);
+    config.filter.output_rate = 1000.0;
+    let fine = batch::run(config, synthetic::events(&log)).unwrap();
+    let coarse = run_log(&sim, &log).0;
+    let a = score(&fine.rows, &log.truth, SETTLE, sim.duration).unwrap();
+    let b = score(&coarse, &log.truth, SETTLE, sim.duration).unwrap();
+    assert!(
+        (a.rmse_3d - b.rmse_3d).abs() < 0.1 * b.rmse_3d,
+        "1000 Hz {a:?} 100 Hz {b:?}"
+    );
+    assert!(a.nees_mean < 1.5 * b.nees_mean && b.nees_mean < 1.5 * a.nees_mean);
 }
 
 #[test]

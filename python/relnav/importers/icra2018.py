@@ -61,9 +61,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from relnav.config import load_yaml
+from relnav.config import load_yaml, parse_yaml
 from relnav.errors import RelnavError
 from relnav.logio import MAX_RANGE_M, TRUTH_COLUMNS, write_estimate, write_log
 
@@ -676,12 +675,9 @@ def load_config(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     if path is None:
         text = resources.files("relnav.data").joinpath(CONFIG_RESOURCE).read_text(encoding="utf-8")
         where = f"relnav/data/{CONFIG_RESOURCE}"
+        data = parse_yaml(text, where).data
     else:
-        text = Path(path).read_text(encoding="utf-8")
-        where = str(path)
-    data = yaml.safe_load(text) or {}
-    if not isinstance(data, Mapping):
-        raise RelnavError("expected a mapping of engine keys", where)
+        data = load_yaml(path).data
     return dict(data)
 
 
@@ -743,6 +739,9 @@ def import_log(
         settings=settings,
     )
     folder = Path(out)
-    write_log(folder, log.rig, log.streams, log.truth)
-    write_estimate(folder / ONBOARD_FILE, log.onboard, list(TRUTH_COLUMNS))
+
+    def onboard(tmp: Path) -> None:
+        write_estimate(tmp / ONBOARD_FILE, log.onboard, list(TRUTH_COLUMNS))
+
+    write_log(folder, log.rig, log.streams, log.truth, inputs=[csv, manifest_path], extra=onboard)
     return folder, log, entry

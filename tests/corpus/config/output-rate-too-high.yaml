@@ -1,0 +1,2 @@
+filter:
+  output_rate: 1.0e+6
