@@ -1,5 +1,5 @@
-"""Peak memory of ``relnav run --stream`` on long logs: it must not grow
-with the length of the log.
+"""Peak memory of ``relnav run`` on long logs: it must not grow with the
+length of the log (the run reads the log a block at a time).
 
 Simulates flights of the paper's sensor mix (IMU 100 Hz, UWB 69 Hz, flow
 30 Hz, rangefinder 40 Hz, barometer 20 Hz, magnetometer 50 Hz), 30 and 60
@@ -7,7 +7,7 @@ minutes long, writes them as logs, and runs the command a user would type
 under ``/usr/bin/time -v`` (GNU time; ``apt-get install -y time``),
 reporting its "Maximum resident set size". For scale, also the same for the
 interpreter with relnav's imports only (the floor any ``relnav`` command
-pays) and for the default whole-log ``relnav run`` on the longest log.
+pays).
 
     python bench/memory.py [--minutes 30 60]
 """
@@ -67,16 +67,11 @@ def main() -> None:
             log = Path(tmp) / f"log_{minutes:g}"
             events, size = write_flight(log, minutes)
             est = Path(tmp) / f"est_{minutes:g}.csv"
-            rss, wall = peak_rss_mb([*relnav, "run", str(log), "--out", str(est), "--stream"])
+            rss, wall = peak_rss_mb([*relnav, "run", str(log), "--out", str(est)])
             print(
-                f"relnav run --stream, {minutes:g} min log ({events} events, {size:.0f} MB CSV): "
+                f"relnav run, {minutes:g} min log ({events} events, {size:.0f} MB CSV): "
                 f"{rss:.1f} MB peak RSS ({rss - floor:+.1f} MB over the imports), {wall:.1f} s"
             )
-        longest = Path(tmp) / f"log_{args.minutes[-1]:g}"
-        rss, wall = peak_rss_mb([*relnav, "run", str(longest), "--out", str(Path(tmp) / "b.csv")])
-        print(
-            f"relnav run (whole log in memory), {args.minutes[-1]:g} min: {rss:.1f} MB, {wall:.1f} s"
-        )
 
 
 if __name__ == "__main__":

@@ -1,8 +1,12 @@
-"""Wall time of ``relnav run`` on a one-hour log, reading and writing included.
+"""Wall time and peak memory of ``relnav run`` on a one-hour log, reading and
+writing included.
 
 Simulates a one-hour flight with the paper's sensor mix (IMU 100 Hz, UWB
 69 Hz, flow 30 Hz, rangefinder 40 Hz, target attitude 10 Hz), writes it in the
-log format, then times the command a user would type.
+log format, then times the command a user would type and reads its peak
+resident set size (``getrusage`` of the finished child: the whole command,
+interpreter and imports included). Targets: at most 3.5 s and 60 MB on the
+project's 2-core build machine.
 
     python bench/one_hour_run.py [--duration 3600]
 """
@@ -11,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -51,9 +56,10 @@ def main() -> None:
             stdout=subprocess.DEVNULL,
         )
         seconds = time.perf_counter() - start
+        peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     print(
         f"relnav run on a {args.duration:.0f} s log ({events} events, {size_mb:.0f} MB of CSV): "
-        f"{seconds:.2f} s wall, reading and writing included"
+        f"{seconds:.2f} s wall, {peak_mb:.1f} MB peak RSS, reading and writing included"
     )
 
 

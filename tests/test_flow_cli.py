@@ -252,3 +252,31 @@ def test_camera_keys_are_checked_at_their_line(tmp_path):
         camera_from_rig(rig)
     rig.write_text("camera:\n  focal_px: 300.5\n")
     assert camera_from_rig(rig) == {"focal_px": 300.5}
+
+
+def test_simulate_writes_frames_that_flow_reads(tmp_path: Path, run_relnav) -> None:
+    """simulate --camera --frames DIR, then relnav flow on DIR: the flow of
+    the written frames matches the truth's body velocity over height."""
+    log, frames, flow = tmp_path / "log", tmp_path / "frames", tmp_path / "flow.csv"
+    result = run_relnav(
+        "simulate", "static-square-0.9", "--duration", "6", "--camera", "--frames", frames,
+        "--out", log,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    listed = (frames / "frames.csv").read_text().splitlines()
+    assert listed[0] == "t,file" and len(listed) > 150
+    first = load_frame(frames / listed[1].split(",")[1])
+    assert first.shape == (240, 320) and 0.0 < float(first.mean()) < 1.0
+    result = run_relnav(
+        "flow", frames, "--rig", log / "rig.yaml", "--out", flow, "--log-out", tmp_path / "f.csv"
+    )
+    assert result.returncode == 0, result.stderr
+    ours = np.loadtxt(tmp_path / "f.csv", delimiter=",", skiprows=1)
+    simulated = np.loadtxt(log / "flow.csv", delimiter=",", skiprows=1)
+    assert len(ours) > 0.8 * len(simulated)
+    # the same camera along the same flight: the same flow, to its noise
+    common = np.intersect1d(np.round(ours[:, 0], 4), np.round(simulated[:, 0], 4))
+    assert len(common) > 0.5 * len(ours)
+    a = ours[np.isin(np.round(ours[:, 0], 4), common)]
+    b = simulated[np.isin(np.round(simulated[:, 0], 4), common)]
+    assert np.median(np.abs(a[:, 1:3] - b[:, 1:3])) < 0.05

@@ -357,3 +357,124 @@ def test_a_start_sigma_below_the_floor_does_not_panic(key: str, sigma: float) ->
     log = read_log(BASE)
     config = _config.validate({**log.rig, "motion_model": "kinematic", "initial": {key: sigma}})
     core.run_batch(_config.to_json(config), log.streams)
+
+
+# --------------------------------------------------------------------------
+# The YAML loader and the command-line arguments
+# --------------------------------------------------------------------------
+
+YAML_PIECES = [
+    "a: 1\n",
+    "noise: {uwb_range: 3e-2}\n",
+    "x: &a [1, 2]\n",
+    "y: *a\n",
+    "z: [*a, *a, *a]\n",
+    "[",
+    "]",
+    "{",
+    "}",
+    "- ",
+    "  ",
+    "\t",
+    ": ",
+    "!!python/object:os.system 'echo'\n",
+    "!!binary aGk=\n",
+    "? ",
+    "'",
+    '"',
+    "1e999",
+    "0x1F",
+    "~",
+    "\n",
+    "---\n",
+    "...\n",
+    "\x00",
+    "&b ",
+    "*b",
+    "<<: *a\n",
+]
+
+
+@FUZZ
+@given(pieces=st.lists(st.sampled_from(YAML_PIECES), max_size=40), raw=st.binary(max_size=64))
+def test_the_yaml_loader_returns_a_mapping_or_a_relnav_error(pieces: list[str], raw: bytes) -> None:
+    for content in ("".join(pieces).encode(), raw, "".join(pieces).encode() + raw):
+        try:
+            loaded = _config.parse_yaml(content, "fuzz.yaml")
+        except RelnavError as exc:
+            assert "\n" not in str(exc)
+        else:
+            assert isinstance(loaded.data, dict)
+
+
+WORDS = [
+    "run",
+    "eval",
+    "calibrate",
+    "import",
+    "icra2018",
+    "flow",
+    "simulate",
+    "sweep",
+    "--out",
+    "--config",
+    "--truth",
+    "--window",
+    "--json",
+    "--seed",
+    "--duration",
+    "--workers",
+    "--manifest",
+    "--smooth",
+    "--stream",
+    "--focal",
+    "no-such-scenario",
+    "-1",
+    "0",
+    "1e999",
+    "nan",
+    "99999999999999999999999",
+    "",
+    "\x00",
+    str(BASE),
+    str(BASE / "uwb.csv"),
+    str(BASE / "rig.yaml"),
+    str(CORPUS / "estimate" / "good.csv"),
+    str(CORPUS / "rig" / "billion-laughs.yaml"),
+    "/dev/zero",
+    "/nonexistent/x",
+]
+
+
+# Each example is a whole command (some run the engine on the small base log):
+# fewer of them keep the suite fast.
+# capsys is read (and so emptied) in every example.
+@settings(
+    FUZZ,
+    max_examples=max(20, EXAMPLES // 4),
+    suppress_health_check=[
+        HealthCheck.too_slow,
+        HealthCheck.data_too_large,
+        HealthCheck.function_scoped_fixture,
+    ],
+)
+@given(words=st.lists(st.sampled_from(WORDS), min_size=1, max_size=8))
+def test_any_command_line_is_a_result_or_one_line_of_error(words: list[str], capsys) -> None:
+    from relnav import cli
+
+    # Outputs go to a scratch folder; an input is never replaced.
+    with tempfile.TemporaryDirectory() as scratch:
+        argv = [w if w != "/nonexistent/x" else str(Path(scratch) / "x") for w in words]
+        if "simulate" in argv and "no-such-scenario" not in argv:
+            argv = [w for w in argv if w != "simulate"] or ["simulate"]
+        before = (BASE / "uwb.csv").read_bytes()
+        try:
+            status = cli.main(argv)
+        except SystemExit as exc:  # argparse's --help / usage errors
+            status = exc.code
+        out = capsys.readouterr()
+        assert status in (0, 2), (argv, status, out.err)
+        assert "Traceback" not in out.err, argv
+        if status == 2:
+            assert out.err.count("\n") == 1, (argv, out.err)
+        assert (BASE / "uwb.csv").read_bytes() == before

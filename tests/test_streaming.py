@@ -26,28 +26,31 @@ def log_dir(tmp_path_factory):
 
 
 def test_stream_matches_the_batch_run(log_dir, tmp_path, capsys):
+    """The block-at-a-time run gives the whole-log engine call's rows and
+    counters exactly, also with tiny blocks (the merge across block
+    boundaries exercised), on the regular output grid."""
     batch, stream = tmp_path / "batch.csv", tmp_path / "stream.csv"
     assert main(["run", str(log_dir), "--out", str(batch)]) == 0
     batch_out = capsys.readouterr().out
-    # Small chunks, so that the merge across chunk boundaries is exercised.
     from relnav.streaming import stream_run
 
     result = stream_run(log_dir, stream, chunk_bytes=997)
     written, counters = result["rows"], result["counters"]
     assert written > 1500
-    # The same events fused, gated and skipped as the batch run.
     log = read_log(log_dir)
     engine_config = _config.engine_config(log_dir / "rig.yaml", None, has_imu=True)
-    _, batch_counters = _core.run_batch(_config.to_json(engine_config), log.streams)
+    rows, batch_counters = _core.run_batch(_config.to_json(engine_config), log.streams)
     assert counters == dict(batch_counters)
     assert "fused" in batch_out
-    truth = read_truth(log_dir)
-    scores = []
     for path in (batch, stream):
         est, columns = read_estimate(path)
-        assert np.all(np.diff(est[:, 0]) > 0)
-        scores.append(evaluate(est, columns, truth, [5.0, 19.0])["rmse"])
-    np.testing.assert_allclose(scores[0], scores[1], rtol=0.05)
+        assert columns == list(_core.ESTIMATE_COLUMNS)
+        np.testing.assert_allclose(est, rows, rtol=1e-8, atol=1e-6)
+        period = 1.0 / engine_config.get("filter", {}).get("output_rate", 100.0)
+        np.testing.assert_allclose(np.diff(est[:, 0]), period, atol=2e-6)
+    truth = read_truth(log_dir)
+    est, columns = read_estimate(stream)
+    assert evaluate(est, columns, truth, [5.0, 19.0])["rmse_3d"] < 0.1
 
 
 def test_stream_from_the_command_line(log_dir, tmp_path, capsys):

@@ -40,13 +40,22 @@ class Estimator:
     def __init__(self, config_json: str) -> None: ...
     def push(self, stream: str, row: Sequence[float]) -> None:
         """Offer one row of ``stream`` (the log format's columns)."""
+    def push_block(self, sensors: npt.NDArray[np.int64], rows: npt.NDArray[np.float64]) -> None:
+        """Offer n rows at once: ``sensors[i]`` is the index of row i's stream
+        in ``STREAMS``, ``rows[i]`` holds that stream's columns first."""
+    def take_rows(self) -> npt.NDArray[np.float64]:
+        """The grid's estimate rows produced since the last call."""
     def flush(self) -> None:
-        """Fuse everything held in the lag window."""
+        """Fuse everything held in the lag window and end the grid."""
     def estimate(self) -> npt.NDArray[np.float64] | None:
-        """The latest estimate row (20 values), or None before initialisation."""
+        """The latest estimate row, or None before initialisation."""
     def counters(self) -> dict[str, dict[str, int]]: ...
     def initialized(self) -> bool:
         """True once the filter has started."""
+
+def parse_csv_block(data: bytes, width: int, keep: int) -> npt.NDArray[np.float64] | None:
+    """(n, keep) values of whole CSV lines of exactly ``width`` numeric
+    fields, or None when any line is not that."""
 
 def simulate_flight(sim_json: str, seed: int) -> tuple[dict[str, npt.NDArray[np.float64]], str]:
     """A synthetic flight with known truth: (the streams plus "truth" — t,

@@ -236,11 +236,12 @@ def _broken_pipe() -> int:
     # /dev/null so it has nothing left to complain about.
     import os
 
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):
-        pass
+    if sys.stdout is sys.__stdout__:
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
     return EXIT_BROKEN_PIPE
 
 
@@ -323,7 +324,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         f"[1/4] simulating {DEMO_SCENARIO} (the paper's Fig. 5 / Table I flight), "
         f"closed loop on relnav's own estimate (seed {DEMO_SEED})"
     )
-    rig, streams, truth = _demo_flight()
+    from relnav.progress import busy
+
+    with busy("simulating"):
+        rig, streams, truth = _demo_flight()
     from relnav.logio import read_log, write_estimate, write_log
 
     write_log(log_dir, rig, streams, truth)

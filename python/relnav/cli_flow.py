@@ -64,7 +64,7 @@ FRAMES_INDEX = "frames.csv"
 _INDEX_COLUMNS = ("t", "file")
 _GYRO_COLUMNS = ("t", "gyro_x", "gyro_y", "gyro_z")
 _LOG_FLOW_COLUMNS = ("t", "flow_x", "flow_y", "quality")
-_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm")
 
 
 def register(commands: Any) -> None:
@@ -315,7 +315,7 @@ def read_frames_index(folder: str | os.PathLike[str]) -> FrameIndex:
             name = record[1].strip()
             file = folder / name
             if file.suffix.lower() not in _IMAGE_SUFFIXES:
-                raise RelnavError(f"file: {name!r} is not a .png, .jpg or .jpeg", path, line)
+                raise RelnavError(f"file: {name!r} is not a .png, .jpg, .jpeg or .pgm", path, line)
             if not file.is_file():
                 raise RelnavError(f"file: {name!r} not found in {folder}", path, line)
             times.append(t)
@@ -355,7 +355,13 @@ def load_frame(path: str | os.PathLike[str]) -> np.ndarray:
                 pixels = np.asarray(image, dtype=np.float32)
             else:
                 pixels = np.asarray(image.convert("L"), dtype=np.float32) / 255.0
-    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as exc:
+    except Image.DecompressionBombError as exc:
+        raise RelnavError(
+            f"image larger than a camera frame (at most {MAX_FRAME_PIXELS} pixels): "
+            f"{str(exc)[:200]}",
+            path,
+        ) from None
+    except (UnidentifiedImageError, OSError) as exc:
         raise RelnavError(f"cannot read the image: {str(exc)[:200]}", path) from None
     return np.ascontiguousarray(pixels, dtype=np.float32)
 

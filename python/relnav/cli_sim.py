@@ -66,6 +66,13 @@ def register(commands: Any) -> None:
         "noise, texture, correlator, ...), none for the defaults "
         "(320x240, 30 Hz). Give SCENARIO before a bare --camera",
     )
+    simulate.add_argument(
+        "--frames",
+        metavar="DIR",
+        type=Path,
+        help="with --camera: also write the rendered frames (16-bit PGM) and their "
+        "frames.csv into DIR, the input of `relnav flow DIR --rig LOG/rig.yaml`",
+    )
     simulate.set_defaults(handler=_cmd_simulate)
 
 
@@ -102,18 +109,23 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         )
     if args.duration is not None and not args.duration > 0:
         raise RelnavError(f"simulate: --duration must be > 0, got {args.duration}")
+    if args.frames is not None and args.camera is None:
+        raise RelnavError("simulate: --frames DIR needs --camera (the frames are its images)")
     camera, camera_file = _camera(args.camera)
     loop = "open loop (truth feedback)" if args.open_loop else "closed loop on relnav's estimate"
     print(f"simulating {args.scenario}, seed {args.seed}, {loop}")
+    from relnav.progress import busy
+
     try:
-        flight = simulate(
-            args.scenario,
-            args.seed,
-            closed_loop=not args.open_loop,
-            setpoints=args.setpoints,
-            duration=args.duration,
-            camera=None if camera_file is None else camera.data,
-        )
+        with busy(f"simulating {args.scenario}"):
+            flight = simulate(
+                args.scenario,
+                args.seed,
+                closed_loop=not args.open_loop,
+                setpoints=args.setpoints,
+                duration=args.duration,
+                camera=None if camera_file is None else camera.data,
+            )
     except RelnavError as exc:
         if camera_file is None or exc.path is not None:
             raise
@@ -127,6 +139,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             f"flow sensor; {valid} rows with PSR >= 40"
         )
     folder = write_flight(flight, args.out)
+    if args.frames is not None:
+        count = _write_frames(flight, args.frames, args.seed, inputs=[folder / "rig.yaml"])
+        print(
+            f"wrote {args.frames}: {count} frames and frames.csv "
+            f"(next: relnav flow {args.frames} --rig {folder / 'rig.yaml'} --out flow.csv)"
+        )
     rows = ", ".join(f"{name} {len(values)}" for name, values in flight.streams.items())
     duration = flight.truth[-1, 0] - flight.truth[0, 0]
     print(f"wrote {folder}: {duration:.1f} s; rows: {rows}, truth {len(flight.truth)}")
@@ -136,6 +154,38 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         f"relnav eval est.csv --truth {folder} --window {lo:g} {hi:g}"
     )
     return 0
+
+
+def _write_frames(flight: Any, folder: Path, seed: int, inputs: list[Path]) -> int:
+    """Render the flight's camera frames into ``folder`` (atomically)."""
+    import importlib
+    import json
+
+    import numpy as np
+
+    from relnav.progress import busy, interruptible
+    from relnav.safeio import atomic_folder
+
+    core = importlib.import_module("relnav._core")
+    names = {"frames.csv"}
+    replaceable = [
+        child.name
+        for child in (folder.iterdir() if folder.is_dir() else [])
+        if child.name in names or (child.name.startswith("frame_") and child.suffix == ".pgm")
+    ]
+    with atomic_folder(folder, inputs=inputs, option="--frames", replaceable=replaceable) as tmp:
+        with busy("rendering frames"):
+            return int(
+                interruptible(
+                    core.write_flight_frames,
+                    np.ascontiguousarray(flight.truth),
+                    np.ascontiguousarray(flight.target_path),
+                    json.dumps(flight.camera or {}, default=str),
+                    float(flight.rig.get("target_height", 0.0)),
+                    seed,
+                    str(tmp),
+                )
+            )
 
 
 def _camera(option: str | None) -> tuple[Any, str | None]:

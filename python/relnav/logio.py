@@ -416,7 +416,9 @@ class CsvReader:
             try:
                 fields = next(csv.reader([text]), [])
             except csv.Error as exc:
-                raise RelnavError(f"not valid CSV: {str(exc)[:_SHOWN]}", self.path, number) from None
+                raise RelnavError(
+                    f"not valid CSV: {str(exc)[:_SHOWN]}", self.path, number
+                ) from None
             if len(fields) > self.width:
                 raise RelnavError(
                     f"the row has {len(fields)} fields, the header {self.width}",

@@ -172,11 +172,16 @@ def simulate(
                 load_setpoints(path),
                 f"{info['setpoint_file']} (the paper's, packaged)",
             )
+    from relnav.progress import interruptible
+
     if camera is None:
-        flight, config_json = _core().simulate_scenario(name, seed, points, closed_loop, duration)
+        flight, config_json = interruptible(
+            _core().simulate_scenario, name, seed, points, closed_loop, duration
+        )
     else:
         try:
-            flight, config_json = _core().simulate_scenario(
+            flight, config_json = interruptible(
+                _core().simulate_scenario,
                 name,
                 seed,
                 points,

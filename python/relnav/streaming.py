@@ -33,8 +33,21 @@ from relnav.safeio import atomic_file, input_exists, log_inputs
 
 __all__ = ["StreamResult", "register", "stream_run"]
 
-_TIME_FORMAT = "%.6f"
-_VALUE_FORMAT = "%.9g"
+_TIME_DECIMALS = 6
+_VALUE_DIGITS = 9
+
+
+def format_rows(rows: np.ndarray) -> bytes:
+    """Estimate rows as CSV lines: ``t`` as ``%.6f`` (a microsecond, also for
+    Unix times), the other values as ``%.9g``; formatted by the engine
+    (``_core.format_csv_rows``), in C speed without a Python object per value."""
+    core = _core()
+    if hasattr(core, "format_csv_rows"):
+        return bytes(
+            core.format_csv_rows(np.ascontiguousarray(rows), _TIME_DECIMALS, _VALUE_DIGITS)
+        )
+    line = ",".join([f"%.{_TIME_DECIMALS}f"] + [f"%.{_VALUE_DIGITS}g"] * (rows.shape[1] - 1))
+    return (((line + "\n") * len(rows)) % tuple(rows.ravel().tolist())).encode()
 
 
 def _core() -> Any:
@@ -132,14 +145,13 @@ def stream_run(
     ranks = {name: k for k, name in enumerate(core.STREAMS)}
 
     columns = list(core.ESTIMATE_COLUMNS)
-    formats = ",".join([_TIME_FORMAT] + [_VALUE_FORMAT] * (len(columns) - 1)) + "\n"
     estimator = core.Estimator(_config.to_json(engine_config))
     written = 0
     first_t: float | None = None
     last_t = 0.0
     counts = dict.fromkeys(names, 0)
 
-    with atomic_file(out_path, inputs=inputs) as out:
+    with atomic_file(out_path, inputs=inputs, mode="wb") as out:
         readers = [
             CsvReader(
                 log_dir / f"{name}.csv", core.STREAMS[name], name, rig, chunk_bytes=chunk_bytes
@@ -152,7 +164,7 @@ def stream_run(
                 reader.on_block = plausibility.add
         total_bytes = sum((log_dir / f"{name}.csv").stat().st_size for name in names)
         bar = _progress(total_bytes, progress)
-        out.write(",".join(columns) + "\n")
+        out.write((",".join(columns) + "\n").encode())
 
         def write(rows: np.ndarray) -> None:
             nonlocal written
@@ -166,7 +178,7 @@ def stream_run(
                     f"{rows[row, column]} (the engine produced a non-finite value)",
                     out_path,
                 )
-            out.write((formats * len(rows)) % tuple(rows.ravel().tolist()))
+            out.write(format_rows(rows))
             written += len(rows)
 
         by_rank = {ranks[name]: name for name in names}

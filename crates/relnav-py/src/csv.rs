@@ -4,8 +4,11 @@
 //! it return `None`, and the Python reader parses the block line by line to
 //! name the file, line and problem.
 
-use numpy::{PyArray1, PyArrayMethods};
+use std::fmt::Write as _;
+
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
+use pyo3::types::PyBytes;
 
 fn trim(field: &[u8]) -> &[u8] {
     let start = field
@@ -75,8 +78,76 @@ fn parse_csv_block<'py>(
     }
 }
 
+/// Appends `value` as C's `%.{digits}g` writes it (trailing zeros dropped,
+/// an exponent of at least two digits), the format of relnav's CSV values.
+fn push_general(out: &mut String, value: f64, digits: usize) {
+    if !value.is_finite() {
+        let _ = write!(out, "{value}");
+        return;
+    }
+    if value == 0.0 {
+        out.push_str(if value.is_sign_negative() { "-0" } else { "0" });
+        return;
+    }
+    let precision = digits.max(1) - 1;
+    let scientific = format!("{value:.precision$e}");
+    let (mantissa, exponent) = scientific.split_once('e').expect("{:e} has an exponent");
+    let exponent: i32 = exponent.parse().expect("an integer exponent");
+    if exponent < -4 || exponent >= digits as i32 {
+        out.push_str(trim_zeros(mantissa));
+        let sign = if exponent < 0 { '-' } else { '+' };
+        let _ = write!(out, "e{sign}{:02}", exponent.abs());
+    } else {
+        let decimals = (precision as i32 - exponent).max(0) as usize;
+        let fixed = format!("{value:.decimals$}");
+        out.push_str(trim_zeros(&fixed));
+    }
+}
+
+fn trim_zeros(text: &str) -> &str {
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.')
+    } else {
+        text
+    }
+}
+
+/// `format_csv_rows(rows, time_decimals, digits)`: CSV lines of `rows`, the
+/// first column as `%.{time_decimals}f`, the others as `%.{digits}g`
+/// (relnav's estimate file format), as bytes.
+#[pyfunction]
+fn format_csv_rows<'py>(
+    py: Python<'py>,
+    rows: PyReadonlyArray2<'py, f64>,
+    time_decimals: usize,
+    digits: usize,
+) -> Bound<'py, PyBytes> {
+    let view = rows.as_array();
+    let text = py.allow_threads(|| {
+        let mut out = String::with_capacity(view.len() * 12);
+        for row in view.rows() {
+            for (k, &value) in row.iter().enumerate() {
+                if k == 0 {
+                    if value.is_finite() {
+                        let _ = write!(out, "{value:.time_decimals$}");
+                    } else {
+                        let _ = write!(out, "{value}");
+                    }
+                } else {
+                    out.push(',');
+                    push_general(&mut out, value, digits);
+                }
+            }
+            out.push('\n');
+        }
+        out
+    });
+    PyBytes::new_bound(py, text.as_bytes())
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(parse_csv_block, m)?)
+    m.add_function(wrap_pyfunction!(parse_csv_block, m)?)?;
+    m.add_function(wrap_pyfunction!(format_csv_rows, m)?)
 }
 
 #[cfg(test)]
@@ -93,5 +164,28 @@ mod tests {
         assert!(parse_block(b"1,2,3\n", 2, 2).is_none());
         assert!(parse_block(b"1,\n", 2, 2).is_none());
         assert_eq!(parse_block(b"", 2, 2).unwrap().1, 0);
+    }
+
+    #[test]
+    fn values_are_written_as_c_writes_percent_9g() {
+        let cases: [(f64, &str); 12] = [
+            (0.1, "0.1"),
+            (1.0, "1"),
+            (-0.0, "-0"),
+            (1e-5, "1e-05"),
+            (0.000123, "0.000123"),
+            (123456789012.0, "1.23456789e+11"),
+            (123456789.0, "123456789"),
+            (1234567890.0, "1.23456789e+09"),
+            (9.9999999999, "10"),
+            (-2.5e-7, "-2.5e-07"),
+            (0.30000000000000004, "0.3"),
+            (1.234567891234, "1.23456789"),
+        ];
+        for (value, expected) in cases {
+            let mut out = String::new();
+            push_general(&mut out, value, 9);
+            assert_eq!(out, expected, "{value}");
+        }
     }
 }

@@ -97,7 +97,7 @@ impl Grid {
             if dt > MAX_GRID_CARRY {
                 // No state until `t`: skip to the first grid time at or after it.
                 let k = ((t - t0) / self.period).ceil().max(self.k as f64 + 1.0);
-                self.k = if k < u64::MAX as f64 { k as u64 } else { u64::MAX };
+                self.k = k as u64; // saturating
                 break;
             }
             if dt >= 0.0 {

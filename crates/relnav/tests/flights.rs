@@ -291,7 +291,11 @@ fn batch_rows_are_on_a_regular_grid_at_the_output_rate() {
     let t0 = rows[0][0];
     // Exactly one row at every t0 + k period, from the first estimate to the last.
     for (k, row) in rows.iter().enumerate() {
-        assert!((row[0] - (t0 + k as f64 * period)).abs() < 1e-9, "row {k} at {}", row[0]);
+        assert!(
+            (row[0] - (t0 + k as f64 * period)).abs() < 1e-9,
+            "row {k} at {}",
+            row[0]
+        );
     }
     let last_event = log.uwb.last().map_or(0.0, |r| r[0]);
     assert!(rows.last().unwrap()[0] > last_event - 0.05);
