@@ -360,3 +360,14 @@ def test_the_api_takes_a_dict_and_gives_the_cli_errors(flight_log) -> None:
         relnav.Estimator({**config, "noise": {"uwb_range": -1.0}})
     names = {name for name in dir(relnav) if not name.startswith("_")}
     assert not names & {"annotations", "importlib", "Any"}
+
+
+def test_configuration_errors_come_before_the_log_is_read(flight_log, tmp_path) -> None:
+    log = _copy(flight_log, tmp_path / "log")
+    (log / "uwb.csv").write_text("t,requester,responder,range\n0,0,0,nonsense\n")
+    config = tmp_path / "bad.yaml"
+    config.write_text("noise:\n  uwb_range: -1\n")
+    result = _run_relnav("run", log, "--config", config, "--out", tmp_path / "e.csv")
+    assert result.returncode == 2
+    assert "bad.yaml:2: noise.uwb_range: must be > 0" in result.stderr
+    assert "uwb.csv" not in result.stderr

@@ -73,3 +73,16 @@ def test_stream_names_file_and_line_of_a_bad_row(log_dir, tmp_path, capsys):
     assert main(["run", str(bad), "--out", str(tmp_path / "e.csv"), "--stream"]) == 2
     err = capsys.readouterr().err
     assert "uwb.csv:10" in err and "unknown requester 7" in err and err.count("\n") == 1
+
+
+def test_the_engine_writes_values_as_percent_9g() -> None:
+    rng = np.random.default_rng(3)
+    values = np.concatenate(
+        [
+            rng.normal(size=2000) * 10.0 ** rng.integers(-12, 14, size=2000),
+            [0.0, -0.0, 1.0, 1e-5, 1e9, 999999999.5, 9.9999999995, 0.1, 123456789.0],
+        ]
+    )
+    rows = np.column_stack([np.abs(values) % 1e9, values, -values])
+    expected = "".join(f"{row[0]:.6f},{row[1]:.9g},{row[2]:.9g}\n" for row in rows)
+    assert _core.format_csv_rows(rows, 6, 9).decode() == expected

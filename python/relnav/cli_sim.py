@@ -173,7 +173,8 @@ def _write_frames(flight: Any, folder: Path, seed: int, inputs: list[Path]) -> i
         for child in (folder.iterdir() if folder.is_dir() else [])
         if child.name in names or (child.name.startswith("frame_") and child.suffix == ".pgm")
     ]
-    with atomic_folder(folder, inputs=inputs, option="--frames", replaceable=replaceable) as tmp:
+    # nested: one `with` of two would need Python 3.10
+    with atomic_folder(folder, inputs=inputs, option="--frames", replaceable=replaceable) as tmp:  # noqa: SIM117
         with busy("rendering frames"):
             return int(
                 interruptible(

@@ -233,7 +233,7 @@ _COLUMN_BOUNDS: dict[str, tuple[float, str]] = {
 }
 _RANGEFINDER_BOUND = (1.0e4, "m")
 
-CHUNK_BYTES = 1 << 20
+CHUNK_BYTES = 1 << 18
 """Bytes of a CSV file parsed at a time (a block of whole lines)."""
 MAX_LINE_BYTES = 1 << 20
 """A line longer than this is not a row of numbers: the file is refused."""

@@ -57,7 +57,7 @@ def interruptible(function: Callable[..., T], *args: Any, **kwargs: Any) -> T:
     def work() -> None:
         try:
             outcome["value"] = function(*args, **kwargs)
-        except BaseException as exc:  # re-raised in the caller's thread
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
             outcome["error"] = exc
 
     thread = threading.Thread(target=work, daemon=True)

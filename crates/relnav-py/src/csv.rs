@@ -78,9 +78,97 @@ fn parse_csv_block<'py>(
     }
 }
 
+/// Powers of ten that are exact in f64.
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// `|value|`'s nine significant digits as an integer in [1e8, 1e9) and its
+/// decimal exponent, rounding half to even as C's printf does; `None` when
+/// the scaling is not a single exact power of ten (the caller formats
+/// exactly instead). One multiplication (or division) by an exact power of
+/// ten: the digits are C's except when the value lies within an ulp of a
+/// rounding boundary.
+fn nine_digits(magnitude: f64) -> Option<(u64, i32)> {
+    let mut exponent = magnitude.log10().floor() as i32;
+    for _ in 0..3 {
+        let shift = 8 - exponent;
+        let scaled = if shift >= 0 {
+            magnitude * *POW10.get(shift as usize)?
+        } else {
+            magnitude / *POW10.get((-shift) as usize)?
+        };
+        if scaled >= 999_999_999.5 {
+            if scaled.round_ties_even() >= 1e9 && scaled < 1e9 {
+                return Some((100_000_000, exponent + 1));
+            }
+            exponent += 1;
+            continue;
+        }
+        if scaled < 1e8 - 0.5 {
+            exponent -= 1;
+            continue;
+        }
+        let rounded = scaled.round_ties_even() as u64;
+        return Some((rounded.max(100_000_000), exponent));
+    }
+    None
+}
+
+/// Appends `value` as C's `%.9g` writes it (see [`push_general`]), from
+/// [`nine_digits`] when it applies.
+fn push_general9(out: &mut String, scratch: &mut String, value: f64) {
+    let Some((mut digits, exponent)) = (value.is_finite() && value != 0.0)
+        .then(|| nine_digits(value.abs()))
+        .flatten()
+    else {
+        return push_general(out, scratch, value, 9);
+    };
+    if value < 0.0 {
+        out.push('-');
+    }
+    let mut text = [0u8; 9];
+    for k in (0..9).rev() {
+        text[k] = b'0' + (digits % 10) as u8;
+        digits /= 10;
+    }
+    let mut n = 9;
+    while n > 1 && text[n - 1] == b'0' {
+        n -= 1;
+    }
+    let significant = &text[..n];
+    if !(-4..9).contains(&exponent) {
+        out.push(significant[0] as char);
+        if n > 1 {
+            out.push('.');
+            significant[1..].iter().for_each(|&d| out.push(d as char));
+        }
+        let sign = if exponent < 0 { '-' } else { '+' };
+        let _ = write!(out, "e{sign}{:02}", exponent.abs());
+    } else if exponent >= 0 {
+        let whole = exponent as usize + 1;
+        for k in 0..whole.max(n) {
+            if k == whole {
+                out.push('.');
+            }
+            out.push(if k < n { significant[k] as char } else { '0' });
+        }
+    } else {
+        out.push_str("0.");
+        for _ in 0..(-exponent - 1) {
+            out.push('0');
+        }
+        significant.iter().for_each(|&d| out.push(d as char));
+    }
+}
+
 /// Appends `value` as C's `%.{digits}g` writes it (trailing zeros dropped,
 /// an exponent of at least two digits), the format of relnav's CSV values.
-fn push_general(out: &mut String, value: f64, digits: usize) {
+/// The value is formatted once, in scientific notation (correctly rounded
+/// to `digits` significant digits); the fixed-point form, when `%g` picks
+/// it, is those same digits with the point moved.
+fn push_general(out: &mut String, scratch: &mut String, value: f64, digits: usize) {
     if !value.is_finite() {
         let _ = write!(out, "{value}");
         return;
@@ -90,17 +178,57 @@ fn push_general(out: &mut String, value: f64, digits: usize) {
         return;
     }
     let precision = digits.max(1) - 1;
-    let scientific = format!("{value:.precision$e}");
-    let (mantissa, exponent) = scientific.split_once('e').expect("{:e} has an exponent");
+    scratch.clear();
+    let _ = write!(scratch, "{value:.precision$e}");
+    let (mantissa, exponent) = scratch.split_once('e').expect("{:e} has an exponent");
     let exponent: i32 = exponent.parse().expect("an integer exponent");
     if exponent < -4 || exponent >= digits as i32 {
         out.push_str(trim_zeros(mantissa));
         let sign = if exponent < 0 { '-' } else { '+' };
         let _ = write!(out, "e{sign}{:02}", exponent.abs());
+        return;
+    }
+    let (negative, mantissa) = match mantissa.strip_prefix('-') {
+        Some(rest) => (true, rest),
+        None => (false, mantissa),
+    };
+    // The significant digits, without the point: "d" + "ddddddd".
+    let mut significant = [0u8; 32];
+    let mut n = 0;
+    for &b in mantissa.as_bytes() {
+        if b != b'.' && n < significant.len() {
+            significant[n] = b;
+            n += 1;
+        }
+    }
+    // Trailing zeros of the digits are dropped (the point never needs them).
+    while n > 1 && significant[n - 1] == b'0' {
+        n -= 1;
+    }
+    if negative {
+        out.push('-');
+    }
+    let digits = &significant[..n];
+    if exponent >= 0 {
+        let whole = exponent as usize + 1;
+        for k in 0..whole.max(n) {
+            if k == whole {
+                out.push('.');
+            }
+            if k < n {
+                out.push(digits[k] as char);
+            } else if k < whole {
+                out.push('0');
+            }
+        }
     } else {
-        let decimals = (precision as i32 - exponent).max(0) as usize;
-        let fixed = format!("{value:.decimals$}");
-        out.push_str(trim_zeros(&fixed));
+        out.push_str("0.");
+        for _ in 0..(-exponent - 1) {
+            out.push('0');
+        }
+        for &d in digits {
+            out.push(d as char);
+        }
     }
 }
 
@@ -125,6 +253,7 @@ fn format_csv_rows<'py>(
     let view = rows.as_array();
     let text = py.allow_threads(|| {
         let mut out = String::with_capacity(view.len() * 12);
+        let mut scratch = String::with_capacity(32);
         for row in view.rows() {
             for (k, &value) in row.iter().enumerate() {
                 if k == 0 {
@@ -135,7 +264,11 @@ fn format_csv_rows<'py>(
                     }
                 } else {
                     out.push(',');
-                    push_general(&mut out, value, digits);
+                    if digits == 9 {
+                        push_general9(&mut out, &mut scratch, value);
+                    } else {
+                        push_general(&mut out, &mut scratch, value, digits);
+                    }
                 }
             }
             out.push('\n');
@@ -168,7 +301,7 @@ mod tests {
 
     #[test]
     fn values_are_written_as_c_writes_percent_9g() {
-        let cases: [(f64, &str); 12] = [
+        let cases: [(f64, &str); 16] = [
             (0.1, "0.1"),
             (1.0, "1"),
             (-0.0, "-0"),
@@ -181,11 +314,19 @@ mod tests {
             (-2.5e-7, "-2.5e-07"),
             (0.30000000000000004, "0.3"),
             (1.234567891234, "1.23456789"),
+            (100.0, "100"),
+            (-12.5, "-12.5"),
+            (0.0001, "0.0001"),
+            (120000000.0, "120000000"),
         ];
+        let mut scratch = String::new();
         for (value, expected) in cases {
             let mut out = String::new();
-            push_general(&mut out, value, 9);
+            push_general(&mut out, &mut scratch, value, 9);
             assert_eq!(out, expected, "{value}");
+            let mut fast = String::new();
+            push_general9(&mut fast, &mut scratch, value);
+            assert_eq!(fast, expected, "{value} (nine digits)");
         }
     }
 }
