@@ -371,3 +371,15 @@ def test_configuration_errors_come_before_the_log_is_read(flight_log, tmp_path) 
     assert result.returncode == 2
     assert "bad.yaml:2: noise.uwb_range: must be > 0" in result.stderr
     assert "uwb.csv" not in result.stderr
+
+
+def test_run_and_eval_draw_their_figures(flight_log, tmp_path, capsys) -> None:
+    est = tmp_path / "est.csv"
+    assert cli.main(["run", str(flight_log), "--out", str(est), "--plot", str(tmp_path / "r")]) == 0
+    assert (
+        cli.main(["eval", str(est), "--truth", str(flight_log), "--plot", str(tmp_path / "e")]) == 0
+    )
+    for folder in ("r", "e"):
+        names = sorted(path.name for path in (tmp_path / folder).iterdir())
+        assert names == ["euler.png", "path_3d.png", "position.png", "velocity.png"]
+    assert "figures:" in capsys.readouterr().out

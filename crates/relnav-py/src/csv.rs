@@ -146,20 +146,27 @@ fn push_general9(out: &mut String, scratch: &mut String, value: f64) {
         }
         let sign = if exponent < 0 { '-' } else { '+' };
         let _ = write!(out, "e{sign}{:02}", exponent.abs());
-    } else if exponent >= 0 {
+    } else {
+        push_fixed(out, significant, exponent);
+    }
+}
+
+/// Appends the significant `digits` (no trailing zeros) of a number with
+/// decimal `exponent` (its first digit's place) in fixed-point notation.
+fn push_fixed(out: &mut String, digits: &[u8], exponent: i32) {
+    if exponent >= 0 {
         let whole = exponent as usize + 1;
-        for k in 0..whole.max(n) {
-            if k == whole {
-                out.push('.');
-            }
-            out.push(if k < n { significant[k] as char } else { '0' });
+        let (integer, fraction) = digits.split_at(whole.min(digits.len()));
+        integer.iter().for_each(|&d| out.push(d as char));
+        (integer.len()..whole).for_each(|_| out.push('0'));
+        if !fraction.is_empty() {
+            out.push('.');
+            fraction.iter().for_each(|&d| out.push(d as char));
         }
     } else {
         out.push_str("0.");
-        for _ in 0..(-exponent - 1) {
-            out.push('0');
-        }
-        significant.iter().for_each(|&d| out.push(d as char));
+        (0..(-exponent - 1)).for_each(|_| out.push('0'));
+        digits.iter().for_each(|&d| out.push(d as char));
     }
 }
 
@@ -208,28 +215,7 @@ fn push_general(out: &mut String, scratch: &mut String, value: f64, digits: usiz
     if negative {
         out.push('-');
     }
-    let digits = &significant[..n];
-    if exponent >= 0 {
-        let whole = exponent as usize + 1;
-        for k in 0..whole.max(n) {
-            if k == whole {
-                out.push('.');
-            }
-            if k < n {
-                out.push(digits[k] as char);
-            } else if k < whole {
-                out.push('0');
-            }
-        }
-    } else {
-        out.push_str("0.");
-        for _ in 0..(-exponent - 1) {
-            out.push('0');
-        }
-        for &d in digits {
-            out.push(d as char);
-        }
-    }
+    push_fixed(out, &significant[..n], exponent);
 }
 
 fn trim_zeros(text: &str) -> &str {
