@@ -78,9 +78,9 @@ def checked_streams(config: Mapping[str, Any], streams: Any) -> dict[str, np.nda
                     f"streams[{name!r}]",
                     row,
                 )
-            _RowChecker(name, config, f"streams[{name!r}]").check(  # type: ignore[arg-type]
-                array, np.arange(len(array))
-            )
+            where = f"streams[{name!r}]"
+            checker = _RowChecker(name, config, where, core.STREAMS[name])  # type: ignore[arg-type]
+            checker.check(array, np.arange(len(array)))
         out[name] = array
     return out
 

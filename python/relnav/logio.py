@@ -300,7 +300,7 @@ class CsvReader:
             raise
         self.width = len(header)
         self.names = list(header if keep_extra else columns)
-        self._checker = _RowChecker(kind, rig, self.path)
+        self._checker = _RowChecker(kind, rig, self.path, self.names)
         self.on_block: Callable[[np.ndarray, np.ndarray], None] | None = None
         """Called with each checked block (values, lines) before it is yielded."""
 
@@ -499,10 +499,19 @@ class _RowChecker:
     block: the state at the end of one block (its last time, the uwb rows
     of that instant) carries to the next."""
 
-    def __init__(self, name: str, rig: Mapping[str, Any] | None, path: Path) -> None:
+    def __init__(
+        self,
+        name: str,
+        rig: Mapping[str, Any] | None,
+        path: Path,
+        columns: Sequence[str] | None = None,
+    ) -> None:
         self.name = name
         self.rig = rig
         self.path = path
+        # the file's columns, for the bounds (a stream the front end does not
+        # list, added by the engine, is checked by its own column names)
+        self.columns = list(columns) if columns is not None else None
         self.previous: tuple[float, int] | None = None  # (t, line) of the last row
         self.instant: tuple[np.ndarray, np.ndarray] | None = None  # uwb rows at that t
 
@@ -552,7 +561,8 @@ class _RowChecker:
                 )
 
     def _check_bounds(self, values: np.ndarray, lines: np.ndarray) -> None:
-        columns = STREAM_COLUMNS.get(self.name, TRUTH_COLUMNS)
+        columns = self.columns or list(STREAM_COLUMNS.get(self.name, TRUTH_COLUMNS))
+        columns = columns[: values.shape[1]]
         bounds = [(0, _TIME_BOUND, "s")]
         for k, column in enumerate(columns[1:], start=1):
             if self.name == "rangefinder" and column == "range":
@@ -700,7 +710,8 @@ def write_log(
     for name, path, columns, data in tables:
         values = _as_table(name, data, len(columns))
         _check_finite(values, columns, path)
-        _RowChecker(name, checked_rig, path).check(values, np.arange(2, len(values) + 2))
+        checker = _RowChecker(name, checked_rig, path, columns)
+        checker.check(values, np.arange(2, len(values) + 2))
         arrays.append(values)
 
     with atomic_folder(folder, inputs=inputs, replaceable=LOG_FOLDER_NAMES) as tmp:
