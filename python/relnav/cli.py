@@ -154,6 +154,10 @@ def _build_parser() -> _Parser:
     from relnav import streaming  # run --stream: bounded memory (issue 7)
 
     streaming.register(commands)
+
+    from relnav import export  # export --format tum: trajectories for evo
+
+    export.register(commands)
     return parser
 
 
