@@ -152,3 +152,6 @@ def flight_position_bound(
     target_prior: str = "known_path",
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Posterior Cramér–Rao bound of the position along a flight (relnav.crlb)."""
+
+def live_main(args: list[str]) -> int:
+    """Run the relnav-live command line (program name first); returns the exit status."""

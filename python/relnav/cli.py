@@ -158,6 +158,10 @@ def _build_parser() -> _Parser:
     from relnav import export  # export --format tum: trajectories for evo
 
     export.register(commands)
+
+    from relnav import live  # live: the engine in real time (the relnav-live crate)
+
+    live.register(commands)
     return parser
 
 

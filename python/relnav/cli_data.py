@@ -32,10 +32,16 @@ def register(commands: Any) -> None:
         "icra2018: a flight of the ICRA 2018 dataset (28- or 38-column CSV); the rig "
         "comes from the dataset's MANIFEST.yaml, the engine settings from relnav's "
         "packaged configuration for these logs; the onboard estimate is written as "
-        "LOG/onboard.csv.",
+        "LOG/onboard.csv. rosbag: a ROS 1 bag or a ROS 2 bag (sqlite3 or MCAP) with a "
+        "topic map (--topics, docs/rosbag.md).",
     )
     importer.add_argument("format", choices=sorted(IMPORTERS), help="recording format")
-    importer.add_argument("source", metavar="CSV", type=Path, help="the recording")
+    importer.add_argument(
+        "source",
+        metavar="SOURCE",
+        type=Path,
+        help="the recording (icra2018: a CSV file; rosbag: a .bag file or a ROS 2 bag folder)",
+    )
     importer.add_argument(
         "--out", metavar="LOG", type=Path, required=True, help="log folder to write"
     )
@@ -44,6 +50,12 @@ def register(commands: Any) -> None:
         metavar="FILE",
         type=Path,
         help="the dataset's MANIFEST.yaml (default: the one beside CSV)",
+    )
+    importer.add_argument(
+        "--topics",
+        metavar="MAP.yaml",
+        type=Path,
+        help="rosbag: the topic map, which topic feeds which stream (docs/rosbag.md)",
     )
     importer.set_defaults(handler=_cmd_import)
 
@@ -142,11 +154,25 @@ def register(commands: Any) -> None:
 def _cmd_import(args: argparse.Namespace) -> int:
     from relnav.importers import IMPORTERS
 
+    if args.format == "rosbag":
+        return _import_rosbag(args)
     folder, log, entry = IMPORTERS[args.format].import_log(args.source, args.out, args.manifest)
     rows = ", ".join(f"{name} {len(values)}" for name, values in log.streams.items())
     where = f"manifest entry {entry.name}" if entry is not None else "not in the manifest"
     print(f"{args.source}: {where}; attitude convention {log.convention}")
     print(f"wrote {folder}: {rows}, truth {len(log.truth)}, onboard {len(log.onboard)}")
+    return 0
+
+
+def _import_rosbag(args: argparse.Namespace) -> int:
+    from relnav.importers import rosbag
+
+    if args.topics is None:
+        raise RelnavError("import rosbag needs --topics MAP.yaml (docs/rosbag.md)")
+    folder, log = rosbag.import_log(args.source, args.out, args.topics)
+    rows = ", ".join(f"{name} {len(values)}" for name, values in log.streams.items())
+    truth = f", truth {len(log.truth)}" if log.truth is not None else ""
+    print(f"wrote {folder}: {rows}{truth}")
     return 0
 
 

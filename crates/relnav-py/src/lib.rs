@@ -6,6 +6,7 @@
 
 mod flow;
 mod json;
+mod live; // relnav live: the relnav-live crate's command line
 mod sweep; // issue 7: Monte Carlo runs and the Cramér–Rao bound
 
 use std::collections::HashMap;
@@ -405,5 +406,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Estimator>()?;
     flow::register(m)?;
     sweep::register(m)?;
+    live::register(m)?;
     Ok(())
 }

@@ -18,7 +18,8 @@ pub struct BatchResult {
 /// the estimate at `config.filter.output_rate` (the first fused event at or
 /// after each output time).
 pub fn run(config: Config, mut events: Vec<Event>) -> Result<BatchResult, ConfigError> {
-    let period = 1.0 / config.filter.output_rate;
+    let rate = config.filter.output_rate;
+    let period = 1.0 / rate;
     let mut engine = Engine::new(config)?;
     events.sort_by(|a, b| {
         a.order_key()
@@ -30,15 +31,10 @@ pub fn run(config: Config, mut events: Vec<Event>) -> Result<BatchResult, Config
         _ => 0.0,
     };
     let mut rows = Vec::with_capacity((duration / period).min(1.0e8) as usize + 16);
-    let mut next_output = f64::NEG_INFINITY;
+    let mut grid = OutputGrid::new(rate);
     let mut observer = |t: f64, ekf: &crate::filter::Ekf| {
-        if t >= next_output {
+        if grid.due(t) {
             rows.push(estimate_row(t, ekf));
-            // The next slot of the output grid strictly after t.
-            next_output = ((t / period).floor() + 1.0) * period;
-            if next_output <= t {
-                next_output = t + period;
-            }
         }
     };
     for event in events {
@@ -49,4 +45,37 @@ pub fn run(config: Config, mut events: Vec<Event>) -> Result<BatchResult, Config
         rows,
         counters: *engine.counters(),
     })
+}
+
+/// The output grid of a run: at most one estimate per period, the first
+/// fused event at or after each grid time `k / rate`. Batch runs and the
+/// live path (crate `relnav-live`) sample through it, so both write the
+/// same rows from the same events.
+#[derive(Clone, Copy, Debug)]
+pub struct OutputGrid {
+    period: f64,
+    next: f64,
+}
+
+impl OutputGrid {
+    /// A grid of `rate` rows per second (`rate` > 0).
+    pub fn new(rate: f64) -> Self {
+        Self {
+            period: 1.0 / rate,
+            next: f64::NEG_INFINITY,
+        }
+    }
+
+    /// True when the estimate at `t` (non-decreasing over calls) is the
+    /// next row; the grid then moves to its next slot strictly after `t`.
+    pub fn due(&mut self, t: f64) -> bool {
+        if t < self.next {
+            return false;
+        }
+        self.next = ((t / self.period).floor() + 1.0) * self.period;
+        if self.next <= t {
+            self.next = t + self.period;
+        }
+        true
+    }
 }

@@ -1,0 +1,160 @@
+"""``relnav live``: the engine in real time (docs/live.md).
+
+The live path is the Rust crate ``relnav-live`` (also a binary of its own,
+for a companion computer without Python); ``relnav live`` runs that same
+code inside this process through the bindings (``relnav._core.live_main``),
+after turning the rig into the engine's JSON configuration the way
+``relnav run`` does. Every option after the rig is the binary's own
+(``relnav live RIG --help`` lists them).
+
+This module also encodes events in the live protocol (:func:`encode_json`,
+:func:`encode_binary`), with the sensor names and fields taken from the
+engine (``relnav._core.STREAMS``), and orders a log's rows as a batch run
+fuses them (:func:`log_events`), so that a recorded log can be replayed
+into a live instance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import struct
+import sys
+import tempfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from relnav import config as _config
+from relnav.errors import RelnavError
+
+__all__ = ["encode_binary", "encode_json", "log_events", "register", "streams"]
+
+_MAGIC = b"RN"
+_VERSION = 1
+
+
+def _core() -> Any:
+    import relnav
+
+    try:
+        relnav._load_core()
+    except ImportError as exc:
+        raise RelnavError(str(exc)) from None
+    return importlib.import_module("relnav._core")
+
+
+def streams() -> dict[str, list[str]]:
+    """The engine's streams: name → columns (``t`` first), in fusion order."""
+    return {name: list(columns) for name, columns in _core().STREAMS.items()}
+
+
+def encode_json(sensor: str, row: Any) -> bytes:
+    """One event as a JSON record: ``{"sensor": NAME, COLUMN: value, ...}``."""
+    columns = streams()[sensor]
+    values = [float(v) for v in row]
+    if len(values) != len(columns):
+        raise ValueError(f"{sensor}: {len(values)} values for columns {columns}")
+    record: dict[str, Any] = {"sensor": sensor}
+    record.update(zip(columns, values))
+    return json.dumps(record, allow_nan=False, separators=(",", ":")).encode()
+
+
+def encode_binary(sensor: str, row: Any) -> bytes:
+    """One event as a binary record: ``b"RN"``, version 1, name length, name,
+    value count, the values as little-endian float64."""
+    columns = streams()[sensor]
+    values = [float(v) for v in row]
+    if len(values) != len(columns):
+        raise ValueError(f"{sensor}: {len(values)} values for columns {columns}")
+    name = sensor.encode("ascii")
+    header = _MAGIC + bytes([_VERSION, len(name)]) + name + bytes([len(values)])
+    return header + struct.pack(f"<{len(values)}d", *values)
+
+
+def log_events(log_streams: Mapping[str, np.ndarray]) -> Iterator[tuple[str, np.ndarray]]:
+    """A log's rows as ``(stream, row)`` in the order a batch run fuses them:
+    time, then the engine's stream order, then the UWB antenna pair."""
+    order = {name: k for k, name in enumerate(streams())}
+    keys: list[np.ndarray] = []
+    for name, values in log_streams.items():
+        n = len(values)
+        pair = (values[:, 1], values[:, 2]) if name == "uwb" else (np.zeros(n), np.zeros(n))
+        keys.append(
+            np.column_stack([values[:, 0], np.full(n, order[name]), pair[0], pair[1], np.arange(n)])
+        )
+    table = np.concatenate(keys) if keys else np.empty((0, 5))
+    names = [name for name in order if name in log_streams]
+    by_index = {order[name]: log_streams[name] for name in names}
+    index_name = {order[name]: name for name in names}
+    sort = np.lexsort((table[:, 3], table[:, 2], table[:, 1], table[:, 0]))
+    for t_key in table[sort]:
+        k = int(t_key[1])
+        yield index_name[k], by_index[k][int(t_key[4])]
+
+
+def register(commands: Any) -> None:
+    """Add ``live`` to the sub-command set ``commands``."""
+    live = commands.add_parser(
+        "live",
+        help="run the estimator in real time: UDP/stdin in, CSV/UDP/MAVLink out",
+        description="Run the estimator on events as they arrive (UDP datagrams or stdin; "
+        "JSON or binary records, docs/live.md) and write the estimate at a set rate to CSV, "
+        "UDP and MAVLink (LANDING_TARGET for PX4 or ArduPilot, ODOMETRY). RIG is a rig.yaml "
+        "or a log folder; --config FILE merges engine settings over it. Every other option "
+        "is the relnav-live binary's own: `relnav live RIG --help` lists them.",
+        add_help=False,
+    )
+    live.add_argument("rig", metavar="RIG", type=Path, help="rig.yaml, or a log folder")
+    live.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    live.set_defaults(handler=_cmd_live)
+
+
+def _split(rest: list[str]) -> tuple[argparse.Namespace, list[str]]:
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--config", type=Path)
+    parser.add_argument("--write-config", type=Path)
+    return parser.parse_known_args(rest)
+
+
+def _cmd_live(args: argparse.Namespace) -> int:
+    if args.rig.name in ("-h", "--help"):
+        return int(_core().live_main(["relnav live", "--help"]))
+    own, rest = _split(list(args.rest))
+    if any(flag in ("-h", "--help") for flag in rest):
+        return int(_core().live_main(["relnav live", "--help"]))
+    rig = args.rig / "rig.yaml" if args.rig.is_dir() else args.rig
+    if not rig.is_file():
+        raise RelnavError("file not found (the rig: rig.yaml or a log folder)", rig)
+    # A live run has an IMU unless the rig says kinematic.
+    engine_config = _config.engine_config(rig, own.config, has_imu=True)
+    text = _config.to_json(engine_config)
+    if own.write_config is not None:
+        _write_atomic(own.write_config, text + "\n")
+        print(f"wrote {own.write_config} (the engine configuration for relnav-live --config)")
+        if not rest:
+            return 0
+    descriptor, path = tempfile.mkstemp(prefix="relnav-live-", suffix=".json")
+    try:
+        with os.fdopen(descriptor, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        sys.stdout.flush()
+        return int(_core().live_main(["relnav live", "--config", path, *rest]))
+    finally:
+        Path(path).unlink(missing_ok=True)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(descriptor, "w", encoding="utf-8") as stream:
+            stream.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
