@@ -109,9 +109,10 @@ def register(commands: Any) -> None:
         "is the relnav-live binary's own: `relnav live RIG --help` lists them.",
         add_help=False,
     )
-    live.add_argument("rig", metavar="RIG", type=Path, help="rig.yaml, or a log folder")
+    live.add_argument("-h", "--help", action="store_true", help="show the options")
+    live.add_argument("rig", metavar="RIG", type=Path, nargs="?", help="rig.yaml, or a log folder")
     live.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-    live.set_defaults(handler=_cmd_live)
+    live.set_defaults(handler=_cmd_live, live_parser=live)
 
 
 def _split(rest: list[str]) -> tuple[argparse.Namespace, list[str]]:
@@ -121,17 +122,32 @@ def _split(rest: list[str]) -> tuple[argparse.Namespace, list[str]]:
     return parser.parse_known_args(rest)
 
 
+_HELP = """
+relnav live's own options (before or after the binary's):
+  RIG                   rig.yaml, or a log folder (its rig.yaml)
+  --config FILE         YAML of engine settings merged over the rig
+  --write-config FILE   write the engine configuration JSON for relnav-live --config
+
+The relnav-live options, which relnav live passes on:
+"""
+
+
 def _cmd_live(args: argparse.Namespace) -> int:
-    if args.rig.name in ("-h", "--help"):
-        return int(_core().live_main(["relnav live", "--help"]))
     own, rest = _split(list(args.rest))
-    if any(flag in ("-h", "--help") for flag in rest):
+    if args.help or args.rig is None or any(flag in ("-h", "--help") for flag in rest):
+        if args.rig is None and not args.help:
+            raise RelnavError("live: give the rig (rig.yaml or a log folder); see --help")
+        print(args.live_parser.format_usage().strip())
+        print(_HELP)
+        sys.stdout.flush()
         return int(_core().live_main(["relnav live", "--help"]))
     rig = args.rig / "rig.yaml" if args.rig.is_dir() else args.rig
     if not rig.is_file():
         raise RelnavError("file not found (the rig: rig.yaml or a log folder)", rig)
-    # A live run has an IMU unless the rig says kinematic.
-    engine_config = _config.engine_config(rig, own.config, has_imu=True)
+    # From a log folder the motion model follows its imu.csv, as in `relnav
+    # run`; a bare rig file is taken to have an IMU unless it says kinematic.
+    has_imu = (args.rig / "imu.csv").exists() if args.rig.is_dir() else True
+    engine_config = _config.engine_config(rig, own.config, has_imu=has_imu)
     text = _config.to_json(engine_config)
     if own.write_config is not None:
         _write_atomic(own.write_config, text + "\n")

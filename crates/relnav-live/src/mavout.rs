@@ -133,8 +133,21 @@ fn open(address: &str) -> std::io::Result<mavlink::Connection<MavMessage>> {
             .read_timeout(timeout);
         return mavlink::Connectable::connect::<MavMessage>(&config);
     }
-    if address.starts_with("serial:") {
-        return mavlink::connect::<MavMessage>(address);
+    if let Some(rest) = address.strip_prefix("serial:") {
+        let (device, baud) = rest.rsplit_once(':').ok_or_else(|| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "expected serial:DEVICE:BAUD",
+            )
+        })?;
+        let baud: u32 = baud.parse().map_err(|_| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "the baud rate is not a number",
+            )
+        })?;
+        let config = mavlink::SerialConfig::new(device.to_string(), baud).timeout(timeout);
+        return mavlink::Connectable::connect::<MavMessage>(&config);
     }
     Err(std::io::Error::new(
         std::io::ErrorKind::InvalidInput,
