@@ -24,9 +24,21 @@ NODE0, RESPONDER0 = 1, 100
 T0_NS = 1_700_000_000_123_456_000
 
 
+# An optical-flow message of no standard package, read through `fields:`
+# (its x and y swapped and one negated, as a driver's axes may be).
+FLOW_MSG = "std_msgs/Header header\nfloat64 rate_x\nfloat64 rate_y\nfloat32 quality\n"
+
+
 def _packaged_map() -> dict:
     text = resources.files("relnav.data.rosbag").joinpath("uwb_driver.yaml").read_text()
-    return yaml.safe_load(text)
+    topic_map = yaml.safe_load(text)
+    topic_map["definitions"]["test_msgs/msg/Flow"] = FLOW_MSG
+    topic_map["topics"]["flow"] = {
+        "topic": "/flow",
+        "type": "test_msgs/Flow",
+        "fields": {"flow_x": "-rate_y", "flow_y": "rate_x", "quality": "quality"},
+    }
+    return topic_map
 
 
 @pytest.fixture(scope="module")
@@ -36,10 +48,7 @@ def source(tmp_path_factory) -> Path:
 
     flight = simulate("static-square-0.9", 4, duration=6.0, setpoints="generated")
     folder = tmp_path_factory.mktemp("bag") / "log"
-    streams = {
-        k: v for k, v in flight.streams.items() if k in ("uwb", "imu", "rangefinder", "baro", "mag")
-    }
-    write_log(folder, flight.rig, streams, flight.truth)
+    write_log(folder, flight.rig, flight.streams, flight.truth)
     return folder
 
 
@@ -47,6 +56,7 @@ def _typestore():
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     definition = _packaged_map()["definitions"]["uwb_driver/msg/UwbRange"]
     typestore.register(get_types_from_msg(definition, "uwb_driver/msg/UwbRange"))
+    typestore.register(get_types_from_msg(FLOW_MSG, "test_msgs/msg/Flow"))
     return typestore
 
 
@@ -91,6 +101,10 @@ def _messages(log, typestore):
             linear_acceleration_covariance=zero9,
         )
         yield "/mavros/imu/data_raw", "sensor_msgs/msg/Imu", ns, message
+    for t, flow_x, flow_y, quality in log.streams["flow"]:
+        ns, h = header(t)
+        message = T["test_msgs/msg/Flow"](header=h, rate_x=flow_y, rate_y=-flow_x, quality=quality)
+        yield "/flow", "test_msgs/msg/Flow", ns, message
     for t, value in log.streams["rangefinder"]:
         ns, h = header(t)
         message = T["sensor_msgs/msg/Range"](
@@ -168,7 +182,7 @@ def test_a_bag_comes_back_as_its_log(source: Path, tmp_path: Path, kind: str, ru
     assert sorted(imported.streams) == sorted(original.streams)
     for name, values in original.streams.items():
         expected, got = values.copy(), imported.streams[name].copy()
-        if name in ("uwb", "rangefinder"):
+        if name in ("uwb", "rangefinder", "flow"):
             # float32 in the message: the round trip is exact in float32
             # (9 significant digits in the file read back to the same float32).
             expected[:, -1] = expected[:, -1].astype(np.float32)
@@ -201,7 +215,7 @@ def test_a_map_that_does_not_fit_the_bag_is_one_line(
     source: Path, tmp_path: Path, run_relnav
 ) -> None:
     original = read_log(source)
-    skip = ("/mavros/imu/mag", "/mavros/imu/static_pressure")
+    skip = ("/mavros/imu/mag", "/mavros/imu/static_pressure", "/flow")
     bag = _write_bag(original, tmp_path / "flight", "mcap", skip=skip)
     out = tmp_path / "imported"
 
@@ -209,10 +223,14 @@ def test_a_map_that_does_not_fit_the_bag_is_one_line(
         return run_relnav("import", "rosbag", bag, "--topics", _map(tmp_path, change), "--out", out)
 
     # A topic the bag does not have (the map's example also names baro).
-    _one_line(run(None), "baro", "/mavros/imu/static_pressure", "is not in")
+    def without_flow(m):
+        del m["topics"]["flow"]
+
+    _one_line(run(without_flow), "baro", "/mavros/imu/static_pressure", "is not in")
 
     def without_baro(m):
         del m["topics"]["baro"]
+        del m["topics"]["flow"]
 
     # Missing: the bag has no magnetometer messages on the mapped topic.
     _one_line(run(without_baro), "mag", "/mavros/imu/mag", "is not in")
