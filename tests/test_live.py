@@ -123,12 +123,15 @@ def test_udp_replay_gives_the_batch_estimate_and_counts_garbage(
 ) -> None:
     port = _free_port()
     csv, stats_path = tmp_path / "live.csv", tmp_path / "stats.json"
+    rows_out = _JsonPeer()
     process = _start(
         flight,
         "--listen",
         f"127.0.0.1:{port}",
         "--csv",
         csv,
+        "--udp-out",
+        f"127.0.0.1:{rows_out.port}",
         "--stats",
         stats_path,
         "--idle-exit",
@@ -161,11 +164,47 @@ def test_udp_replay_gives_the_batch_estimate_and_counts_garbage(
     assert columns == list(core.ESTIMATE_COLUMNS)
     assert est.shape == batch.shape
     assert np.array_equal(est, batch), "the live estimate differs from the batch run's"
+    # The UDP output carries the same rows, one JSON object each.
+    sent_rows = rows_out.close()
+    assert len(sent_rows) == len(est)
+    names = list(core.ESTIMATE_COLUMNS)
+    assert np.array_equal(np.array([[row[n] for n in names] for row in sent_rows]), est)
     # And so equals `relnav run`'s file, to the precision it is written with.
     result = run_relnav("run", flight, "--out", tmp_path / "run.csv")
     assert result.returncode == 0, result.stderr
     run, _ = read_estimate(tmp_path / "run.csv")
     np.testing.assert_allclose(est, run, rtol=1e-8, atol=1e-6)
+
+
+class _JsonPeer:
+    """A loopback UDP peer collecting JSON datagrams (until told to stop)."""
+
+    def __init__(self) -> None:
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        self.socket.bind(("127.0.0.1", 0))
+        self.socket.settimeout(0.05)
+        self.port = self.socket.getsockname()[1]
+        self.rows: list = []
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        deadline = time.monotonic() + DEADLINE_S
+        while not self.done.is_set() and time.monotonic() < deadline:
+            try:
+                data = self.socket.recv(65536)
+            except socket.timeout:
+                continue
+            self.rows.append(json.loads(data))
+
+    def close(self) -> list:
+        time.sleep(0.2)
+        self.done.set()
+        self.thread.join(timeout=5)
+        self.socket.close()
+        return self.rows
 
 
 class _MavlinkPeer:
@@ -176,6 +215,7 @@ class _MavlinkPeer:
 
         self.common = common
         self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         self.socket.bind(("127.0.0.1", 0))
         self.socket.settimeout(0.05)
         self.port = self.socket.getsockname()[1]
