@@ -313,6 +313,7 @@ def test_mavlink_for_ardupilot_decodes_and_matches_the_estimate(
         assert message.frame == c.MAV_FRAME_BODY_FRD
         assert message.position_valid == 1
         assert message.type == c.LANDING_TARGET_TYPE_RADIO_BEACON
+        assert list(message.q) == [0.0, 0.0, 0.0, 0.0]  # no target orientation claimed
         np.testing.assert_allclose([message.x, message.y, message.z], target_frd, atol=1e-5)
         assert message.distance == pytest.approx(np.linalg.norm(p_tb_w), abs=1e-5)
         assert message.angle_x == pytest.approx(np.arctan2(target_frd[1], target_frd[2]), abs=1e-5)

@@ -268,7 +268,8 @@ impl Drop for MavlinkOut {
 /// (`angle_x = atan2(y, z)`, `angle_y = atan2(−x, z)`, ArduPilot's
 /// convention); `size_x, size_y` the horizontal 1σ seen from the vehicle,
 /// `2 atan(σ / distance)` rad (relnav's accuracy: the message has no
-/// covariance field); `q` identity (the target's attitude is not estimated).
+/// covariance field); `q` all zeros: no orientation given (the target's
+/// attitude is not output; ArduPilot takes any non-zero `q` as its yaw).
 pub fn landing_target(
     snapshot: &Snapshot,
     time_usec: u64,
@@ -308,7 +309,9 @@ pub fn landing_target(
         x: position[0],
         y: position[1],
         z: position[2],
-        q: [1.0, 0.0, 0.0, 0.0],
+        // All zeros: no orientation given (an identity would claim the
+        // target's heading is north; ArduPilot reads a non-zero q as yaw).
+        q: [0.0; 4],
         mavtype: LandingTargetType::LANDING_TARGET_TYPE_RADIO_BEACON,
         position_valid: MavBool::MAV_BOOL_TRUE,
     })
