@@ -169,6 +169,14 @@ def _build_parser() -> _Parser:
     from relnav import streaming  # run --stream: bounded memory (issue 7)
 
     streaming.register(commands)
+
+    from relnav import export  # export --format tum: trajectories for evo
+
+    export.register(commands)
+
+    from relnav import live  # live: the engine in real time (the relnav-live crate)
+
+    live.register(commands)
     return parser
 
 

@@ -7,6 +7,7 @@
 mod csv;
 mod flow;
 mod json;
+mod live; // relnav live: the relnav-live crate's command line
 mod sweep; // issue 7: Monte Carlo runs and the Cramér–Rao bound
 
 use std::collections::HashMap;
@@ -472,5 +473,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     csv::register(m)?;
     flow::register(m)?;
     sweep::register(m)?;
+    live::register(m)?;
     Ok(())
 }
