@@ -127,6 +127,17 @@ def register(commands: Any) -> None:
         "--no-calibration", action="store_true", help="run without the leave-one-out calibration"
     )
     reproduce.add_argument("--no-figures", action="store_true", help="skip the figures")
+    reproduce.add_argument(
+        "--starts",
+        metavar="S",
+        type=float,
+        nargs="+",
+        help="also run every log (and every scenario's first seed) cut to begin S seconds "
+        "in, for each S, and report the rows that are confidently wrong (more than 0.3 m "
+        "off and outside the estimate's own 99.9%% ellipsoid) from 20 s after the first "
+        "estimate, and those whose error exceeds the protection level (e.g. --starts 0 10 "
+        "20 30 40 60)",
+    )
     reproduce.set_defaults(handler=_cmd_reproduce)
 
     run = commands.choices.get("run")
@@ -203,7 +214,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         from relnav.reproduce_sim import reproduce_scenarios
 
         document["scenarios"] = reproduce_scenarios(
-            args.out, seeds=tuple(range(1, args.seeds + 1)), figures=not args.no_figures
+            args.out,
+            seeds=tuple(range(1, args.seeds + 1)),
+            figures=not args.no_figures,
+            starts=args.starts,
         )
         print(f"{'scenario':<20}  {'rmse_3d':>8}  {'nees':>6}")
         for name, result in document["scenarios"].items():
@@ -217,8 +231,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             settings_path=args.config,
             calibrate=not args.no_calibration,
             figures=not args.no_figures,
+            starts=args.starts,
         )
         document["logs"] = logs["logs"]
+        if "start_anywhere" in logs:
+            document["start_anywhere"] = logs["start_anywhere"]
         print(
             f"{'log':<18}"
             + "".join(f"  {key:>9}" for key in ESTIMATORS)
@@ -231,6 +248,19 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 + "".join(f"  {v:9.3f}" for v in values)
                 + f"   {values[1] / values[0]:.2f}, {values[2] / values[0]:.2f}"
             )
+    if args.starts:
+        from relnav.integrity import format_start_anywhere
+
+        anywhere = dict(document.get("start_anywhere", {}))
+        anywhere.update(
+            {
+                name: result["start_anywhere"]
+                for name, result in document["scenarios"].items()
+                if "start_anywhere" in result
+            }
+        )
+        print("started anywhere (confidently wrong: > 0.3 m off and outside the 99.9% ellipsoid)")
+        print(format_start_anywhere(anywhere))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(
         json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"

@@ -26,9 +26,10 @@ EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
 
 from __future__ import annotations
 
+import functools
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,9 +47,16 @@ from relnav.calibrate import (
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
 from relnav.importers import icra2018
+from relnav.integrity import (
+    ELLIPSOID_PROBABILITY,
+    WARMUP_S,
+    WRONG_DISTANCE_M,
+    format_start_anywhere,
+    start_anywhere,
+)
 from relnav.logio import Log, read_estimate, read_log, write_estimate
 
-__all__ = ["LogResult", "calibration_for", "reproduce", "run_log"]
+__all__ = ["LogResult", "calibration_for", "log_config_json", "reproduce", "run_log"]
 
 ESTIMATORS = ("onboard", "filter", "smoother")
 
@@ -140,6 +148,18 @@ def calibration_for(
     return keys, note
 
 
+def log_config_json(
+    log: Log, calibration_keys: Mapping[str, Any], settings_path: str | os.PathLike[str] | None
+) -> str:
+    """The engine configuration (JSON) of one imported log with its calibration."""
+    config = _config.engine_config(
+        log.path / "rig.yaml", settings_path, has_imu="imu" in log.streams
+    )
+    config.update(calibration_keys)
+    config = _config.validate(config, default_path=str(log.path / "rig.yaml"))
+    return _config.to_json(config)
+
+
 def run_log(
     log: Log, calibration_keys: Mapping[str, Any], settings_path: str | os.PathLike[str] | None
 ) -> tuple[np.ndarray, np.ndarray, list[str], dict[str, Any]]:
@@ -149,12 +169,7 @@ def run_log(
         (filter rows, smoother rows, their column names, the counters).
     """
     core = _core()
-    config = _config.engine_config(
-        log.path / "rig.yaml", settings_path, has_imu="imu" in log.streams
-    )
-    config.update(calibration_keys)
-    config = _config.validate(config, default_path=str(log.path / "rig.yaml"))
-    config_json = _config.to_json(config)
+    config_json = log_config_json(log, calibration_keys, settings_path)
     filtered, counters = core.run_batch(config_json, log.streams)
     _, smoothed, _ = core.run_batch_smoothed(config_json, log.streams)
     return np.asarray(filtered), np.asarray(smoothed), list(core.ESTIMATE_COLUMNS), counters
@@ -168,8 +183,13 @@ def reproduce(
     calibrate: bool = True,
     figures: bool = True,
     progress: bool = True,
+    starts: Sequence[float] | None = None,
 ) -> dict[str, Any]:
-    """Run the whole replay (module docstring) and return ``results.json``'s content."""
+    """Run the whole replay (module docstring) and return ``results.json``'s content.
+
+    With ``starts`` (s), each log is also run cut to begin at every one of
+    them and scored by :func:`relnav.integrity.start_anywhere`; the results
+    go to ``results.json``'s ``"start_anywhere"`` and to ``report.md``."""
     from tqdm import tqdm
 
     data, out = Path(data), Path(out)
@@ -201,6 +221,7 @@ def reproduce(
         bar.update(0)
 
     results: dict[str, LogResult] = {}
+    anywhere: dict[str, Any] = {}
     for name in names:
         entry = manifest.logs[name]
         log = logs[name]
@@ -229,6 +250,12 @@ def reproduce(
             for key, (values, cols) in estimates.items()
         }
         results[name] = LogResult(name, log, entry.window, evals, estimates, note)
+        if starts:
+            bar.set_postfix_str(f"start anywhere {name}")
+            config_json = log_config_json(log, keys, None)
+            anywhere[name] = start_anywhere(
+                functools.partial(_filter_only, config_json), log.streams, log.truth, starts
+            )
         bar.update()
         if figures:
             bar.set_postfix_str(f"figures {name}")
@@ -240,12 +267,14 @@ def reproduce(
         "logs": {name: {key: r.evals[key] for key in ESTIMATORS} for name, r in results.items()},
         "scenarios": {},
     }
+    if starts:
+        document["start_anywhere"] = anywhere
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(
         json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"
     )
     (out / "report.md").write_text(
-        _report(results, manifest, calibrate, data, out), encoding="utf-8"
+        _report(results, manifest, calibrate, data, out, anywhere), encoding="utf-8"
     )
     return document
 
@@ -264,6 +293,7 @@ def _report(
     calibrate: bool,
     data: Path,
     out: Path,
+    anywhere: Mapping[str, Any] | None = None,
 ) -> str:
     lines = [
         "# Real flights: relnav against the estimator that flew",
@@ -314,7 +344,28 @@ def _report(
         f"Rerun: `relnav reproduce --data {data} --out {out}`",
         "",
     ]
+    if anywhere:
+        lines += [
+            "## Started anywhere",
+            "",
+            (
+                "Each log cut to begin at every start offset, the filter run on it, and the "
+                f"truth rows from {WARMUP_S:g} s after its first estimate scored: a row is "
+                f"confidently wrong when it is more than {WRONG_DISTANCE_M:g} m off and outside "
+                f"the estimate's own {ELLIPSOID_PROBABILITY:.1%} ellipsoid; error > PL counts "
+                "rows whose horizontal error exceeds the HPL or vertical error the VPL."
+            ),
+            "",
+            format_start_anywhere(anywhere),
+            "",
+        ]
     return "\n".join(lines)
+
+
+def _filter_only(config_json: str, streams: Mapping[str, np.ndarray]) -> tuple[np.ndarray, list[str]]:
+    core = _core()
+    est, _ = core.run_batch(config_json, dict(streams))
+    return np.asarray(est), list(core.ESTIMATE_COLUMNS)
 
 
 def _figures(result: LogResult, folder: Path) -> list[Path]:

@@ -10,7 +10,9 @@ seeds), ``seeds`` and ``runs`` (each seed's own EVAL).
 
 from __future__ import annotations
 
+import functools
 import importlib
+import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -19,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from relnav.evaluate import evaluate
+from relnav.integrity import WARMUP_S, WRONG_DISTANCE_M, format_start_anywhere, start_anywhere
 from relnav.scenarios import SimulatedFlight, list_scenarios, simulate
 
 __all__ = ["DEFAULT_SEEDS", "PAPER_TABLES", "format_report", "reproduce_scenarios"]
@@ -65,10 +68,14 @@ def _core():
 
 
 def _run(flight: SimulatedFlight) -> tuple[np.ndarray, list[str]]:
-    import json
+    return _run_streams(flight.rig, flight.streams)
 
+
+def _run_streams(
+    rig: Mapping[str, Any], streams: Mapping[str, np.ndarray]
+) -> tuple[np.ndarray, list[str]]:
     core = _core()
-    est, _ = core.run_batch(json.dumps(flight.rig), flight.streams)
+    est, _ = core.run_batch(json.dumps(rig), dict(streams))
     return np.asarray(est), list(core.ESTIMATE_COLUMNS)
 
 
@@ -100,6 +107,7 @@ def reproduce_scenarios(
     names: Sequence[str] | None = None,
     duration: float | None = None,
     figures: bool = True,
+    starts: Sequence[float] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Fly, run and score every scenario over ``seeds``; write the report.
 
@@ -112,6 +120,10 @@ def reproduce_scenarios(
         names: only these scenarios (default: all).
         duration: cut every flight short, s (tests; the report says so).
         figures: draw the figures.
+        starts: also run the first seed's flight of every scenario cut to
+            begin at each of these offsets (s) and score it with
+            :func:`relnav.integrity.start_anywhere`: each result's
+            ``"start_anywhere"``, and a table in the report.
 
     Returns:
         ``{scenario: EVAL}``, EVAL the ``eval --json`` object averaged over
@@ -135,6 +147,7 @@ def reproduce_scenarios(
     jobs = [(name, seed) for name in chosen for seed in seeds]
     bar = tqdm(jobs, desc="scenarios", unit="flight", disable=not progress)
     runs: dict[str, list[dict[str, Any]]] = {name: [] for name in chosen}
+    anywhere: dict[str, Any] = {}
     for name, seed in bar:
         bar.set_postfix_str(f"{name} seed {seed}")
         flight = simulate(name, seed, closed_loop=True, duration=duration)
@@ -148,6 +161,10 @@ def reproduce_scenarios(
         if "target" in flight.streams:
             run["bound_known_path"] = crlb.flight_bound(flight, "known_path")
         runs[name].append(run)
+        if starts and seed == seeds[0]:
+            anywhere[name] = start_anywhere(
+                functools.partial(_run_streams, flight.rig), flight.streams, flight.truth, starts
+            )
         if figures and seed == seeds[0]:
             from relnav.plots import plot_flight
 
@@ -155,6 +172,8 @@ def reproduce_scenarios(
     for name in chosen:
         results[name] = _aggregate(runs[name], seeds)
         results[name]["setpoints"] = sources[name]
+        if name in anywhere:
+            results[name]["start_anywhere"] = anywhere[name]
     comparison = crlb.compare(results)
     for name, row in comparison.items():
         results[name]["bound"] = row["bound"]
@@ -188,6 +207,14 @@ def reproduce_scenarios(
         )
         for name, row in known.items():
             results[name]["bound_known_path"] = row["bound"]
+    if anywhere:
+        report += (
+            "\n## Started anywhere\n\n"
+            f"The first seed's flight cut to begin at each start offset, the filter run on it, "
+            f"and the truth rows from {WARMUP_S:g} s after its first estimate scored (a row is "
+            f"confidently wrong when more than {WRONG_DISTANCE_M:g} m off and outside the "
+            "estimate's own 99.9% ellipsoid):\n\n" + format_start_anywhere(anywhere) + "\n"
+        )
     (out / "scenarios.md").write_text(report, encoding="utf-8")
     return results
 

@@ -1,0 +1,225 @@
+"""Integrity of an estimate: is it ever wrong while it says it is right?
+
+Two measures, both against motion capture (or a simulation's truth):
+
+- **Confidently wrong**: a truth row whose position error (truth − estimate,
+  the estimate interpolated to the row) is more than
+  :data:`WRONG_DISTANCE_M` *and* outside the estimate's own 99.9%
+  ellipsoid (``eᵀ P⁻¹ e > χ²⁻¹(0.999; 3)``). A filter that is honest about
+  what it does not know never produces such a row, wherever it starts.
+- **Protection levels**: with the engine's ``hpl`` and ``vpl`` columns
+  (horizontal and vertical, at the integrity risk the engine states), the
+  share of rows whose horizontal error exceeds the HPL or whose vertical
+  error exceeds the VPL, and how large the levels are against the actual
+  99.9% error (a level many times the error it bounds is of no use).
+
+:func:`start_anywhere` measures the first over cut logs: the log's streams
+cut to begin ``s`` seconds in, for every ``s`` of ``starts``, the filter run
+on each, and the rows scored from :data:`WARMUP_S` after the first estimate
+to the end. This is how an estimator started by a user at an arbitrary
+moment is judged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from relnav.evaluate import chi2_ppf
+
+__all__ = [
+    "DEFAULT_STARTS",
+    "ELLIPSOID_PROBABILITY",
+    "WARMUP_S",
+    "WRONG_DISTANCE_M",
+    "cut_streams",
+    "format_start_anywhere",
+    "integrity_rows",
+    "start_anywhere",
+    "summarize",
+]
+
+WRONG_DISTANCE_M = 0.3
+"""An error larger than this (3D, m) is wrong enough to matter for a landing."""
+ELLIPSOID_PROBABILITY = 0.999
+"""The estimate's own confidence region a wrong row must also be outside of."""
+WARMUP_S = 20.0
+"""Rows are scored from this long after the first estimate (s)."""
+DEFAULT_STARTS = (0.0, 10.0, 20.0, 30.0, 40.0, 60.0)
+"""Start offsets into each log, s."""
+
+_POSITION = ("px", "py", "pz")
+_VARIANCE = ("var_px", "var_py", "var_pz")
+_COVARIANCE = {"cov_pxpy": (0, 1), "cov_pxpz": (0, 2), "cov_pypz": (1, 2)}
+
+
+def cut_streams(streams: Mapping[str, np.ndarray], offset: float) -> dict[str, np.ndarray]:
+    """Every stream without its rows before ``offset`` seconds after the
+    earliest row of any stream."""
+    starts = [float(values[0, 0]) for values in streams.values() if len(values)]
+    t0 = min(starts) if starts else 0.0
+    return {
+        name: np.ascontiguousarray(values[values[:, 0] >= t0 + offset])
+        for name, values in streams.items()
+    }
+
+
+def integrity_rows(
+    est: np.ndarray, columns: Sequence[str], truth: np.ndarray, since: float | None = None
+) -> dict[str, np.ndarray]:
+    """Per truth row inside the estimate's span (and from time ``since``,
+    absolute s, when given): the error ``e_w`` (truth − estimate, m), its
+    NEES against the interpolated position covariance, and ``hpl``, ``vpl``
+    (m) when the estimate has them."""
+    index = {str(name): k for k, name in enumerate(columns)}
+    est = np.asarray(est, dtype=np.float64)
+    truth = np.asarray(truth, dtype=np.float64)
+    empty = {"t": np.zeros(0), "error_w": np.zeros((0, 3)), "nees": np.zeros(0)}
+    if len(est) == 0 or len(truth) == 0:
+        return empty
+    t_est = est[:, index["t"]]
+    t = truth[:, 0]
+    keep = (t >= t_est[0]) & (t <= t_est[-1])
+    if since is not None:
+        keep &= t >= since
+    t = t[keep]
+    if len(t) == 0:
+        return empty
+    interp = {name: np.interp(t, t_est, est[:, k]) for name, k in index.items() if name != "t"}
+    error_w = truth[keep, 1:4] - np.column_stack([interp[name] for name in _POSITION])
+    p_w = np.zeros((len(t), 3, 3))
+    for axis, name in enumerate(_VARIANCE):
+        p_w[:, axis, axis] = interp[name]
+    for name, (i, j) in _COVARIANCE.items():
+        if name in interp:
+            p_w[:, i, j] = p_w[:, j, i] = interp[name]
+    # A covariance that is not positive definite bounds nothing: its rows
+    # count as outside their ellipsoid.
+    smallest = np.linalg.eigvalsh(p_w)[:, 0]
+    good = smallest > 0
+    nees = np.full(len(t), np.inf)
+    if good.any():
+        solved = np.linalg.solve(p_w[good], error_w[good][:, :, None])[:, :, 0]
+        nees[good] = np.einsum("ni,ni->n", error_w[good], solved)
+    out = {"t": t, "error_w": error_w, "nees": nees}
+    if "hpl" in interp and "vpl" in interp:
+        out["hpl"] = interp["hpl"]
+        out["vpl"] = interp["vpl"]
+    return out
+
+
+def summarize(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """Counts and shares of :func:`integrity_rows`: ``n``, ``wrong``
+    (confidently wrong rows) and ``wrong_share``; with protection levels
+    ``pl_exceeded`` (rows with horizontal error > HPL or vertical > VPL),
+    ``pl_exceeded_share``, the 99.9% horizontal and vertical errors, the
+    median HPL and VPL, and their ratios (``hpl_ratio``, ``vpl_ratio``:
+    median level over the 99.9% error)."""
+    error_w, nees = rows["error_w"], rows["nees"]
+    n = len(nees)
+    limit = chi2_ppf(ELLIPSOID_PROBABILITY, 3)
+    wrong = int(np.count_nonzero((np.linalg.norm(error_w, axis=1) > WRONG_DISTANCE_M) & (nees > limit)))
+    out: dict[str, Any] = {"n": n, "wrong": wrong, "wrong_share": wrong / n if n else None}
+    if "hpl" in rows and n:
+        horizontal = np.hypot(error_w[:, 0], error_w[:, 1])
+        vertical = np.abs(error_w[:, 2])
+        exceeded = int(np.count_nonzero((horizontal > rows["hpl"]) | (vertical > rows["vpl"])))
+        h999 = float(np.quantile(horizontal, ELLIPSOID_PROBABILITY))
+        v999 = float(np.quantile(vertical, ELLIPSOID_PROBABILITY))
+        hpl, vpl = float(np.median(rows["hpl"])), float(np.median(rows["vpl"]))
+        out.update(
+            {
+                "pl_exceeded": exceeded,
+                "pl_exceeded_share": exceeded / n,
+                "horizontal_error_999": h999,
+                "vertical_error_999": v999,
+                "hpl_median": hpl,
+                "vpl_median": vpl,
+                "hpl_ratio": hpl / h999 if h999 > 0 else None,
+                "vpl_ratio": vpl / v999 if v999 > 0 else None,
+            }
+        )
+    return out
+
+
+def start_anywhere(
+    run: Callable[[Mapping[str, np.ndarray]], tuple[np.ndarray, Sequence[str]]],
+    streams: Mapping[str, np.ndarray],
+    truth: np.ndarray,
+    starts: Sequence[float] = DEFAULT_STARTS,
+) -> dict[str, Any]:
+    """Run the filter on the log cut at every offset of ``starts`` (s) and
+    score each run from :data:`WARMUP_S` after its first estimate.
+
+    Args:
+        run: streams -> (estimate rows, their column names); the filter.
+        streams: the log's streams.
+        truth: its truth rows (``t, px, py, pz, ...``).
+        starts: offsets, s from the log's earliest row; an offset that leaves
+            no scored truth row is reported with ``n`` 0.
+
+    Returns:
+        ``{"starts": [{"start", **summarize}, ...], "n", "wrong",
+        "wrong_share", "pl_exceeded", "pl_exceeded_share"}`` (the totals over
+        every start; the PL keys only when the estimate has the columns).
+    """
+    per_start = []
+    totals = {"n": 0, "wrong": 0, "pl_exceeded": 0}
+    has_pl = False
+    for offset in starts:
+        cut = cut_streams(streams, float(offset))
+        est, columns = run(cut)
+        est = np.asarray(est)
+        since = float(est[0, 0]) + WARMUP_S if len(est) else None
+        rows = integrity_rows(est, columns, truth, since)
+        if since is None:
+            rows = {"error_w": np.zeros((0, 3)), "nees": np.zeros(0)}
+        summary = summarize(rows)
+        per_start.append({"start": float(offset), **summary})
+        totals["n"] += summary["n"]
+        totals["wrong"] += summary["wrong"]
+        if "pl_exceeded" in summary:
+            has_pl = True
+            totals["pl_exceeded"] += summary["pl_exceeded"]
+    n = totals["n"]
+    out: dict[str, Any] = {
+        "starts": per_start,
+        "n": n,
+        "wrong": totals["wrong"],
+        "wrong_share": totals["wrong"] / n if n else None,
+    }
+    if has_pl:
+        out["pl_exceeded"] = totals["pl_exceeded"]
+        out["pl_exceeded_share"] = totals["pl_exceeded"] / n if n else None
+    return out
+
+
+def _share(value: float | None) -> str:
+    return "–" if value is None else f"{100.0 * value:.2f}%"
+
+
+def format_start_anywhere(results: Mapping[str, Mapping[str, Any]]) -> str:
+    """A Markdown table of :func:`start_anywhere` results by log name."""
+    lines = [
+        "| log or scenario | starts [s] | rows | confidently wrong | share | error > PL | share |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    total_n = total_wrong = total_pl = 0
+    for name, result in results.items():
+        starts = ", ".join(f"{s['start']:g}" for s in result["starts"])
+        pl = result.get("pl_exceeded")
+        lines.append(
+            f"| {name} | {starts} | {result['n']} | {result['wrong']} | "
+            f"{_share(result['wrong_share'])} | {'–' if pl is None else pl} | "
+            f"{_share(result.get('pl_exceeded_share'))} |"
+        )
+        total_n += result["n"]
+        total_wrong += result["wrong"]
+        total_pl += pl or 0
+    lines.append(
+        f"| all | | {total_n} | {total_wrong} | {_share(total_wrong / total_n if total_n else None)} "
+        f"| {total_pl} | {_share(total_pl / total_n if total_n else None)} |"
+    )
+    return "\n".join(lines)
