@@ -22,15 +22,17 @@ STREAMS: dict[str, list[str]]
 def run_batch(
     config_json: str, streams: dict[str, npt.NDArray[np.float64]]
 ) -> tuple[npt.NDArray[np.float64], dict[str, dict[str, int]]]:
-    """Run a whole log: (estimate rows (m, 20) at filter.output_rate,
-    {sensor: {"fused", "gated", "late", "invalid", ...}}). Raises ValueError
-    on a bad configuration or a wrongly shaped array."""
+    """Run a whole log: (estimate rows (m, len(ESTIMATE_COLUMNS)) at
+    filter.output_rate, {sensor: {"fused", "gated", "late", "invalid", ...},
+    "integrity": {"ambiguous_starts", "hypotheses_pruned", "monitor_alarms",
+    "monitor_inflations", "monitor_restarts"}}). Raises ValueError on a bad
+    configuration or a wrongly shaped array."""
 
 def run_batch_smoothed(
     config_json: str, streams: dict[str, npt.NDArray[np.float64]]
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], dict[str, dict[str, int]]]:
     """Run a whole log through the filter and the RTS smoother (kinematic
-    motion model only): (filtered rows (m, 20), smoothed rows (m, 20) at the
+    motion model only): (filtered rows, smoothed rows (m, len(ESTIMATE_COLUMNS)) at the
     same times, counters). Raises ValueError on a bad configuration, an
     inertial motion model, or a wrongly shaped array."""
 
@@ -43,7 +45,7 @@ class Estimator:
     def flush(self) -> None:
         """Fuse everything held in the lag window."""
     def estimate(self) -> npt.NDArray[np.float64] | None:
-        """The latest estimate row (20 values), or None before initialisation."""
+        """The latest estimate row (ESTIMATE_COLUMNS), or None before initialisation."""
     def counters(self) -> dict[str, dict[str, int]]: ...
     def initialized(self) -> bool:
         """True once the filter has started."""
@@ -132,7 +134,7 @@ def run_fault_scenario(
     name: str, seed: int
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], dict[str, dict[str, int]], int]:
     """Simulate fault scenario ``name`` and run the estimator on its events in
-    arrival order: (estimate rows (m, 20), truth (n, 11), counters, restarts)."""
+    arrival order: (estimate rows (m, len(ESTIMATE_COLUMNS)), truth (n, 11), counters, restarts)."""
 
 def simulate_and_score(
     sim_json: str,

@@ -104,6 +104,13 @@ def _build_parser() -> _Parser:
         help="log folder holding truth.csv (or a truth CSV file)",
     )
     evaluate_parser.add_argument(
+        "--stanford",
+        metavar="FILE.png",
+        type=Path,
+        help="draw the Stanford plot (position error against protection level, "
+        "horizontal and vertical) of the evaluated rows",
+    )
+    evaluate_parser.add_argument(
         "--window",
         metavar=("A", "B"),
         type=float,
@@ -210,10 +217,32 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     truth = read_truth(args.truth)
     result = evaluate(est, columns, truth, args.window)
     print(format_table(result))
+    if args.stanford is not None:
+        _stanford(est, columns, truth, args.window, args.stanford, args.estimate.name)
     if args.json is not None:
         _write_json(args.json, result)
         print(f"wrote {args.json}")
     return 0
+
+
+def _stanford(
+    est: np.ndarray,
+    columns: Sequence[str],
+    truth: np.ndarray,
+    window: Sequence[float] | None,
+    path: Path,
+    title: str,
+) -> None:
+    from relnav.integrity import integrity_rows
+    from relnav.plots import plot_stanford
+
+    if "hpl" not in columns or "vpl" not in columns:
+        raise RelnavError("the estimate has no hpl, vpl columns: no Stanford plot")
+    if window is not None:
+        since = truth[:, 0] - truth[0, 0]
+        truth = truth[(since >= window[0]) & (since <= window[1])]
+    plot_stanford(integrity_rows(est, columns, truth), path, title)
+    print(f"wrote {path}")
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -319,7 +348,10 @@ def _describe_log(log: Log) -> str:
 
 
 def _format_counters(counters: Mapping[str, Mapping[str, int]]) -> str:
-    """The engine's per-sensor counters as a small table, one sensor a row."""
+    """The engine's per-sensor counters as a small table, one sensor a row,
+    then a line on what the hypothesis bank and the fault monitor did."""
+    integrity = counters.get("integrity")
+    counters = {name: row for name, row in counters.items() if name != "integrity"}
     known = ["fused", "gated", "late", "invalid"]
     extra = sorted({key for row in counters.values() for key in row} - set(known))
     keys = known + extra
@@ -327,6 +359,11 @@ def _format_counters(counters: Mapping[str, Mapping[str, int]]) -> str:
     lines = [f"{'sensor':<{width}}" + "".join(f"  {key:>8}" for key in keys)]
     for name, row in counters.items():
         lines.append(f"{name:<{width}}" + "".join(f"  {row.get(key, 0):>8}" for key in keys))
+    if integrity:
+        lines.append(
+            "integrity: "
+            + ", ".join(f"{key.replace('_', ' ')} {value}" for key, value in integrity.items())
+        )
     return "\n".join(lines)
 
 

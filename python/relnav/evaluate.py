@@ -146,7 +146,10 @@ def evaluate(
         sample, for reference) and ``nees_covariance`` ("full" or
         "diagonal") — all None when the estimate has no variances. A
         covariance that is not positive definite also gives None, with
-        ``nees_note`` saying where.
+        ``nees_note`` saying where. ``integrity``: the rows confidently
+        wrong and, with ``hpl`` and ``vpl`` columns, those whose error
+        exceeds the protection level (:func:`relnav.integrity.summarize`);
+        None without variances.
 
     Raises:
         ValueError: missing position columns or wrongly shaped arrays.
@@ -205,7 +208,18 @@ def evaluate(
         ),
     }
     result.update(_nees(est, columns, t, t_est, error_w, t_zero))
+    result["integrity"] = _integrity(est, est_columns, truth[rows])
     return result
+
+
+def _integrity(est: np.ndarray, columns: Sequence[str], truth: np.ndarray) -> dict[str, Any] | None:
+    """:func:`relnav.integrity.summarize` over the evaluated rows, or None
+    without position variances."""
+    from relnav.integrity import integrity_rows, summarize
+
+    if not all(name in columns for name in _VARIANCE):
+        return None
+    return summarize(integrity_rows(est, columns, truth))
 
 
 def _nees(
@@ -310,6 +324,20 @@ def format_table(result: Mapping[str, Any]) -> str:
             f"{result['nees_mean']:.2f}, worth {result['nees_n']} independent samples; "
             f"95% band of a consistent filter [{low:.2f}, {high:.2f}]: {verdict}"
         )
+        integrity = result.get("integrity") or {}
+        if integrity.get("pl_exceeded") is not None:
+            lines.append(
+                f"protection level (integrity risk 1e-3): error > PL on {integrity['pl_exceeded']} "
+                f"of {integrity['n']} rows ({100.0 * integrity['pl_exceeded_share']:.2f}%); "
+                f"median HPL {integrity['hpl_median']:.3f} m against a 99.9% horizontal error "
+                f"of {integrity['horizontal_error_999']:.3f} m, median VPL "
+                f"{integrity['vpl_median']:.3f} m against {integrity['vertical_error_999']:.3f} m"
+            )
+        if integrity.get("wrong") is not None:
+            lines.append(
+                f"confidently wrong (> 0.3 m off and outside the 99.9% ellipsoid): "
+                f"{integrity['wrong']} of {integrity['n']} rows"
+            )
     elif result.get("nees_note"):
         lines.append(f"NEES: not computed, {result['nees_note']}")
     else:

@@ -120,7 +120,9 @@ def summarize(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
     error_w, nees = rows["error_w"], rows["nees"]
     n = len(nees)
     limit = chi2_ppf(ELLIPSOID_PROBABILITY, 3)
-    wrong = int(np.count_nonzero((np.linalg.norm(error_w, axis=1) > WRONG_DISTANCE_M) & (nees > limit)))
+    wrong = int(
+        np.count_nonzero((np.linalg.norm(error_w, axis=1) > WRONG_DISTANCE_M) & (nees > limit))
+    )
     out: dict[str, Any] = {"n": n, "wrong": wrong, "wrong_share": wrong / n if n else None}
     if "hpl" in rows and n:
         horizontal = np.hypot(error_w[:, 0], error_w[:, 1])

@@ -1,5 +1,6 @@
 """Figures of a flight in the style of the paper's Fig. 5: the 3D path, and
-position, velocity and Euler angles against motion capture over time.
+position, velocity and Euler angles against motion capture over time; and
+the Stanford plot of the protection levels (:func:`plot_stanford`).
 
 Figures are drawn with matplotlib's Agg renderer on ``Figure`` objects, not
 through pyplot, so that importing this module never changes the backend of
@@ -9,14 +10,14 @@ the caller's session (a notebook, a GUI) and nothing is left open.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["euler_zyx_from_quaternion", "plot_flight"]
+__all__ = ["STANFORD_ALERT_LIMIT_M", "euler_zyx_from_quaternion", "plot_flight", "plot_stanford"]
 
 _TRUTH_STYLE = {"color": "black", "linewidth": 1.0, "label": "truth"}
 _ESTIMATE_STYLE = {"color": "tab:red", "linewidth": 1.0, "label": "estimate"}
@@ -200,4 +201,90 @@ def _plot_three(
     axes_list[0].set_title(title)
     axes_list[0].legend(loc="upper right", fontsize="small")
     axes_list[-1].set_xlabel("time [s]")
+    return _save(figure, path)
+
+
+STANFORD_ALERT_LIMIT_M = 0.3
+"""Alert limit drawn in the Stanford plot, m: an error this large is wrong
+enough to matter for a landing (:data:`relnav.integrity.WRONG_DISTANCE_M`)."""
+
+
+def plot_stanford(
+    rows: Mapping[str, np.ndarray],
+    path: str | os.PathLike[str],
+    title: str,
+    alert_limit: float = STANFORD_ALERT_LIMIT_M,
+) -> Path:
+    """The Stanford plot of an estimate: per row, the position error against
+    its protection level, horizontal and vertical side by side, as a 2D
+    histogram (log colour scale) on log axes.
+
+    The regions are the standard ones: below the diagonal the error exceeds
+    the protection level (misleading information; hazardously misleading
+    when the error also exceeds the alert limit while the level does not);
+    right of the alert limit the level is too large for the operation
+    (unavailable); the rest is nominal. The share of rows in each region is
+    printed in it.
+
+    Args:
+        rows: :func:`relnav.integrity.integrity_rows` output with ``hpl``
+            and ``vpl``.
+        path: the PNG written (its folder is created).
+        title: figure title.
+        alert_limit: alert limit, m, for both panels.
+    """
+    from matplotlib.colors import LogNorm
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    error_w = rows["error_w"]
+    panels = [
+        ("horizontal", np.hypot(error_w[:, 0], error_w[:, 1]), rows["hpl"]),
+        ("vertical", np.abs(error_w[:, 2]), rows["vpl"]),
+    ]
+    figure = Figure(figsize=(10.0, 4.8), layout="constrained")
+    axes_list = figure.subplots(1, 2)
+    for axes, (name, error, level) in zip(axes_list, panels):
+        floor = 1e-3
+        error = np.maximum(error, floor)
+        level = np.maximum(level, floor)
+        top = max(float(np.max(error)), float(np.max(level)), 2.0 * alert_limit) * 1.5
+        bins = np.geomspace(floor, top, 80)
+        counts, _, _ = np.histogram2d(level, error, bins=[bins, bins])
+        mesh = axes.pcolormesh(
+            bins, bins, counts.T, norm=LogNorm(vmin=1), cmap="viridis", shading="flat"
+        )
+        figure.colorbar(mesh, ax=axes, label="rows")
+        axes.plot([floor, top], [floor, top], color="black", lw=1.0)
+        axes.axvline(alert_limit, color="tab:red", lw=1.0, ls="--")
+        axes.axhline(alert_limit, color="tab:red", lw=1.0, ls="--")
+        n = len(error)
+        regions = {
+            "nominal": (error <= level) & (level <= alert_limit),
+            "unavailable": (error <= level) & (level > alert_limit),
+            "misleading": (error > level) & ~((error > alert_limit) & (level <= alert_limit)),
+            "hazardously misleading": (error > level)
+            & (error > alert_limit)
+            & (level <= alert_limit),
+        }
+        share = {key: 100.0 * np.count_nonzero(mask) / max(n, 1) for key, mask in regions.items()}
+        text = {"transform": axes.transAxes, "fontsize": "small", "color": "white"}
+        axes.text(0.03, 0.03, f"nominal\n{share['nominal']:.2f}%", **text)
+        axes.text(0.97, 0.03, f"unavailable\n{share['unavailable']:.2f}%", ha="right", **text)
+        axes.text(0.03, 0.80, f"misleading\n{share['misleading']:.3f}%", **text)
+        axes.text(
+            0.40,
+            0.93,
+            f"hazardously misleading {share['hazardously misleading']:.3f}%",
+            **text,
+        )
+        axes.set_xscale("log")
+        axes.set_yscale("log")
+        axes.set_xlim(floor, top)
+        axes.set_ylim(floor, top)
+        axes.set_facecolor("#1f1f3a")
+        axes.set_xlabel(f"{name} protection level [m]")
+        axes.set_ylabel(f"{name} position error [m]")
+        axes.set_title(f"{name} ({n} rows; alert limit {alert_limit:g} m)")
+    figure.suptitle(title)
     return _save(figure, path)

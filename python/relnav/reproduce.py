@@ -17,7 +17,8 @@ For every log listed in ``DIR/MANIFEST.yaml`` (the format of
    smoother over the manifest's window with the paper's error definition
    (:func:`relnav.evaluate.evaluate`: truth − estimate, the estimate
    interpolated to every truth row);
-5. draw the 3D path with truth and the error per axis over time.
+5. draw the 3D path with truth, the error per axis over time, and the
+   filter's Stanford plot (error against protection level).
 
 It writes ``OUT/results.json`` (DESIGN.md: ``{"logs": {NAME: {"onboard":
 EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
@@ -321,6 +322,29 @@ def _report(
         )
     lines += [
         "",
+        "## Integrity",
+        "",
+        (
+            "Over the same windows: NEES (3 dof; 95% band of a consistent filter in brackets), the "
+            "rows whose horizontal error exceeds the horizontal protection level or whose vertical "
+            "error exceeds the vertical one (integrity risk 1e-3 each), and the median protection "
+            "levels against the actual 99.9% errors (Stanford plots: "
+            "`figures/NAME_stanford.png`)."
+        ),
+        "",
+        (
+            "| log | filter NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] | "
+            "smoother NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        cells = []
+        for key in ("filter", "smoother"):
+            cells += _integrity_cells(r.evals[key])
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
         (
             "One engine configuration for every log (`relnav/data/icra2018.yaml`); per log only "
             "the manifest's facts differ (responder set, attitude convention, window)."
@@ -362,7 +386,25 @@ def _report(
     return "\n".join(lines)
 
 
-def _filter_only(config_json: str, streams: Mapping[str, np.ndarray]) -> tuple[np.ndarray, list[str]]:
+def _integrity_cells(result: Mapping[str, Any]) -> list[str]:
+    """NEES, error > PL share, HPL and VPL against the 99.9% errors, as table cells."""
+    nees = result.get("nees_mean")
+    band = result.get("nees_band")
+    nees_cell = "–" if nees is None else f"{nees:.2f} [{band[0]:.2f}, {band[1]:.2f}]"
+    integrity = result.get("integrity") or {}
+    if integrity.get("pl_exceeded") is None:
+        return [nees_cell, "–", "–", "–"]
+    return [
+        nees_cell,
+        f"{100.0 * integrity['pl_exceeded_share']:.2f}%",
+        f"{integrity['hpl_median']:.3f} / {integrity['horizontal_error_999']:.3f}",
+        f"{integrity['vpl_median']:.3f} / {integrity['vertical_error_999']:.3f}",
+    ]
+
+
+def _filter_only(
+    config_json: str, streams: Mapping[str, np.ndarray]
+) -> tuple[np.ndarray, list[str]]:
     core = _core()
     est, _ = core.run_batch(config_json, dict(streams))
     return np.asarray(est), list(core.ESTIMATE_COLUMNS)
@@ -434,4 +476,16 @@ def _figures(result: LogResult, folder: Path) -> list[Path]:
     figure.tight_layout()
     figure.savefig(error_png, dpi=110)
     plt.close(figure)
-    return [path_png, error_png]
+    written = [path_png, error_png]
+    values, columns = result.estimates["filter"]
+    if "hpl" in columns:
+        from relnav.integrity import integrity_rows
+        from relnav.plots import plot_stanford
+
+        stanford_png = folder / f"{result.name}_stanford.png"
+        rows = integrity_rows(values, columns, truth[in_window])
+        plot_stanford(
+            rows, stanford_png, f"{result.name}: filter, window {window[0]:g}–{window[1]:g} s"
+        )
+        written.append(stanford_png)
+    return written

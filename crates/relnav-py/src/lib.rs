@@ -17,11 +17,23 @@ use pyo3::types::PyDict;
 
 use json::{parse_config, parse_sim};
 use relnav::event::{Event, Sensor};
-use relnav::fusion::{Counters, Engine, ESTIMATE_COLUMNS};
+use relnav::fusion::{Counters, Engine, IntegrityCounters, ESTIMATE_COLUMNS};
 use relnav::Config;
 
-fn counters_dict<'py>(py: Python<'py>, counters: &Counters) -> PyResult<Bound<'py, PyDict>> {
+/// Per-sensor counters, and under `"integrity"` what the hypothesis bank and
+/// the fault monitor did.
+fn counters_dict<'py>(
+    py: Python<'py>,
+    counters: &Counters,
+    integrity: &IntegrityCounters,
+) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new_bound(py);
+    let i = PyDict::new_bound(py);
+    i.set_item("ambiguous_starts", integrity.ambiguous_starts)?;
+    i.set_item("hypotheses_pruned", integrity.hypotheses_pruned)?;
+    i.set_item("monitor_alarms", integrity.monitor_alarms)?;
+    i.set_item("monitor_inflations", integrity.monitor_inflations)?;
+    i.set_item("monitor_restarts", integrity.monitor_restarts)?;
     for sensor in Sensor::ALL {
         let c = counters.get(sensor);
         let d = PyDict::new_bound(py);
@@ -32,6 +44,7 @@ fn counters_dict<'py>(py: Python<'py>, counters: &Counters) -> PyResult<Bound<'p
         d.set_item("skipped", c.skipped)?;
         out.set_item(sensor.name(), d)?;
     }
+    out.set_item("integrity", i)?;
     Ok(out)
 }
 
@@ -46,7 +59,7 @@ fn sensor_of(name: &str) -> PyResult<Sensor> {
 }
 
 /// Runs a whole log: `streams` maps stream names to float64 arrays (n, k)
-/// in the log format's columns. Returns (estimate rows (m, 20), counters).
+/// in the log format's columns. Returns (estimate rows (m, len(ESTIMATE_COLUMNS)), counters).
 #[pyfunction]
 fn run_batch<'py>(
     py: Python<'py>,
@@ -61,7 +74,10 @@ fn run_batch<'py>(
     let m = result.rows.len();
     let flat: Vec<f64> = result.rows.iter().flatten().copied().collect();
     let rows = PyArray1::from_vec_bound(py, flat).reshape([m, ESTIMATE_COLUMNS.len()])?;
-    Ok((rows.into_any(), counters_dict(py, &result.counters)?))
+    Ok((
+        rows.into_any(),
+        counters_dict(py, &result.counters, &result.integrity)?,
+    ))
 }
 
 /// Engine events of the log streams (`name -> (n, k)` float64 arrays).
@@ -99,7 +115,7 @@ fn rows_array<'py>(py: Python<'py>, rows: &[relnav::EstimateRow]) -> PyResult<Bo
 
 /// Runs a whole log forward through the filter and backward through the RTS
 /// smoother (kinematic motion model only; `relnav::smoother`). Returns
-/// (filtered rows (m, 20), smoothed rows (m, 20) at the same times, counters).
+/// (filtered rows, smoothed rows at the same times, counters).
 #[pyfunction]
 fn run_batch_smoothed<'py>(
     py: Python<'py>,
@@ -114,7 +130,7 @@ fn run_batch_smoothed<'py>(
     Ok((
         rows_array(py, &result.filtered)?,
         rows_array(py, &result.smoothed)?,
-        counters_dict(py, &result.counters)?,
+        counters_dict(py, &result.counters, &result.integrity)?,
     ))
 }
 
@@ -154,7 +170,7 @@ impl Estimator {
         self.engine.flush();
     }
 
-    /// The latest estimate row (20 values), or None before initialisation.
+    /// The latest estimate row (`ESTIMATE_COLUMNS`), or None before initialisation.
     fn estimate<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
         self.engine
             .estimate()
@@ -163,7 +179,7 @@ impl Estimator {
 
     /// Per-sensor counters.
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        counters_dict(py, self.engine.counters())
+        counters_dict(py, self.engine.counters(), self.engine.integrity())
     }
 
     /// True once the filter has started.
@@ -348,7 +364,7 @@ fn fault_scenarios<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
 }
 
 /// Simulates fault scenario `name` with `seed`, runs the estimator on its
-/// events in arrival order; returns (estimate rows (m, 20), truth (n, 11),
+/// events in arrival order; returns (estimate rows (m, len(ESTIMATE_COLUMNS)), truth (n, 11),
 /// counters, restarts).
 /// (estimate rows, truth rows, counters, restarts) of a fault run.
 type FaultRun<'py> = (
@@ -381,7 +397,7 @@ fn run_fault_scenario<'py>(py: Python<'py>, name: &str, seed: u64) -> PyResult<F
     Ok((
         rows,
         truth.into_any(),
-        counters_dict(py, &result.counters)?,
+        counters_dict(py, &result.counters, &result.integrity)?,
         restarts,
     ))
 }

@@ -3,7 +3,7 @@
 
 use crate::config::{Config, ConfigError};
 use crate::event::Event;
-use crate::fusion::{estimate_row, Counters, Engine, EstimateRow};
+use crate::fusion::{estimate_row, Counters, Engine, EstimateRow, IntegrityCounters};
 
 /// The result of a batch run.
 #[derive(Clone, Debug)]
@@ -12,6 +12,8 @@ pub struct BatchResult {
     pub rows: Vec<EstimateRow>,
     /// Per-sensor counters.
     pub counters: Counters,
+    /// What the hypothesis bank and the fault monitor did.
+    pub integrity: IntegrityCounters,
 }
 
 /// Runs `events` (any order; sorted here) through a fresh engine and samples
@@ -48,5 +50,6 @@ pub fn run(config: Config, mut events: Vec<Event>) -> Result<BatchResult, Config
     Ok(BatchResult {
         rows,
         counters: *engine.counters(),
+        integrity: *engine.integrity(),
     })
 }

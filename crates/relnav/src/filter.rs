@@ -168,6 +168,12 @@ pub struct Ekf {
     /// Only the first `active_dim` error states take part in propagation and
     /// updates; the covariance of the others is zero (switched-off blocks).
     pub active_dim: usize,
+    /// Sum of the log-likelihoods `ln N(ν; 0, S)` of every measurement
+    /// offered since the filter was made (fused or gated; the normalised
+    /// innovation squared capped at the gate, so one outlier costs what
+    /// any rejected measurement costs). The weight of this filter in a
+    /// Gaussian-sum bank.
+    pub log_likelihood: f64,
 }
 
 impl Ekf {
@@ -177,6 +183,7 @@ impl Ekf {
             x,
             p,
             active_dim: ERR_DIM,
+            log_likelihood: 0.0,
         }
     }
 
@@ -252,6 +259,10 @@ impl Ekf {
         if !nis.is_finite() {
             return Outcome::Invalid;
         }
+        let l = chol.l_dirty();
+        let log_det: f64 = (0..M).map(|i| 2.0 * l[(i, i)].ln()).sum();
+        self.log_likelihood -=
+            0.5 * (nis.min(gate) + log_det + M as f64 * (std::f64::consts::TAU).ln());
         if nis > gate {
             return Outcome::Gated(nis);
         }

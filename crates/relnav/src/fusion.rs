@@ -22,7 +22,7 @@ use crate::config::{Config, ConfigError, FlowModel, MotionModel, RobustKind};
 use crate::event::{Event, Measurement, Sensor};
 use crate::filter::{Ekf, Outcome, RobustLoss};
 use crate::gating::chi2_threshold;
-use crate::init::{multilaterate, BurstRange, HeightPrior, Priors, BURST_CAPACITY};
+use crate::init::{multilaterate_all, BurstRange, HeightPrior, Priors, BURST_CAPACITY, MAX_STARTS};
 use crate::math::{exp_so3, log_so3, quat_from_wxyz, yaw_rotation};
 use crate::models::imu::{ImuNoise, RandomWalks};
 use crate::models::kinematic::KinematicNoise;
@@ -35,15 +35,55 @@ use crate::models::{
 use crate::rig::Rig;
 use crate::state::{idx, ErrCov, NominalState};
 
-/// Column names of an estimate row (DESIGN.md's estimate file).
-pub const ESTIMATE_COLUMNS: [&str; 20] = [
+/// Column names of an estimate row (the log format's estimate file).
+pub const ESTIMATE_COLUMNS: [&str; 22] = [
     "t", "px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "var_px", "var_py", "var_pz",
-    "var_vx", "var_vy", "var_vz", "cov_pxpy", "cov_pxpz", "cov_pypz",
+    "var_vx", "var_vy", "var_vz", "cov_pxpy", "cov_pxpz", "cov_pypz", "hpl", "vpl",
 ];
 
 /// One estimate: see [`ESTIMATE_COLUMNS`]; `p_tb_w` (m), `v_tb_w` (m/s),
-/// `q_wb` (w-first), then position and velocity covariance terms.
-pub type EstimateRow = [f64; 20];
+/// `q_wb` (w-first), position and velocity covariance terms, then the
+/// horizontal and vertical protection levels (m) at [`INTEGRITY_RISK`].
+pub type EstimateRow = [f64; ESTIMATE_COLUMNS.len()];
+
+/// Probability, per row and per direction (horizontal, vertical), that the
+/// position error exceeds its protection level while the covariance is
+/// right.
+pub const INTEGRITY_RISK: f64 = 1.0e-3;
+/// `√(−2 ln INTEGRITY_RISK)`: a 2D Gaussian error leaves the circle of this
+/// many σ of its largest axis with probability at most [`INTEGRITY_RISK`].
+pub const HPL_SIGMAS: f64 = 3.716_922_188_849_838;
+/// `Φ⁻¹(1 − INTEGRITY_RISK / 2)`: a 1D Gaussian error exceeds this many σ
+/// in magnitude with probability [`INTEGRITY_RISK`].
+pub const VPL_SIGMAS: f64 = 3.290_526_731_491_926;
+
+/// A hypothesis of the bank whose likelihood falls this far (natural log)
+/// below the best's is decided against...
+pub const PRUNE_LOG_RATIO: f64 = 13.8;
+/// ... once it has stayed that far below for this long, s: a window of
+/// evidence, not one unlucky measurement.
+pub const PRUNE_HOLD: f64 = 1.0;
+/// Smallest weight of a live hypothesis in the output mixture,
+/// `4 / HPL_SIGMAS²`: after normalisation the weaker of two far-apart
+/// hypotheses keeps `w = 1 / (1 + HPL_SIGMAS² / 4)`, at which the
+/// moment-matched mean and covariance hold its mean at `√((1 − w) / w) =
+/// HPL_SIGMAS / 2` σ: half the protection level, the other half left for
+/// its own error. Likelihood ratios decide the pruning; until they do, no
+/// live hypothesis is left outside the output.
+const MIXTURE_WEIGHT_FLOOR: f64 = 4.0 / (HPL_SIGMAS * HPL_SIGMAS);
+/// Two hypotheses whose positions are closer than this are one, m.
+const MERGE_DISTANCE: f64 = 0.1;
+/// Span of one window of the fault monitor, s.
+pub const MONITOR_WINDOW: f64 = 2.0;
+/// False-alarm probability of the fault monitor's χ² test per window.
+pub const MONITOR_FALSE_ALARM: f64 = 1.0e-3;
+/// A window holding fewer degrees of freedom than this is not tested.
+const MONITOR_MIN_DOF: f64 = 10.0;
+/// The monitor inflates the covariance at most this many times per alarm.
+const MONITOR_MAX_INFLATION: f64 = 100.0;
+/// After this many alarms in consecutive windows the monitor restarts the
+/// filter: inflating has not made it consistent.
+pub const MONITOR_RESTART_AFTER: u32 = 5;
 
 /// Ranges longer than this are invalid, m.
 pub const MAX_RANGE: f64 = 1000.0;
@@ -122,6 +162,61 @@ impl Counters {
 
     fn get_mut(&mut self, sensor: Sensor) -> &mut SensorCounters {
         &mut self.0[sensor.index()]
+    }
+}
+
+/// What the start's hypothesis bank and the fault monitor did in a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct IntegrityCounters {
+    /// Starts (and restarts) that found more than one well-supported
+    /// position and ran a bank of hypotheses.
+    pub ambiguous_starts: u64,
+    /// Hypotheses dropped because the evidence decided against them (or
+    /// their ranges kept failing the gate, or they merged with another).
+    pub hypotheses_pruned: u64,
+    /// Windows whose innovations failed the monitor's χ² test.
+    pub monitor_alarms: u64,
+    /// Covariance inflations made by the monitor.
+    pub monitor_inflations: u64,
+    /// Restarts ordered by the monitor.
+    pub monitor_restarts: u64,
+}
+
+/// One hypothesis of the Gaussian-sum bank: every part of the engine's
+/// state that the fusion changes per filter. The engine's own fields hold
+/// the primary hypothesis; an alternative is swapped in to fuse an event
+/// with the same code.
+#[derive(Clone, Debug)]
+struct Hypothesis {
+    ekf: Ekf,
+    t_state: f64,
+    baro_started: bool,
+    yaw_offset_active: bool,
+    bias_hold_from: Option<Vector3<f64>>,
+    uwb_gated_history: u64,
+    /// Since when its likelihood has been [`PRUNE_LOG_RATIO`] below the best's.
+    weak_since: Option<f64>,
+    failed: bool,
+}
+
+/// The fault monitor's running window: sums of the normalised innovations
+/// squared of every fused measurement and of their degrees of freedom.
+#[derive(Clone, Copy, Debug)]
+struct Monitor {
+    from: f64,
+    nis: f64,
+    dof: f64,
+    alarms_in_row: u32,
+}
+
+impl Default for Monitor {
+    fn default() -> Self {
+        Self {
+            from: f64::NAN,
+            nis: 0.0,
+            dof: 0.0,
+            alarms_in_row: 0,
+        }
     }
 }
 
@@ -210,6 +305,17 @@ pub struct Engine {
     /// Keep [`Engine::last_prior`] up to date (for smoothers; off by default).
     record_priors: bool,
     last_prior: Option<(f64, Ekf)>,
+    /// The alternatives to the primary hypothesis (empty unless the start
+    /// was ambiguous; capacity reserved when the engine is built).
+    bank: Vec<Hypothesis>,
+    /// Since when the primary has been decisively weaker than the best.
+    primary_weak_since: Option<f64>,
+    /// An alternative is swapped in and being fused.
+    running_alternative: bool,
+    /// The alternative being fused has failed (a restart it asked for).
+    alternative_failed: bool,
+    monitor: Monitor,
+    integrity: IntegrityCounters,
 }
 
 fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
@@ -319,6 +425,12 @@ impl Engine {
             bias_hold_from: None,
             record_priors: false,
             last_prior: None,
+            bank: Vec::with_capacity(MAX_STARTS),
+            primary_weak_since: None,
+            running_alternative: false,
+            alternative_failed: false,
+            monitor: Monitor::default(),
+            integrity: IntegrityCounters::default(),
         })
     }
 
@@ -351,6 +463,21 @@ impl Engine {
     /// ranges kept failing the gate.
     pub fn restarts(&self) -> u32 {
         self.restarts
+    }
+
+    /// What the hypothesis bank and the fault monitor did.
+    pub fn integrity(&self) -> &IntegrityCounters {
+        &self.integrity
+    }
+
+    /// How many hypotheses are live: 1 once the start is decided (0 before
+    /// the start).
+    pub fn hypotheses(&self) -> usize {
+        if self.initialized {
+            1 + self.bank.len()
+        } else {
+            0
+        }
     }
 
     /// The nominal state, for an embedding that must correct it from outside
@@ -430,10 +557,16 @@ impl Engine {
         }
     }
 
-    /// The current estimate row, or `None` before initialisation.
+    /// The current estimate row, or `None` before initialisation: while
+    /// the start is ambiguous, of the bank's moment-matched mixture.
     pub fn estimate(&self) -> Option<EstimateRow> {
-        self.initialized
-            .then(|| estimate_row(self.t_state, &self.ekf))
+        self.initialized.then(|| {
+            if self.bank.is_empty() {
+                estimate_row(self.t_state, &self.ekf)
+            } else {
+                estimate_row(self.t_state, &self.mixture())
+            }
+        })
     }
 
     fn insert_sorted(&mut self, event: Event) {
@@ -461,13 +594,29 @@ impl Engine {
             self.restart();
         }
         let sensor = event.measurement.sensor();
+        if self.initialized && !self.bank.is_empty() {
+            self.fuse_alternatives(&event);
+        }
         let outcome = self.dispatch(&event);
         if self.initialized && !self.filter_is_sane() {
             // The last resort behind every input check: a state or
             // covariance that is no longer finite is thrown away and the
-            // filter restarts from the next burst of ranges.
-            self.restart();
-            self.carried = None;
+            // filter restarts from the next burst of ranges (or the bank's
+            // next hypothesis takes over).
+            if self.bank.is_empty() {
+                self.restart();
+                self.carried = None;
+            } else {
+                self.reject_primary();
+            }
+        }
+        if self.initialized {
+            if let Outcome::Fused(nis) = outcome {
+                self.monitor_add(sensor, nis);
+            }
+            if !self.bank.is_empty() {
+                self.review_bank();
+            }
         }
         let counter = self.counters.get_mut(sensor);
         match outcome {
@@ -476,9 +625,244 @@ impl Engine {
             Outcome::Invalid => counter.invalid += 1,
             Outcome::Skipped => counter.skipped += 1,
         }
-        if self.initialized && matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
-            observer(self.t_state, &self.ekf);
+        if self.initialized && self.record_priors && !self.bank.is_empty() {
+            // The hypotheses' priors have no one Gaussian the mixture came
+            // from: a smoother sees the step as carrying no update.
+            self.last_prior = Some((self.t_state, self.mixture()));
         }
+        if self.initialized && matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
+            if self.bank.is_empty() {
+                observer(self.t_state, &self.ekf);
+            } else {
+                observer(self.t_state, &self.mixture());
+            }
+        }
+    }
+
+    /// Exchanges the primary hypothesis (the engine's own fields) with `h`.
+    fn swap_hypothesis(&mut self, h: &mut Hypothesis) {
+        std::mem::swap(&mut self.ekf, &mut h.ekf);
+        std::mem::swap(&mut self.t_state, &mut h.t_state);
+        std::mem::swap(&mut self.baro_started, &mut h.baro_started);
+        std::mem::swap(&mut self.yaw_offset_active, &mut h.yaw_offset_active);
+        std::mem::swap(&mut self.bias_hold_from, &mut h.bias_hold_from);
+        std::mem::swap(&mut self.uwb_gated_history, &mut h.uwb_gated_history);
+        std::mem::swap(&mut self.primary_weak_since, &mut h.weak_since);
+    }
+
+    /// Fuses `event` into every alternative of the bank with the primary's
+    /// code: each is swapped in, the event dispatched, and swapped out,
+    /// with the inputs every hypothesis shares (the latest IMU sample,
+    /// target attitude, rangefinder, magnetometer and AHRS readings) put
+    /// back as they were, so the primary then sees the event as if it were
+    /// alone.
+    fn fuse_alternatives(&mut self, event: &Event) {
+        let shared = (
+            self.target,
+            self.last_imu,
+            self.latest_rangefinder,
+            self.latest_mag,
+            self.latest_attitude,
+        );
+        let mut bank = std::mem::take(&mut self.bank);
+        self.running_alternative = true;
+        for h in bank.iter_mut() {
+            self.swap_hypothesis(h);
+            self.alternative_failed = false;
+            self.dispatch(event);
+            let failed = self.alternative_failed || !self.filter_is_sane();
+            self.swap_hypothesis(h);
+            h.failed = failed;
+            (
+                self.target,
+                self.last_imu,
+                self.latest_rangefinder,
+                self.latest_mag,
+                self.latest_attitude,
+            ) = shared;
+        }
+        self.running_alternative = false;
+        let before = bank.len();
+        bank.retain(|h| !h.failed);
+        self.integrity.hypotheses_pruned += (before - bank.len()) as u64;
+        self.bank = bank;
+    }
+
+    /// Drops the primary hypothesis; the most likely alternative takes its
+    /// place.
+    fn reject_primary(&mut self) {
+        let Some(k) = (0..self.bank.len()).max_by(|&a, &b| {
+            let (la, lb) = (
+                self.bank[a].ekf.log_likelihood,
+                self.bank[b].ekf.log_likelihood,
+            );
+            la.total_cmp(&lb)
+        }) else {
+            return;
+        };
+        let mut h = self.bank.swap_remove(k);
+        self.swap_hypothesis(&mut h);
+        self.integrity.hypotheses_pruned += 1;
+    }
+
+    /// Prunes the hypotheses the evidence has decided against (their
+    /// likelihood [`PRUNE_LOG_RATIO`] below the best's for [`PRUNE_HOLD`]),
+    /// and those that have converged onto a more likely one.
+    fn review_bank(&mut self) {
+        let t = self.t_state;
+        let best = self
+            .bank
+            .iter()
+            .map(|h| h.ekf.log_likelihood)
+            .fold(self.ekf.log_likelihood, f64::max);
+        let decided = |weak_since: &mut Option<f64>, ll: f64| {
+            if best - ll > PRUNE_LOG_RATIO {
+                let since = *weak_since.get_or_insert(t);
+                t - since >= PRUNE_HOLD
+            } else {
+                *weak_since = None;
+                false
+            }
+        };
+        for h in self.bank.iter_mut() {
+            h.failed = decided(&mut h.weak_since, h.ekf.log_likelihood);
+        }
+        // One place, two filters: keep the more likely.
+        for a in 0..self.bank.len() {
+            let near_primary =
+                (self.bank[a].ekf.x.p_tb_w - self.ekf.x.p_tb_w).norm() < MERGE_DISTANCE;
+            if near_primary && self.bank[a].ekf.log_likelihood <= self.ekf.log_likelihood {
+                self.bank[a].failed = true;
+            }
+            for b in 0..self.bank.len() {
+                let (ha, hb) = (&self.bank[a], &self.bank[b]);
+                if a != b
+                    && !hb.failed
+                    && (ha.ekf.x.p_tb_w - hb.ekf.x.p_tb_w).norm() < MERGE_DISTANCE
+                    && (ha.ekf.log_likelihood, a) < (hb.ekf.log_likelihood, b)
+                {
+                    self.bank[a].failed = true;
+                }
+            }
+        }
+        let before = self.bank.len();
+        self.bank.retain(|h| !h.failed);
+        self.integrity.hypotheses_pruned += (before - self.bank.len()) as u64;
+        let mut weak_since = self.primary_weak_since;
+        let primary_decided = decided(&mut weak_since, self.ekf.log_likelihood);
+        self.primary_weak_since = weak_since;
+        let primary_merged = self.bank.iter().any(|h| {
+            (h.ekf.x.p_tb_w - self.ekf.x.p_tb_w).norm() < MERGE_DISTANCE
+                && h.ekf.log_likelihood > self.ekf.log_likelihood
+        });
+        if primary_decided || primary_merged {
+            self.reject_primary();
+        }
+    }
+
+    /// The bank's Gaussian sum collapsed to one Gaussian with the same mean
+    /// and covariance (moment matching), the weights normalised from the
+    /// hypotheses' likelihoods; the error states measured from the primary.
+    fn mixture(&self) -> Ekf {
+        let best = self
+            .bank
+            .iter()
+            .map(|h| h.ekf.log_likelihood)
+            .fold(self.ekf.log_likelihood, f64::max);
+        let members = std::iter::once(&self.ekf).chain(self.bank.iter().map(|h| &h.ekf));
+        let mut weights = [0.0f64; MAX_STARTS + 1];
+        let mut deltas = [crate::state::ErrVec::zeros(); MAX_STARTS + 1];
+        let mut total = 0.0;
+        let mut dim = 0;
+        for (k, ekf) in members.clone().enumerate().take(MAX_STARTS + 1) {
+            weights[k] = (ekf.log_likelihood - best).exp();
+            total += weights[k];
+            deltas[k] = crate::smoother::difference(&ekf.x, &self.ekf.x);
+            dim = dim.max(ekf.active_dim);
+        }
+        let count = (1 + self.bank.len()).min(MAX_STARTS + 1);
+        // A live hypothesis is not yet decided against: its weight is kept
+        // at a floor that keeps its mean inside the output's protection
+        // level (and 99.9% ellipsoid), so the output never picks one.
+        let mut floored = 0.0;
+        for w in weights.iter_mut().take(count) {
+            *w = (*w / total).max(MIXTURE_WEIGHT_FLOOR);
+            floored += *w;
+        }
+        let mut mean = crate::state::ErrVec::zeros();
+        for k in 0..count {
+            weights[k] /= floored;
+            mean += deltas[k] * weights[k];
+        }
+        let mut p = ErrCov::zeros();
+        for (k, ekf) in members.enumerate().take(count) {
+            let d = deltas[k] - mean;
+            p += (ekf.p + d * d.transpose()) * weights[k];
+        }
+        let mut x = self.ekf.x.clone();
+        x.inject(&mean);
+        let mut out = Ekf::new(x, p);
+        out.active_dim = dim;
+        out.log_likelihood = best;
+        out
+    }
+
+    /// Adds a fused measurement's normalised innovation squared to the
+    /// monitor's window; at the window's end, tests the window's sum
+    /// against the χ² quantile of its degrees of freedom at
+    /// [`MONITOR_FALSE_ALARM`]. On an alarm the covariance is inflated by
+    /// the window's ratio of the sum to its degrees of freedom (the factor
+    /// that would have made it consistent); after
+    /// [`MONITOR_RESTART_AFTER`] alarms in a row the filter restarts.
+    fn monitor_add(&mut self, sensor: Sensor, nis: f64) {
+        let dof = match sensor {
+            Sensor::Uwb | Sensor::Rangefinder | Sensor::Baro => 1.0,
+            Sensor::Flow => match self.settings.flow_model {
+                FlowModel::Full => 2.0,
+                FlowModel::Augmented => 3.0,
+            },
+            Sensor::Mag | Sensor::Attitude => 3.0,
+            _ => return,
+        };
+        let t = self.t_state;
+        if !(self.monitor.from.is_finite() && t >= self.monitor.from) {
+            self.monitor = Monitor {
+                from: t,
+                ..Monitor::default()
+            };
+        }
+        self.monitor.nis += nis;
+        self.monitor.dof += dof;
+        if t - self.monitor.from < MONITOR_WINDOW {
+            return;
+        }
+        let (sum, dof) = (self.monitor.nis, self.monitor.dof);
+        let mut alarms_in_row = 0;
+        if dof >= MONITOR_MIN_DOF
+            && sum > chi2_threshold(dof.round() as usize, 1.0 - MONITOR_FALSE_ALARM)
+        {
+            self.integrity.monitor_alarms += 1;
+            alarms_in_row = self.monitor.alarms_in_row + 1;
+            if alarms_in_row >= MONITOR_RESTART_AFTER && self.bank.is_empty() {
+                self.integrity.monitor_restarts += 1;
+                self.restart();
+                self.monitor = Monitor::default();
+                return;
+            }
+            let factor = (sum / dof).min(MONITOR_MAX_INFLATION);
+            let dim = self.ekf.active_dim;
+            for r in 0..dim {
+                for c in 0..dim {
+                    self.ekf.p[(r, c)] *= factor;
+                }
+            }
+            self.integrity.monitor_inflations += 1;
+        }
+        self.monitor = Monitor {
+            from: t,
+            alarms_in_row,
+            ..Monitor::default()
+        };
     }
 
     fn filter_is_sane(&self) -> bool {
@@ -814,7 +1198,11 @@ impl Engine {
             self.uwb_gated_history = (self.uwb_gated_history << 1) | u64::from(gated);
             let limit = self.settings.restart_after;
             if limit > 0 && self.uwb_gated_history.count_ones() >= limit {
-                self.restart();
+                if self.bank.is_empty() || self.running_alternative {
+                    self.restart();
+                } else {
+                    self.reject_primary();
+                }
             }
         }
         outcome
@@ -824,6 +1212,14 @@ impl Engine {
     /// from multilateration on the next burst of ranges; sensor biases and
     /// offsets are carried over (they change slowly and are still good).
     fn restart(&mut self) {
+        if self.running_alternative {
+            // An alternative of the bank asks to restart: it is dropped.
+            self.alternative_failed = true;
+            return;
+        }
+        self.bank.clear();
+        self.primary_weak_since = None;
+        self.monitor = Monitor::default();
         self.restarts += 1;
         self.uwb_gated_history = 0;
         self.carried = Some(self.ekf.clone());
@@ -936,13 +1332,45 @@ impl Engine {
             height,
             yaw_sigma: heading_known.then_some(self.config.initial.yaw_sigma),
         };
-        let Some(start) = multilaterate(&ranges, &q_ref, &priors) else {
+        let starts = multilaterate_all(&ranges, &q_ref, &priors);
+        let Some(best) = starts.first() else {
             return;
         };
-        if start.rms_residual > INIT_MAX_RMS || start.inlier_fraction < INIT_MIN_INLIERS {
+        if best.rms_residual > INIT_MAX_RMS || best.inlier_fraction < INIT_MIN_INLIERS {
             return;
         }
-        self.start(t, &start, q_ref);
+        // Every other well-supported minimum becomes a hypothesis of the
+        // bank, started exactly as the best is (each from the same carried
+        // biases), then swapped out; the best starts last, as the primary.
+        let carried = self.carried.clone();
+        let (baro_started, yaw_offset_active) = (self.baro_started, self.yaw_offset_active);
+        self.bank.clear();
+        for alternative in starts.iter().skip(1).take(MAX_STARTS - 1) {
+            if alternative.rms_residual > INIT_MAX_RMS
+                || alternative.inlier_fraction < INIT_MIN_INLIERS
+            {
+                continue;
+            }
+            self.carried = carried.clone();
+            self.start(t, alternative, q_ref);
+            let mut h = Hypothesis {
+                ekf: Ekf::new(NominalState::default(), ErrCov::zeros()),
+                t_state: t,
+                baro_started,
+                yaw_offset_active,
+                bias_hold_from: None,
+                uwb_gated_history: 0,
+                weak_since: None,
+                failed: false,
+            };
+            self.swap_hypothesis(&mut h);
+            self.bank.push(h);
+        }
+        if !self.bank.is_empty() {
+            self.integrity.ambiguous_starts += 1;
+        }
+        self.carried = carried;
+        self.start(t, best, q_ref);
     }
 
     fn start(&mut self, t: f64, start: &crate::init::Start, q_ref: UnitQuaternion<f64>) {
@@ -1045,6 +1473,9 @@ impl Engine {
         self.ekf.active_dim = self.active_dim();
         self.t_state = t;
         self.initialized = true;
+        self.uwb_gated_history = 0;
+        self.primary_weak_since = None;
+        self.monitor = Monitor::default();
         self.burst_len = 0;
         if let Some((_, gyro_b, accel_b)) = self.last_imu {
             self.last_imu = Some((t, gyro_b, accel_b));
@@ -1052,11 +1483,29 @@ impl Engine {
     }
 }
 
+/// Horizontal and vertical protection levels of a position covariance
+/// (m): [`HPL_SIGMAS`] times the σ of the horizontal covariance's major
+/// axis, [`VPL_SIGMAS`] times the vertical σ.
+pub fn protection_levels(p: &ErrCov) -> (f64, f64) {
+    let (a, b, c) = (
+        p[(idx::POS, idx::POS)],
+        p[(idx::POS, idx::POS + 1)],
+        p[(idx::POS + 1, idx::POS + 1)],
+    );
+    let major = 0.5 * (a + c) + (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    let vertical = p[(idx::POS + 2, idx::POS + 2)];
+    (
+        HPL_SIGMAS * major.max(0.0).sqrt(),
+        VPL_SIGMAS * vertical.max(0.0).sqrt(),
+    )
+}
+
 /// The estimate row of a filter at time `t`.
 pub fn estimate_row(t: f64, ekf: &Ekf) -> EstimateRow {
     let x = &ekf.x;
     let p = &ekf.p;
     let (pi, vi) = (idx::POS, idx::VEL);
+    let (hpl, vpl) = protection_levels(p);
     [
         t,
         x.p_tb_w.x,
@@ -1078,6 +1527,8 @@ pub fn estimate_row(t: f64, ekf: &Ekf) -> EstimateRow {
         p[(pi, pi + 1)],
         p[(pi, pi + 2)],
         p[(pi + 1, pi + 2)],
+        hpl,
+        vpl,
     ]
 }
 

@@ -77,6 +77,10 @@ pub struct Start {
     /// slot): a biased burst moves the start by `A Δ`, so its error is
     /// correlated with the biases, `Cov[δp, δΔ] = −A Σ_Δ`.
     pub bias_sensitivity: SMatrix<f64, 4, MAX_BIAS_PAIRS>,
+    /// Sum of the inlier ranges' squared residuals, m².
+    pub sum_sq: f64,
+    /// How many of the burst's ranges are inliers.
+    pub inliers: usize,
 }
 
 fn residual_and_gradient<'a>(
@@ -213,16 +217,50 @@ fn gauss_newton(
     (p, yaw)
 }
 
+/// Most minima [`multilaterate_all`] returns.
+pub const MAX_STARTS: usize = 4;
+/// Two minima are one when their positions are closer than this, m...
+const MIN_SEPARATION: f64 = 0.3;
+/// ... or within this Mahalanobis distance under their summed covariances.
+const MIN_SEPARATION_SIGMAS: f64 = 3.0;
+/// A minimum is well supported when the burst's likelihood ratio against
+/// the best is no more than e^(this/2): 1000 to 1.
+const SUPPORT_CHI2: f64 = 13.8;
+/// Range σ the support test assumes at least, m: the ranges' unmodelled
+/// biases (antenna pattern, multipath) of a few centimetres must not make
+/// a burst decide between two minima it cannot tell apart.
+const SUPPORT_SIGMA: f64 = 0.05;
+
 /// Solves for position and yaw from a burst, or `None` when the burst cannot
-/// determine them (fewer than four ranges or three distinct pairs).
+/// determine them (fewer than four ranges or three distinct pairs): the best
+/// of [`multilaterate_all`].
 pub fn multilaterate(
     burst: &[BurstRange],
     q_ref: &UnitQuaternion<f64>,
     priors: &Priors,
 ) -> Option<Start> {
+    multilaterate_all(burst, q_ref, priors).into_iter().next()
+}
+
+/// Every well-supported minimum of the burst's cost, best first (at most
+/// [`MAX_STARTS`]; empty when the burst cannot determine position and yaw).
+///
+/// Two responders leave the MAV on a circle around their baseline; a height
+/// cuts it in two points, mirror images across the vertical plane through
+/// the baseline, which only the antennas' lever arms (a fraction of a metre
+/// against metres of range) tell apart. A burst of a few tenths of a second
+/// cannot decide between them, so both are returned: a minimum is kept when
+/// it explains as many ranges as the best (within one) and its squared
+/// residuals exceed the best's by at most [`SUPPORT_CHI2`] range variances
+/// (σ the best's RMS residual, at least [`SUPPORT_SIGMA`]).
+pub fn multilaterate_all(
+    burst: &[BurstRange],
+    q_ref: &UnitQuaternion<f64>,
+    priors: &Priors,
+) -> Vec<Start> {
     let height = priors.height;
     if burst.len() < 4 {
-        return None;
+        return Vec::new();
     }
     let mut distinct = 0usize;
     for (k, b) in burst.iter().enumerate() {
@@ -234,7 +272,7 @@ pub fn multilaterate(
         }
     }
     if distinct < 3 {
-        return None;
+        return Vec::new();
     }
     let n = burst.len() as f64;
     let centre_w = burst
@@ -244,7 +282,8 @@ pub fn multilaterate(
         / n;
     let mean_range = burst.iter().map(|b| b.range).sum::<f64>() / n;
 
-    let mut best: Option<(f64, Vector3<f64>, f64)> = None;
+    let mut minima: Vec<(f64, Vector3<f64>, f64)> =
+        Vec::with_capacity(START_AZIMUTHS * START_ELEVATIONS.len() * START_YAWS);
     for ia in 0..START_AZIMUTHS {
         let azimuth = std::f64::consts::TAU * ia as f64 / START_AZIMUTHS as f64;
         for &elevation in &START_ELEVATIONS {
@@ -261,14 +300,60 @@ pub fn multilaterate(
                 let yaw = std::f64::consts::TAU * iy as f64 / START_YAWS as f64;
                 let (p, yaw) = gauss_newton(burst, q_ref, priors, p, yaw, huber_weight, 1e-6);
                 let cost = robust_cost(burst, q_ref, &p, yaw, priors);
-                if cost.is_finite() && best.is_none_or(|(c, _, _)| cost < c) {
-                    best = Some((cost, p, yaw));
+                if cost.is_finite() && p.iter().all(|c| c.is_finite()) {
+                    minima.push((cost, p, yaw));
                 }
             }
         }
     }
-    let (_, p, yaw) = best?;
-    // Refine on the inliers of the best start alone.
+    minima.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut starts: Vec<Start> = Vec::with_capacity(MAX_STARTS);
+    for &(_, p, yaw) in &minima {
+        if starts.len() == MAX_STARTS {
+            break;
+        }
+        // The grid's starts mostly fall into a few basins: skip those whose
+        // descent ended where a kept one is.
+        if starts
+            .iter()
+            .any(|s| (s.p_tb_w - p).norm() < MIN_SEPARATION)
+        {
+            continue;
+        }
+        let start = refine(burst, q_ref, priors, p, yaw);
+        let separate = starts.iter().all(|s| {
+            let d = s.p_tb_w - start.p_tb_w;
+            let cov =
+                s.covariance.fixed_view::<3, 3>(0, 0) + start.covariance.fixed_view::<3, 3>(0, 0);
+            let mahalanobis = cov
+                .try_inverse()
+                .map_or(f64::INFINITY, |inv| (d.transpose() * inv * d)[(0, 0)]);
+            d.norm() >= MIN_SEPARATION && mahalanobis >= MIN_SEPARATION_SIGMAS.powi(2)
+        });
+        if !separate {
+            continue;
+        }
+        if let Some(best) = starts.first() {
+            let sigma = best.rms_residual.max(SUPPORT_SIGMA);
+            let excess = (start.sum_sq - best.sum_sq) / (sigma * sigma);
+            if start.inliers + 1 < best.inliers || excess > SUPPORT_CHI2 {
+                continue;
+            }
+        }
+        starts.push(start);
+    }
+    starts
+}
+
+/// The minimum near `(p, yaw)` refined on its inliers, with its covariance.
+fn refine(
+    burst: &[BurstRange],
+    q_ref: &UnitQuaternion<f64>,
+    priors: &Priors,
+    p: Vector3<f64>,
+    yaw: f64,
+) -> Start {
+    let n = burst.len() as f64;
     let inlier = |r: f64| {
         if r.abs() <= INLIER_THRESHOLD {
             1.0
@@ -302,12 +387,14 @@ pub fn multilaterate(
     let bias_sensitivity =
         inverse.map_or_else(SMatrix::zeros, |inv| inv * bias_gradient / (sigma * sigma));
     let yaw = (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    Some(Start {
+    Start {
         p_tb_w: p,
         yaw,
         rms_residual: rms,
         inlier_fraction: inliers as f64 / n,
         covariance,
         bias_sensitivity,
-    })
+        sum_sq,
+        inliers,
+    }
 }

@@ -42,4 +42,6 @@ pub mod synthetic;
 
 pub use config::{Config, ConfigError};
 pub use event::{Event, Measurement, Sensor};
-pub use fusion::{Counters, Engine, EstimateRow, SensorCounters, ESTIMATE_COLUMNS};
+pub use fusion::{
+    Counters, Engine, EstimateRow, IntegrityCounters, SensorCounters, ESTIMATE_COLUMNS,
+};

@@ -214,6 +214,7 @@ pub fn run_with_restarts(scenario: &FaultScenario, seed: u64) -> (SimLog, BatchR
     let result = BatchResult {
         rows,
         counters: *engine.counters(),
+        integrity: *engine.integrity(),
     };
     let restarts = engine.restarts();
     (log, result, restarts)

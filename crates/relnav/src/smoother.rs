@@ -38,7 +38,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::config::{Config, ConfigError, MotionModel};
 use crate::event::Event;
 use crate::filter::Ekf;
-use crate::fusion::{estimate_row, Counters, Engine, EstimateRow};
+use crate::fusion::{estimate_row, Counters, Engine, EstimateRow, IntegrityCounters};
 use crate::math::log_so3;
 use crate::state::{idx, ErrCov, ErrVec, NominalState, ERR_DIM, MAX_BIAS_PAIRS};
 
@@ -246,6 +246,8 @@ pub struct SmoothedResult {
     pub smoothed: Vec<EstimateRow>,
     /// Per-sensor counters of the forward pass.
     pub counters: Counters,
+    /// What the forward pass's hypothesis bank and fault monitor did.
+    pub integrity: IntegrityCounters,
 }
 
 /// Why a smoothed run cannot be made.
@@ -305,6 +307,7 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
     }
 
     let counters = *engine.counters();
+    let integrity = *engine.integrity();
     let filtered = sample(
         recorder
             .steps
@@ -317,6 +320,7 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
         filtered,
         smoothed,
         counters,
+        integrity,
     })
 }
 
