@@ -219,10 +219,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
             starts=args.starts,
         )
-        print(f"{'scenario':<20}  {'rmse_3d':>8}  {'nees':>6}")
+        print(f"{'scenario':<20}  {'rmse_3d':>8}  {'nees':>6}  {'error > PL':>10}")
         for name, result in document["scenarios"].items():
             print(
                 f"{name:<20}  {result['rmse_3d']:8.3f}  {result.get('nees_mean', float('nan')):6.2f}"
+                f"  {_pl_share(result):>10}"
             )
     if args.data is not None:
         logs = reproduce(
@@ -270,6 +271,19 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         f"wrote {args.out / 'results.json'}; reports: {', '.join(str(args.out / r) for r in reports)}"
     )
     return 0
+
+
+def _pl_share(result: dict) -> str:
+    """The share of a scenario's rows (all seeds) whose error exceeds the PL."""
+    counts = [
+        (run["integrity"]["pl_exceeded"], run["integrity"]["n"])
+        for run in result.get("runs", [])
+        if (run.get("integrity") or {}).get("pl_exceeded") is not None
+    ]
+    if not counts:
+        return "–"
+    exceeded, n = (sum(values) for values in zip(*counts))
+    return f"{100.0 * exceeded / max(n, 1):.2f}%"
 
 
 def _smoothable(

@@ -327,7 +327,7 @@ def format_table(result: Mapping[str, Any]) -> str:
         integrity = result.get("integrity") or {}
         if integrity.get("pl_exceeded") is not None:
             lines.append(
-                f"protection level (integrity risk 1e-3): error > PL on {integrity['pl_exceeded']} "
+                f"protection level (integrity risk 1e-3 per row): error > PL on {integrity['pl_exceeded']} "
                 f"of {integrity['n']} rows ({100.0 * integrity['pl_exceeded_share']:.2f}%); "
                 f"median HPL {integrity['hpl_median']:.3f} m against a 99.9% horizontal error "
                 f"of {integrity['horizontal_error_999']:.3f} m, median VPL "

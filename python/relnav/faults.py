@@ -113,6 +113,8 @@ class ScenarioResult:
             mean NEES, band and whether it is inside.
         counts: engine counters summed over sensors: late, invalid, gated.
         restarts: how often the filter restarted from multilateration.
+        pl_exceeded: per seed, the share of rows from ``SETTLE_S`` whose
+            error exceeds the protection level (horizontal or vertical).
         extra: scenario-specific scores (outage, second half), per seed.
     """
 
@@ -128,6 +130,7 @@ class ScenarioResult:
     nees_windows: list[list[dict[str, Any]]] = field(default_factory=list)
     counts: list[dict[str, int]] = field(default_factory=list)
     restarts: list[int] = field(default_factory=list)
+    pl_exceeded: list[float | None] = field(default_factory=list)
     extra: dict[str, list[Any]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
@@ -148,6 +151,7 @@ class ScenarioResult:
             "nees_windows": self.nees_windows,
             "counts": self.counts,
             "restarts": self.restarts,
+            "pl_exceeded_share": self.pl_exceeded,
             **self.extra,
         }
         return _finite_or_none(document)
@@ -309,6 +313,8 @@ def _fly(
         {key: sum(int(row.get(key, 0)) for row in counters.values()) for key in _COUNTS}
     )
     result.restarts.append(int(restarts))
+    integrity = scores.get("integrity") or {}
+    result.pl_exceeded.append(integrity.get("pl_exceeded_share"))
     extra = _extra_scores(result.name, flight, columns, result.duration, reference)
     for key, value in extra.items():
         result.extra.setdefault(key, []).append(value)
@@ -431,13 +437,14 @@ def format_table(results: Sequence[ScenarioResult], seeds: Sequence[int]) -> str
         f"{NEES_WINDOW_S:g} s windows from {SETTLE_S:g} s whose NEES lies in its own band, "
         "over all seeds, and the range of the windows' NEES; counts: per flight, mean over "
         "seeds, all sensors; restarts: "
-        f"total over the {n} flight{'s' if n != 1 else ''}."
+        f"total over the {n} flight{'s' if n != 1 else ''}; error > PL: the rows whose "
+        "horizontal or vertical error exceeds its protection level, over all seeds."
     )
     header = (
         "| scenario | description | RMSE [m] | ratio | NEES | NEES windows | late | invalid "
-        "| gated | restarts | fault-specific |"
+        "| gated | restarts | fault-specific | error > PL |"
     )
-    lines = [intro, "", header, "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [intro, "", header, "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for result in results:
         counts = {key: _mean([c[key] for c in result.counts]) for key in _COUNTS}
         in_band = sum(result.nees_in_band)
@@ -458,11 +465,17 @@ def format_table(results: Sequence[ScenarioResult], seeds: Sequence[int]) -> str
                     *(f"{counts[key]:.0f}" for key in _COUNTS),
                     f"{sum(result.restarts)}",
                     _detail(result),
+                    _pl_cell(result.pl_exceeded),
                 ]
             )
             + " |"
         )
     return "\n".join(lines)
+
+
+def _pl_cell(shares: Sequence[float | None]) -> str:
+    known = [share for share in shares if share is not None]
+    return "–" if not known else f"{100.0 * _mean(known):.2f}%"
 
 
 def _detail(result: ScenarioResult) -> str:

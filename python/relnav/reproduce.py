@@ -327,7 +327,7 @@ def _report(
         (
             "Over the same windows: NEES (3 dof; 95% band of a consistent filter in brackets), the "
             "rows whose horizontal error exceeds the horizontal protection level or whose vertical "
-            "error exceeds the vertical one (integrity risk 1e-3 each), and the median protection "
+            "error exceeds the vertical one (integrity risk 1e-3 per row, half each), and the median protection "
             "levels against the actual 99.9% errors (Stanford plots: "
             "`figures/NAME_stanford.png`)."
         ),

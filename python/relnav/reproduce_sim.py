@@ -207,6 +207,7 @@ def reproduce_scenarios(
         )
         for name, row in known.items():
             results[name]["bound_known_path"] = row["bound"]
+    report += "\n## Integrity\n\n" + _integrity_table(runs) + "\n"
     if anywhere:
         report += (
             "\n## Started anywhere\n\n"
@@ -217,6 +218,36 @@ def reproduce_scenarios(
         )
     (out / "scenarios.md").write_text(report, encoding="utf-8")
     return results
+
+
+def _integrity_table(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
+    """Per scenario, over every seed's scored rows: the share whose error
+    exceeds the protection level, and the median levels against the 99.9%
+    errors (the worst seed's ratio)."""
+    lines = [
+        (
+            "Rows whose horizontal error exceeds the HPL or vertical error the VPL (integrity "
+            "risk 1e-3 per row, half each), over every seed's scored window; the median "
+            "protection levels over the actual 99.9% errors (the smallest ratio over the seeds)."
+        ),
+        "",
+        "| scenario | rows | error > PL | share | HPL / 99.9% error | VPL / 99.9% error |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, seed_runs in runs.items():
+        summaries = [
+            run["integrity"] for run in seed_runs if (run.get("integrity") or {}).get("hpl_ratio")
+        ]
+        if not summaries:
+            continue
+        n = sum(x["n"] for x in summaries)
+        exceeded = sum(x["pl_exceeded"] for x in summaries)
+        lines.append(
+            f"| `{name}` | {n} | {exceeded} | {100.0 * exceeded / max(n, 1):.2f}% | "
+            f"{min(x['hpl_ratio'] for x in summaries):.2f} | "
+            f"{min(x['vpl_ratio'] for x in summaries if x['vpl_ratio']):.2f} |"
+        )
+    return "\n".join(lines)
 
 
 def _cell(mean: float, spread: float) -> str:

@@ -43,19 +43,21 @@ pub const ESTIMATE_COLUMNS: [&str; 22] = [
 
 /// One estimate: see [`ESTIMATE_COLUMNS`]; `p_tb_w` (m), `v_tb_w` (m/s),
 /// `q_wb` (w-first), position and velocity covariance terms, then the
-/// horizontal and vertical protection levels (m) at [`INTEGRITY_RISK`].
+/// horizontal and vertical protection levels (m) at [`INTEGRITY_RISK`]
+/// together.
 pub type EstimateRow = [f64; ESTIMATE_COLUMNS.len()];
 
-/// Probability, per row and per direction (horizontal, vertical), that the
-/// position error exceeds its protection level while the covariance is
-/// right.
+/// Probability, per row, that the position error exceeds a protection level
+/// (horizontal or vertical) while the covariance is right; allocated half
+/// to each direction.
 pub const INTEGRITY_RISK: f64 = 1.0e-3;
-/// `√(−2 ln INTEGRITY_RISK)`: a 2D Gaussian error leaves the circle of this
-/// many σ of its largest axis with probability at most [`INTEGRITY_RISK`].
-pub const HPL_SIGMAS: f64 = 3.716_922_188_849_838;
-/// `Φ⁻¹(1 − INTEGRITY_RISK / 2)`: a 1D Gaussian error exceeds this many σ
-/// in magnitude with probability [`INTEGRITY_RISK`].
-pub const VPL_SIGMAS: f64 = 3.290_526_731_491_926;
+/// `√(−2 ln (INTEGRITY_RISK / 2))`: a 2D Gaussian error leaves the circle of
+/// this many σ of its largest axis with probability at most
+/// `INTEGRITY_RISK / 2`.
+pub const HPL_SIGMAS: f64 = 3.898_949_207_040_810;
+/// `Φ⁻¹(1 − INTEGRITY_RISK / 4)`: a 1D Gaussian error exceeds this many σ
+/// in magnitude with probability `INTEGRITY_RISK / 2`.
+pub const VPL_SIGMAS: f64 = 3.480_756_404_346_242;
 
 /// A hypothesis of the bank whose likelihood falls this far (natural log)
 /// below the best's is decided against...

@@ -165,8 +165,8 @@ fn an_exactly_ambiguous_start_covers_both_images_until_motion_decides() {
 #[test]
 fn protection_levels_are_the_stated_quantiles_of_the_covariance() {
     let normal = Normal::new(0.0, 1.0).unwrap();
-    assert!((VPL_SIGMAS - normal.inverse_cdf(1.0 - INTEGRITY_RISK / 2.0)).abs() < 1e-9);
-    assert!((HPL_SIGMAS - (-2.0 * INTEGRITY_RISK.ln()).sqrt()).abs() < 1e-9);
+    assert!((VPL_SIGMAS - normal.inverse_cdf(1.0 - INTEGRITY_RISK / 4.0)).abs() < 1e-9);
+    assert!((HPL_SIGMAS - (-2.0 * (INTEGRITY_RISK / 2.0).ln()).sqrt()).abs() < 1e-9);
     // A horizontal covariance with axes 0.2 m and 0.05 m, turned 30°;
     // vertical σ 0.1 m.
     let (a, b) = (0.2f64, 0.05f64);
@@ -183,7 +183,8 @@ fn protection_levels_are_the_stated_quantiles_of_the_covariance() {
     assert!((vpl - VPL_SIGMAS * 0.1).abs() < 1e-12, "vpl {vpl}");
     // The horizontal level holds for the worst direction: the probability
     // that a 2D Gaussian with these axes leaves the circle is below the
-    // risk (exp(−k²/2) bounds it, with equality for a circular one).
+    // horizontal half of the risk (exp(−k²/2) bounds it, with equality for
+    // a circular one).
     let mut rng_state = 1u64;
     let mut uniform = || {
         rng_state = rng_state
@@ -207,7 +208,7 @@ fn protection_levels_are_the_stated_quantiles_of_the_covariance() {
     }
     let share = outside as f64 / samples as f64;
     assert!(
-        (share - INTEGRITY_RISK).abs() < 0.2 * INTEGRITY_RISK,
+        (share - INTEGRITY_RISK / 2.0).abs() < 0.2 * INTEGRITY_RISK / 2.0,
         "share outside {share}"
     );
 }
