@@ -54,7 +54,7 @@ pub const INTEGRITY_RISK: f64 = 1.0e-3;
 /// `√(−2 ln (INTEGRITY_RISK / 2))`: a 2D Gaussian error leaves the circle of
 /// this many σ of its largest axis with probability at most
 /// `INTEGRITY_RISK / 2`.
-pub const HPL_SIGMAS: f64 = 3.898_949_207_040_810;
+pub const HPL_SIGMAS: f64 = 3.898_949_207_040_81;
 /// `Φ⁻¹(1 − INTEGRITY_RISK / 4)`: a 1D Gaussian error exceeds this many σ
 /// in magnitude with probability `INTEGRITY_RISK / 2`.
 pub const VPL_SIGMAS: f64 = 3.480_756_404_346_242;
@@ -81,11 +81,10 @@ pub const MONITOR_WINDOW: f64 = 2.0;
 pub const MONITOR_FALSE_ALARM: f64 = 1.0e-3;
 /// A window holding fewer degrees of freedom than this is not tested.
 const MONITOR_MIN_DOF: f64 = 10.0;
-/// The monitor inflates the covariance at most this many times per alarm.
-const MONITOR_MAX_INFLATION: f64 = 100.0;
-/// After this many alarms in consecutive windows the monitor restarts the
-/// filter: inflating has not made it consistent.
-pub const MONITOR_RESTART_AFTER: u32 = 5;
+/// The monitor inflates the covariance at most this many times per alarm;
+/// a window whose innovations are larger still (relative to their
+/// covariance) says the state is lost, not mis-weighted: the filter restarts.
+pub const MONITOR_MAX_INFLATION: f64 = 100.0;
 
 /// Ranges longer than this are invalid, m.
 pub const MAX_RANGE: f64 = 1000.0;
@@ -208,7 +207,6 @@ struct Monitor {
     from: f64,
     nis: f64,
     dof: f64,
-    alarms_in_row: u32,
 }
 
 impl Default for Monitor {
@@ -217,7 +215,6 @@ impl Default for Monitor {
             from: f64::NAN,
             nis: 0.0,
             dof: 0.0,
-            alarms_in_row: 0,
         }
     }
 }
@@ -814,8 +811,8 @@ impl Engine {
     /// against the χ² quantile of its degrees of freedom at
     /// [`MONITOR_FALSE_ALARM`]. On an alarm the covariance is inflated by
     /// the window's ratio of the sum to its degrees of freedom (the factor
-    /// that would have made it consistent); after
-    /// [`MONITOR_RESTART_AFTER`] alarms in a row the filter restarts.
+    /// that would have made it consistent); a ratio beyond
+    /// [`MONITOR_MAX_INFLATION`] restarts the filter instead.
     fn monitor_add(&mut self, sensor: Sensor, nis: f64) {
         let dof = match sensor {
             Sensor::Uwb | Sensor::Rangefinder | Sensor::Baro => 1.0,
@@ -839,19 +836,18 @@ impl Engine {
             return;
         }
         let (sum, dof) = (self.monitor.nis, self.monitor.dof);
-        let mut alarms_in_row = 0;
         if dof >= MONITOR_MIN_DOF
             && sum > chi2_threshold(dof.round() as usize, 1.0 - MONITOR_FALSE_ALARM)
         {
             self.integrity.monitor_alarms += 1;
-            alarms_in_row = self.monitor.alarms_in_row + 1;
-            if alarms_in_row >= MONITOR_RESTART_AFTER && self.bank.is_empty() {
+            let factor = sum / dof;
+            if factor > MONITOR_MAX_INFLATION && self.bank.is_empty() {
                 self.integrity.monitor_restarts += 1;
                 self.restart();
                 self.monitor = Monitor::default();
                 return;
             }
-            let factor = (sum / dof).min(MONITOR_MAX_INFLATION);
+            let factor = factor.min(MONITOR_MAX_INFLATION);
             let dim = self.ekf.active_dim;
             for r in 0..dim {
                 for c in 0..dim {
@@ -862,7 +858,6 @@ impl Engine {
         }
         self.monitor = Monitor {
             from: t,
-            alarms_in_row,
             ..Monitor::default()
         };
     }
