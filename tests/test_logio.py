@@ -11,6 +11,7 @@ import pytest
 from relnav.errors import RelnavError
 from relnav.logio import (
     ESTIMATE_COVARIANCE_COLUMNS,
+    ESTIMATE_PROTECTION_COLUMNS,
     ESTIMATE_VARIANCE_COLUMNS,
     STREAM_COLUMNS,
     TRUTH_COLUMNS,
@@ -271,7 +272,12 @@ def test_bad_rig_is_reported_in_the_rig_file(tmp_path: Path) -> None:
 # Estimate files and truth
 # ---------------------------------------------------------------------------
 
-ESTIMATE_COLUMNS = [*TRUTH_COLUMNS, *ESTIMATE_VARIANCE_COLUMNS, *ESTIMATE_COVARIANCE_COLUMNS]
+ESTIMATE_COLUMNS = [
+    *TRUTH_COLUMNS,
+    *ESTIMATE_VARIANCE_COLUMNS,
+    *ESTIMATE_COVARIANCE_COLUMNS,
+    *ESTIMATE_PROTECTION_COLUMNS,
+]
 
 
 def _estimate(n: int = 30) -> np.ndarray:
@@ -284,6 +290,7 @@ def _estimate(n: int = 30) -> np.ndarray:
             np.tile([0.0, 0.0, 0.6, 0.8], (n, 1)),
             rng.uniform(1e-4, 1e-2, size=(n, 6)),
             rng.uniform(-1e-5, 1e-5, size=(n, 3)),
+            rng.uniform(0.01, 0.5, size=(n, 2)),
         ]
     )
 

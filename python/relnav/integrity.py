@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from relnav.evaluate import chi2_ppf
+from relnav.logio import ESTIMATE_PROTECTION_COLUMNS
 
 __all__ = [
     "DEFAULT_STARTS",
@@ -104,9 +105,10 @@ def integrity_rows(
         solved = np.linalg.solve(p_w[good], error_w[good][:, :, None])[:, :, 0]
         nees[good] = np.einsum("ni,ni->n", error_w[good], solved)
     out = {"t": t, "error_w": error_w, "nees": nees}
-    if "hpl" in interp and "vpl" in interp:
-        out["hpl"] = interp["hpl"]
-        out["vpl"] = interp["vpl"]
+    hpl, vpl = ESTIMATE_PROTECTION_COLUMNS
+    if hpl in interp and vpl in interp:
+        out["hpl"] = interp[hpl]
+        out["vpl"] = interp[vpl]
     return out
 
 

@@ -35,6 +35,7 @@ from relnav.errors import RelnavError
 
 __all__ = [
     "ESTIMATE_COVARIANCE_COLUMNS",
+    "ESTIMATE_PROTECTION_COLUMNS",
     "ESTIMATE_VARIANCE_COLUMNS",
     "MAX_RANGE_M",
     "STREAM_COLUMNS",
@@ -94,6 +95,10 @@ ESTIMATE_VARIANCE_COLUMNS: tuple[str, ...] = (
 
 ESTIMATE_COVARIANCE_COLUMNS: tuple[str, ...] = ("cov_pxpy", "cov_pxpz", "cov_pypz")
 """Position covariance off-diagonal of an estimate file, m^2, world frame."""
+
+ESTIMATE_PROTECTION_COLUMNS: tuple[str, ...] = ("hpl", "vpl")
+"""Horizontal and vertical protection levels of an estimate file, m (the
+engine's integrity risk per row; docs/log-format.md)."""
 
 _UWB_INDEX_COLUMNS = {"requester": "requesters_b", "responder": "responders_t"}
 MAX_RANGE_M = 1000.0
@@ -185,8 +190,9 @@ def read_estimate(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str]]:
     """Read an estimate file written by ``relnav run`` (or another tool).
 
     The header must start with ``TRUTH_COLUMNS``; every further column is
-    read too (normally ``var_px .. var_vz`` and ``cov_pxpy, cov_pxpz,
-    cov_pypz``, which files from other tools may lack). All values must be
+    read too (normally ``var_px .. var_vz``, ``cov_pxpy, cov_pxpz,
+    cov_pypz`` and the protection levels ``hpl, vpl``, which files from
+    other tools may lack). All values must be
     finite numbers and ``t`` must strictly increase.
 
     Returns:
