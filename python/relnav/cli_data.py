@@ -140,6 +140,17 @@ def register(commands: Any) -> None:
         "--no-calibration", action="store_true", help="run without the leave-one-out calibration"
     )
     reproduce.add_argument("--no-figures", action="store_true", help="skip the figures")
+    reproduce.add_argument(
+        "--starts",
+        metavar="S",
+        type=float,
+        nargs="+",
+        help="also run every log (and every scenario's first seed) cut to begin S seconds "
+        "in, for each S, and report the rows that are confidently wrong (more than 0.3 m "
+        "off and outside the estimate's own 99.9%% ellipsoid) from 20 s after the first "
+        "estimate, and those whose error exceeds the protection level (e.g. --starts 0 10 "
+        "20 30 40 60)",
+    )
     reproduce.set_defaults(handler=_cmd_reproduce)
 
     run = commands.choices.get("run")
@@ -234,12 +245,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         from relnav.reproduce_sim import reproduce_scenarios
 
         document["scenarios"] = reproduce_scenarios(
-            args.out, seeds=tuple(range(1, args.seeds + 1)), figures=not args.no_figures
+            args.out,
+            seeds=tuple(range(1, args.seeds + 1)),
+            figures=not args.no_figures,
+            starts=args.starts,
         )
-        print(f"{'scenario':<20}  {'rmse_3d':>8}  {'nees':>6}")
+        print(f"{'scenario':<20}  {'rmse_3d':>8}  {'nees':>6}  {'error > PL':>10}")
         for name, result in document["scenarios"].items():
             print(
                 f"{name:<20}  {result['rmse_3d']:8.3f}  {result.get('nees_mean', float('nan')):6.2f}"
+                f"  {_pl_share(result):>10}"
             )
     if args.data is not None:
         logs = reproduce(
@@ -248,8 +263,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             settings_path=args.config,
             calibrate=not args.no_calibration,
             figures=not args.no_figures,
+            starts=args.starts,
         )
         document["logs"] = logs["logs"]
+        if "start_anywhere" in logs:
+            document["start_anywhere"] = logs["start_anywhere"]
         print(
             f"{'log':<18}"
             + "".join(f"  {key:>9}" for key in ESTIMATORS)
@@ -262,12 +280,38 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 + "".join(f"  {v:9.3f}" for v in values)
                 + f"   {values[1] / values[0]:.2f}, {values[2] / values[0]:.2f}"
             )
+    if args.starts:
+        from relnav.integrity import format_start_anywhere
+
+        anywhere = dict(document.get("start_anywhere", {}))
+        anywhere.update(
+            {
+                name: result["start_anywhere"]
+                for name, result in document["scenarios"].items()
+                if "start_anywhere" in result
+            }
+        )
+        print("started anywhere (confidently wrong: > 0.3 m off and outside the 99.9% ellipsoid)")
+        print(format_start_anywhere(anywhere))
     write_text(args.out / "results.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
     reports = [name for name in ("scenarios.md", "report.md") if (args.out / name).is_file()]
     print(
         f"wrote {args.out / 'results.json'}; reports: {', '.join(str(args.out / r) for r in reports)}"
     )
     return 0
+
+
+def _pl_share(result: dict) -> str:
+    """The share of a scenario's rows (all seeds) whose error exceeds the PL."""
+    counts = [
+        (run["integrity"]["pl_exceeded"], run["integrity"]["n"])
+        for run in result.get("runs", [])
+        if (run.get("integrity") or {}).get("pl_exceeded") is not None
+    ]
+    if not counts:
+        return "–"
+    exceeded, n = (sum(values) for values in zip(*counts))
+    return f"{100.0 * exceeded / max(n, 1):.2f}%"
 
 
 def _smoothable(

@@ -17,7 +17,8 @@ For every log listed in ``DIR/MANIFEST.yaml`` (the format of
    smoother over the manifest's window with the paper's error definition
    (:func:`relnav.evaluate.evaluate`: truth − estimate, the estimate
    interpolated to every truth row);
-5. draw the 3D path with truth and the error per axis over time.
+5. draw the 3D path with truth, the error per axis over time, and the
+   filter's Stanford plot (error against protection level).
 
 It writes ``OUT/results.json`` (DESIGN.md: ``{"logs": {NAME: {"onboard":
 EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
@@ -26,9 +27,10 @@ EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
 
 from __future__ import annotations
 
+import functools
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,10 +48,17 @@ from relnav.calibrate import (
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
 from relnav.importers import icra2018
+from relnav.integrity import (
+    ELLIPSOID_PROBABILITY,
+    WARMUP_S,
+    WRONG_DISTANCE_M,
+    format_start_anywhere,
+    start_anywhere,
+)
 from relnav.logio import Log, read_estimate, read_log, write_estimate
 from relnav.safeio import save_figure, write_text
 
-__all__ = ["LogResult", "calibration_for", "reproduce", "run_log"]
+__all__ = ["LogResult", "calibration_for", "log_config_json", "reproduce", "run_log"]
 
 ESTIMATORS = ("onboard", "filter", "smoother")
 
@@ -141,6 +150,18 @@ def calibration_for(
     return keys, note
 
 
+def log_config_json(
+    log: Log, calibration_keys: Mapping[str, Any], settings_path: str | os.PathLike[str] | None
+) -> str:
+    """The engine configuration (JSON) of one imported log with its calibration."""
+    config = _config.engine_config(
+        log.path / "rig.yaml", settings_path, has_imu="imu" in log.streams
+    )
+    config.update(calibration_keys)
+    config = _config.validate(config, default_path=str(log.path / "rig.yaml"))
+    return _config.to_json(config)
+
+
 def run_log(
     log: Log, calibration_keys: Mapping[str, Any], settings_path: str | os.PathLike[str] | None
 ) -> tuple[np.ndarray, np.ndarray, list[str], dict[str, Any]]:
@@ -150,12 +171,7 @@ def run_log(
         (filter rows, smoother rows, their column names, the counters).
     """
     core = _core()
-    config = _config.engine_config(
-        log.path / "rig.yaml", settings_path, has_imu="imu" in log.streams
-    )
-    config.update(calibration_keys)
-    config = _config.validate(config, default_path=str(log.path / "rig.yaml"))
-    config_json = _config.to_json(config)
+    config_json = log_config_json(log, calibration_keys, settings_path)
     filtered, counters = core.run_batch(config_json, log.streams)
     _, smoothed, _ = core.run_batch_smoothed(config_json, log.streams)
     return np.asarray(filtered), np.asarray(smoothed), list(core.ESTIMATE_COLUMNS), counters
@@ -169,8 +185,13 @@ def reproduce(
     calibrate: bool = True,
     figures: bool = True,
     progress: bool = True,
+    starts: Sequence[float] | None = None,
 ) -> dict[str, Any]:
-    """Run the whole replay (module docstring) and return ``results.json``'s content."""
+    """Run the whole replay (module docstring) and return ``results.json``'s content.
+
+    With ``starts`` (s), each log is also run cut to begin at every one of
+    them and scored by :func:`relnav.integrity.start_anywhere`; the results
+    go to ``results.json``'s ``"start_anywhere"`` and to ``report.md``."""
     from tqdm import tqdm
 
     data, out = Path(data), Path(out)
@@ -202,6 +223,7 @@ def reproduce(
         bar.update(0)
 
     results: dict[str, LogResult] = {}
+    anywhere: dict[str, Any] = {}
     for name in names:
         entry = manifest.logs[name]
         log = logs[name]
@@ -230,6 +252,12 @@ def reproduce(
             for key, (values, cols) in estimates.items()
         }
         results[name] = LogResult(name, log, entry.window, evals, estimates, note)
+        if starts:
+            bar.set_postfix_str(f"start anywhere {name}")
+            config_json = log_config_json(log, keys, None)
+            anywhere[name] = start_anywhere(
+                functools.partial(_filter_only, config_json), log.streams, log.truth, starts
+            )
         bar.update()
         if figures:
             bar.set_postfix_str(f"figures {name}")
@@ -241,9 +269,11 @@ def reproduce(
         "logs": {name: {key: r.evals[key] for key in ESTIMATORS} for name, r in results.items()},
         "scenarios": {},
     }
+    if starts:
+        document["start_anywhere"] = anywhere
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "results.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
-    write_text(out / "report.md", _report(results, manifest, calibrate, data, out))
+    write_text(out / "report.md", _report(results, manifest, calibrate, data, out, anywhere))
     return document
 
 
@@ -261,6 +291,7 @@ def _report(
     calibrate: bool,
     data: Path,
     out: Path,
+    anywhere: Mapping[str, Any] | None = None,
 ) -> str:
     lines = [
         "# Real flights: relnav against the estimator that flew",
@@ -288,6 +319,29 @@ def _report(
         )
     lines += [
         "",
+        "## Integrity",
+        "",
+        (
+            "Over the same windows: NEES (3 dof; 95% band of a consistent filter in brackets), the "
+            "rows whose horizontal error exceeds the horizontal protection level or whose vertical "
+            "error exceeds the vertical one (integrity risk 1e-3 per row, half each), and the median protection "
+            "levels against the actual 99.9% errors (Stanford plots: "
+            "`figures/NAME_stanford.png`)."
+        ),
+        "",
+        (
+            "| log | filter NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] | "
+            "smoother NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        cells = []
+        for key in ("filter", "smoother"):
+            cells += _integrity_cells(r.evals[key])
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
         (
             "One engine configuration for every log (`relnav/data/icra2018.yaml`); per log only "
             "the manifest's facts differ (responder set, attitude convention, window)."
@@ -311,7 +365,46 @@ def _report(
         f"Rerun: `relnav reproduce --data {data} --out {out}`",
         "",
     ]
+    if anywhere:
+        lines += [
+            "## Started anywhere",
+            "",
+            (
+                "Each log cut to begin at every start offset, the filter run on it, and the "
+                f"truth rows from {WARMUP_S:g} s after its first estimate scored: a row is "
+                f"confidently wrong when it is more than {WRONG_DISTANCE_M:g} m off and outside "
+                f"the estimate's own {ELLIPSOID_PROBABILITY:.1%} ellipsoid; error > PL counts "
+                "rows whose horizontal error exceeds the HPL or vertical error the VPL."
+            ),
+            "",
+            format_start_anywhere(anywhere),
+            "",
+        ]
     return "\n".join(lines)
+
+
+def _integrity_cells(result: Mapping[str, Any]) -> list[str]:
+    """NEES, error > PL share, HPL and VPL against the 99.9% errors, as table cells."""
+    nees = result.get("nees_mean")
+    band = result.get("nees_band")
+    nees_cell = "–" if nees is None else f"{nees:.2f} [{band[0]:.2f}, {band[1]:.2f}]"
+    integrity = result.get("integrity") or {}
+    if integrity.get("pl_exceeded") is None:
+        return [nees_cell, "–", "–", "–"]
+    return [
+        nees_cell,
+        f"{100.0 * integrity['pl_exceeded_share']:.2f}%",
+        f"{integrity['hpl_median']:.3f} / {integrity['horizontal_error_999']:.3f}",
+        f"{integrity['vpl_median']:.3f} / {integrity['vertical_error_999']:.3f}",
+    ]
+
+
+def _filter_only(
+    config_json: str, streams: Mapping[str, np.ndarray]
+) -> tuple[np.ndarray, list[str]]:
+    core = _core()
+    est, _ = core.run_batch(config_json, dict(streams))
+    return np.asarray(est), list(core.ESTIMATE_COLUMNS)
 
 
 def _figures(result: LogResult, folder: Path) -> list[Path]:
@@ -380,4 +473,16 @@ def _figures(result: LogResult, folder: Path) -> list[Path]:
     figure.tight_layout()
     save_figure(figure, error_png, dpi=110)
     plt.close(figure)
-    return [path_png, error_png]
+    written = [path_png, error_png]
+    values, columns = result.estimates["filter"]
+    if "hpl" in columns:
+        from relnav.integrity import integrity_rows
+        from relnav.plots import plot_stanford
+
+        stanford_png = folder / f"{result.name}_stanford.png"
+        rows = integrity_rows(values, columns, truth[in_window])
+        plot_stanford(
+            rows, stanford_png, f"{result.name}: filter, window {window[0]:g}–{window[1]:g} s"
+        )
+        written.append(stanford_png)
+    return written

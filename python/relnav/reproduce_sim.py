@@ -10,7 +10,9 @@ seeds), ``seeds`` and ``runs`` (each seed's own EVAL).
 
 from __future__ import annotations
 
+import functools
 import importlib
+import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -19,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from relnav.evaluate import evaluate
+from relnav.integrity import WARMUP_S, WRONG_DISTANCE_M, format_start_anywhere, start_anywhere
 from relnav.safeio import write_text
 from relnav.scenarios import SimulatedFlight, list_scenarios, simulate
 
@@ -66,10 +69,14 @@ def _core():
 
 
 def _run(flight: SimulatedFlight) -> tuple[np.ndarray, list[str]]:
-    import json
+    return _run_streams(flight.rig, flight.streams)
 
+
+def _run_streams(
+    rig: Mapping[str, Any], streams: Mapping[str, np.ndarray]
+) -> tuple[np.ndarray, list[str]]:
     core = _core()
-    est, _ = core.run_batch(json.dumps(flight.rig), flight.streams)
+    est, _ = core.run_batch(json.dumps(rig), dict(streams))
     return np.asarray(est), list(core.ESTIMATE_COLUMNS)
 
 
@@ -101,6 +108,7 @@ def reproduce_scenarios(
     names: Sequence[str] | None = None,
     duration: float | None = None,
     figures: bool = True,
+    starts: Sequence[float] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Fly, run and score every scenario over ``seeds``; write the report.
 
@@ -113,6 +121,10 @@ def reproduce_scenarios(
         names: only these scenarios (default: all).
         duration: cut every flight short, s (tests; the report says so).
         figures: draw the figures.
+        starts: also run the first seed's flight of every scenario cut to
+            begin at each of these offsets (s) and score it with
+            :func:`relnav.integrity.start_anywhere`: each result's
+            ``"start_anywhere"``, and a table in the report.
 
     Returns:
         ``{scenario: EVAL}``, EVAL the ``eval --json`` object averaged over
@@ -136,6 +148,7 @@ def reproduce_scenarios(
     jobs = [(name, seed) for name in chosen for seed in seeds]
     bar = tqdm(jobs, desc="scenarios", unit="flight", disable=not progress)
     runs: dict[str, list[dict[str, Any]]] = {name: [] for name in chosen}
+    anywhere: dict[str, Any] = {}
     for name, seed in bar:
         bar.set_postfix_str(f"{name} seed {seed}")
         flight = simulate(name, seed, closed_loop=True, duration=duration)
@@ -149,6 +162,10 @@ def reproduce_scenarios(
         if "target" in flight.streams:
             run["bound_known_path"] = crlb.flight_bound(flight, "known_path")
         runs[name].append(run)
+        if starts and seed == seeds[0]:
+            anywhere[name] = start_anywhere(
+                functools.partial(_run_streams, flight.rig), flight.streams, flight.truth, starts
+            )
         if figures and seed == seeds[0]:
             from relnav.plots import plot_flight
 
@@ -156,6 +173,8 @@ def reproduce_scenarios(
     for name in chosen:
         results[name] = _aggregate(runs[name], seeds)
         results[name]["setpoints"] = sources[name]
+        if name in anywhere:
+            results[name]["start_anywhere"] = anywhere[name]
     comparison = crlb.compare(results)
     for name, row in comparison.items():
         results[name]["bound"] = row["bound"]
@@ -189,8 +208,47 @@ def reproduce_scenarios(
         )
         for name, row in known.items():
             results[name]["bound_known_path"] = row["bound"]
+    report += "\n## Integrity\n\n" + _integrity_table(runs) + "\n"
+    if anywhere:
+        report += (
+            "\n## Started anywhere\n\n"
+            f"The first seed's flight cut to begin at each start offset, the filter run on it, "
+            f"and the truth rows from {WARMUP_S:g} s after its first estimate scored (a row is "
+            f"confidently wrong when more than {WRONG_DISTANCE_M:g} m off and outside the "
+            "estimate's own 99.9% ellipsoid):\n\n" + format_start_anywhere(anywhere) + "\n"
+        )
     write_text(out / "scenarios.md", report)
     return results
+
+
+def _integrity_table(runs: Mapping[str, Sequence[Mapping[str, Any]]]) -> str:
+    """Per scenario, over every seed's scored rows: the share whose error
+    exceeds the protection level, and the median levels against the 99.9%
+    errors (the worst seed's ratio)."""
+    lines = [
+        (
+            "Rows whose horizontal error exceeds the HPL or vertical error the VPL (integrity "
+            "risk 1e-3 per row, half each), over every seed's scored window; the median "
+            "protection levels over the actual 99.9% errors (the smallest ratio over the seeds)."
+        ),
+        "",
+        "| scenario | rows | error > PL | share | HPL / 99.9% error | VPL / 99.9% error |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, seed_runs in runs.items():
+        summaries = [
+            run["integrity"] for run in seed_runs if (run.get("integrity") or {}).get("hpl_ratio")
+        ]
+        if not summaries:
+            continue
+        n = sum(x["n"] for x in summaries)
+        exceeded = sum(x["pl_exceeded"] for x in summaries)
+        lines.append(
+            f"| `{name}` | {n} | {exceeded} | {100.0 * exceeded / max(n, 1):.2f}% | "
+            f"{min(x['hpl_ratio'] for x in summaries):.2f} | "
+            f"{min(x['vpl_ratio'] for x in summaries if x['vpl_ratio']):.2f} |"
+        )
+    return "\n".join(lines)
 
 
 def _cell(mean: float, spread: float) -> str:

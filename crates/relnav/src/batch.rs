@@ -6,7 +6,10 @@ use nalgebra::Matrix3;
 use crate::config::{Config, ConfigError};
 use crate::event::Event;
 use crate::filter::Ekf;
-use crate::fusion::{estimate_row, Counters, Engine, EstimateRow, ESTIMATE_COLUMNS};
+use crate::fusion::{
+    estimate_row, protection_levels_of, Counters, Engine, EstimateRow, IntegrityCounters,
+    ESTIMATE_COLUMNS,
+};
 use crate::state::idx;
 
 /// The result of a batch run.
@@ -16,6 +19,8 @@ pub struct BatchResult {
     pub rows: Vec<EstimateRow>,
     /// Per-sensor counters.
     pub counters: Counters,
+    /// What the hypothesis bank and the fault monitor did.
+    pub integrity: IntegrityCounters,
 }
 
 /// Longest time a grid row is carried forward from the latest filter state,
@@ -168,6 +173,15 @@ fn carried(
     out[COL_COV_PXPY] = row[COL_COV_PXPY] + grow(0, 1);
     out[COL_COV_PXPZ] = row[COL_COV_PXPZ] + grow(0, 2);
     out[COL_COV_PYPZ] = row[COL_COV_PYPZ] + grow(1, 2);
+    // The protection levels of the carried covariance.
+    let (hpl, vpl) = protection_levels_of(
+        out[COL_VAR_P],
+        out[COL_COV_PXPY],
+        out[COL_VAR_P + 1],
+        out[COL_VAR_P + 2],
+    );
+    out[column("hpl")] = hpl;
+    out[column("vpl")] = vpl;
     out
 }
 
@@ -190,6 +204,7 @@ pub fn run(config: Config, mut events: Vec<Event>) -> Result<BatchResult, Config
     Ok(BatchResult {
         rows: grid.take(),
         counters: *engine.counters(),
+        integrity: *engine.integrity(),
     })
 }
 
