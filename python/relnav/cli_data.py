@@ -88,6 +88,13 @@ def register(commands: Any) -> None:
         help="also fit the responder positions (responders_t), jointly with the offsets",
     )
     calibrate.add_argument(
+        "--error-model",
+        action="store_true",
+        help="also fit the range error model (white and time-correlated noise, correlation "
+        "time) and the kinematic model's acceleration noise, against the truth with the "
+        "rig's own calibration (relnav.errormodel)",
+    )
+    calibrate.add_argument(
         "--keys-only",
         action="store_true",
         help="write only the fitted keys (an override for --config), not the whole rig",
@@ -182,6 +189,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         calibration = joint
     print(format_calibration(calibration))
     rig = calibration.rig_keys() if args.keys_only else calibrated_rig(logs[0], calibration)
+    if args.error_model:
+        from relnav.errormodel import fit_error_model, format_error_model
+
+        model = fit_error_model(logs, [window] * len(logs))
+        print(format_error_model(model))
+        rig["noise"] = {**rig.get("noise", {}), **model.noise_keys()}
     write_rig(args.out, rig)
     print(f"wrote {args.out}")
     return 0

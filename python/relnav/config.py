@@ -244,6 +244,10 @@ ENGINE_KEYS: dict[str, Any] = {
             "yaw_offset_rw",
             "target_velocity_rw",
         )
+    }
+    | {
+        "uwb_range_correlated": _NONNEG,
+        "uwb_range_correlation_time": _POSITIVE,
     },
     "filter": {
         "lag": _NONNEG,

@@ -26,6 +26,7 @@ EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Mapping
@@ -43,6 +44,7 @@ from relnav.calibrate import (
     merge_calibrations,
     write_rig,
 )
+from relnav.errormodel import ErrorModel, fit_error_model, format_error_model
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
 from relnav.importers import icra2018
@@ -201,6 +203,7 @@ def reproduce(
         bar.update(0)
 
     results: dict[str, LogResult] = {}
+    calibrated: list[Log] = []
     for name in names:
         entry = manifest.logs[name]
         log = logs[name]
@@ -213,6 +216,7 @@ def reproduce(
             else ({}, "no calibration")
         )
         write_rig(out / "calibration" / f"{name}.yaml", keys)
+        calibrated.append(dataclasses.replace(log, rig={**log.rig, **keys}))
         filtered, smoothed, columns, _ = run_log(log, keys, None)
         estimates_dir = out / "estimates" / name
         write_estimate(estimates_dir / "filter.csv", filtered, columns)
@@ -236,16 +240,23 @@ def reproduce(
         bar.update()
     bar.close()
 
+    model = fit_error_model(calibrated, [manifest.logs[name].window for name in names])
     document = {
         "logs": {name: {key: r.evals[key] for key in ESTIMATORS} for name, r in results.items()},
         "scenarios": {},
+        "error_model": {
+            "noise": model.noise_keys(),
+            "tail_share": model.tail_share,
+            "nlos_share": model.nlos_share,
+            "per_log": model.per_log,
+        },
     }
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(
         json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"
     )
     (out / "report.md").write_text(
-        _report(results, manifest, calibrate, data, out), encoding="utf-8"
+        _report(results, manifest, calibrate, data, out, model), encoding="utf-8"
     )
     return document
 
@@ -264,6 +275,7 @@ def _report(
     calibrate: bool,
     data: Path,
     out: Path,
+    model: ErrorModel,
 ) -> str:
     lines = [
         "# Real flights: relnav against the estimator that flew",
@@ -289,6 +301,33 @@ def _report(
             f"{filtered['rmse_3d'] / onboard['rmse_3d']:.2f} | {_axes(smoothed)} | "
             f"{_rmse3(smoothed)} | {smoothed['rmse_3d'] / onboard['rmse_3d']:.2f} |"
         )
+    lines += [
+        "",
+        "Consistency: the mean NEES of the position (3 dof) over the window against the 95% "
+        "band of a consistent estimator for the independent samples it is worth.",
+        "",
+        "| log | filter NEES | band | smoother NEES | band |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        cells = []
+        for key in ("filter", "smoother"):
+            e = r.evals[key]
+            band = e.get("nees_band")
+            nees = e.get("nees_mean")
+            cells.append("–" if nees is None else f"{nees:.2f}")
+            cells.append("–" if band is None else f"{band[0]:.2f}–{band[1]:.2f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Range error model of these flights against motion capture, each with its "
+        "leave-one-out calibration (`relnav.errormodel`; the source of the noise keys of "
+        "`relnav/data/icra2018.yaml`):",
+        "",
+        "```",
+        format_error_model(model),
+        "```",
+    ]
     lines += [
         "",
         (

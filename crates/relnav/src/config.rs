@@ -101,8 +101,14 @@ pub struct Config {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Noise {
-    /// UWB range, m.
+    /// UWB range, m: the white part of the range error.
     pub uwb_range: f64,
+    /// UWB range, the time-correlated part of the error (multipath, antenna
+    /// pattern), m: one first-order Gauss–Markov error per antenna pair,
+    /// held as a consider state (0 = none).
+    pub uwb_range_correlated: f64,
+    /// Correlation time of [`Noise::uwb_range_correlated`], s.
+    pub uwb_range_correlation_time: f64,
     /// Optical flow, 1/s.
     pub flow: f64,
     /// Rangefinder, m.
@@ -143,6 +149,8 @@ impl Default for Noise {
     fn default() -> Self {
         Self {
             uwb_range: 0.05,
+            uwb_range_correlated: 0.0,
+            uwb_range_correlation_time: 5.0,
             flow: 0.15,
             rangefinder: 0.03,
             baro: 0.5,
@@ -367,6 +375,19 @@ impl Config {
                 format!("supports at most {MAX_BIAS_PAIRS} antenna pairs, the rig has {pairs}"),
             ));
         }
+        let correlated = self.noise.uwb_range_correlated;
+        if !(correlated.is_finite() && correlated >= 0.0) {
+            return Err(error(
+                "noise.uwb_range_correlated",
+                format!("must be a non-negative number, got {correlated}"),
+            ));
+        }
+        if correlated > 0.0 && pairs > MAX_BIAS_PAIRS {
+            return Err(error(
+                "noise.uwb_range_correlated",
+                format!("supports at most {MAX_BIAS_PAIRS} antenna pairs, the rig has {pairs}"),
+            ));
+        }
         if !self.range_offsets.is_empty() {
             if self.range_offsets.len() != self.requesters_b.len() {
                 return Err(error(
@@ -394,6 +415,10 @@ impl Config {
         let n = &self.noise;
         for (key, value) in [
             ("noise.uwb_range", n.uwb_range),
+            (
+                "noise.uwb_range_correlation_time",
+                n.uwb_range_correlation_time,
+            ),
             ("noise.flow", n.flow),
             ("noise.rangefinder", n.rangefinder),
             ("noise.baro", n.baro),

@@ -140,6 +140,8 @@ struct Settings {
     mag_field_w: Vector3<f64>,
     target_extrapolate: bool,
     estimate_range_bias: bool,
+    /// Time-correlated range errors `(σ, τ)` per pair, when modelled.
+    range_markov: Option<(f64, f64)>,
     estimate_target_velocity: bool,
     gate_1d: [f64; Sensor::COUNT],
     gate_2d: [f64; Sensor::COUNT],
@@ -263,6 +265,8 @@ impl Engine {
             mag_field_w: Vector3::from(config.mag_field_w).normalize(),
             target_extrapolate: f.target_extrapolate,
             estimate_range_bias: f.estimate_range_bias,
+            range_markov: (n.uwb_range_correlated > 0.0)
+                .then_some((n.uwb_range_correlated, n.uwb_range_correlation_time)),
             estimate_target_velocity: f.estimate_target_velocity,
             gate_1d: gates(&config, 1),
             gate_2d: gates(&config, 2),
@@ -493,7 +497,7 @@ impl Engine {
     /// One past the last error state in use: the optional blocks sit at the
     /// end of the layout, so everything beyond is zero and can be skipped.
     fn active_dim(&self) -> usize {
-        if self.settings.estimate_range_bias {
+        if self.uses_pair_slots() {
             idx::RANGE_BIAS + self.rig.pair_count()
         } else if self.yaw_offset_active {
             idx::YAW_OFFSET + 1
@@ -502,6 +506,21 @@ impl Engine {
         } else {
             idx::BARO_OFFSET + 1
         }
+    }
+
+    /// The per-pair slots hold something: learned biases, or the
+    /// time-correlated range errors.
+    fn uses_pair_slots(&self) -> bool {
+        self.settings.estimate_range_bias || self.settings.range_markov.is_some()
+    }
+
+    /// The time-correlated range errors `(σ, τ)` when the pair slots hold
+    /// them as Gauss–Markov consider states (`noise.uwb_range_correlated`
+    /// without `filter.estimate_range_bias`); `None` otherwise.
+    pub fn range_markov_considered(&self) -> Option<(f64, f64)> {
+        self.settings
+            .range_markov
+            .filter(|_| !self.settings.estimate_range_bias)
     }
 
     fn random_walks(&self) -> RandomWalks {
@@ -522,16 +541,23 @@ impl Engine {
             } else {
                 0.0
             },
+            // A learned bias also carries the correlated error: the
+            // Gauss–Markov process's short-lag growth 2σ²/τ.
             range_bias: if self.settings.estimate_range_bias {
-                n.range_bias_rw
+                let markov = self
+                    .settings
+                    .range_markov
+                    .map_or(0.0, |(sigma, tau)| 2.0 * sigma * sigma / tau);
+                (n.range_bias_rw * n.range_bias_rw + markov).sqrt()
             } else {
                 0.0
             },
-            range_bias_slots: if self.settings.estimate_range_bias {
+            range_bias_slots: if self.uses_pair_slots() {
                 self.rig.pair_count()
             } else {
                 0
             },
+            range_markov: self.range_markov_considered(),
         }
     }
 
@@ -767,7 +793,7 @@ impl Engine {
             a_j_t: self.rig.responders_t[responder],
             q_wt: self.target.at(t, self.settings.target_extrapolate),
             offset: self.rig.range_offset(pair),
-            bias_slot: self.settings.estimate_range_bias.then_some(pair),
+            bias_slot: self.uses_pair_slots().then_some(pair),
         }
     }
 
@@ -796,6 +822,11 @@ impl Engine {
                 }
                 let gate = self.settings.gate_1d[Sensor::Uwb.index()];
                 let held = match self.bias_hold_from {
+                    // Correlated range errors are never learned: a consider
+                    // state keeps their uncertainty in every update.
+                    _ if self.range_markov_considered().is_some() => {
+                        idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
+                    }
                     Some(from) if (self.ekf.x.p_tb_w - from).norm() < BIAS_LEARNING_TRAVEL => {
                         idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
                     }
@@ -963,14 +994,22 @@ impl Engine {
         let mut inflated = start.covariance * START_COVARIANCE_INFLATION;
         let (mut position_cap, mut yaw_cap) = (s.position_sigma.powi(2), s.yaw_sigma.powi(2));
         let mut bias_coupling = None;
+        let markov_var = self
+            .settings
+            .range_markov
+            .map_or(0.0, |(sigma, _)| sigma * sigma);
+        let slot_var = if self.settings.estimate_range_bias {
+            s.range_bias_sigma.powi(2) + markov_var
+        } else {
+            markov_var
+        };
         if self.settings.estimate_range_bias {
             // Unknown per-pair biases moved the start by A Δ: its error is
             // −A Δ, correlated with the bias states (Cov = −A Σ_Δ), and its
             // variance grows by A Σ_Δ Aᵀ.
             let a = start.bias_sensitivity;
-            let var_bias = s.range_bias_sigma.powi(2);
-            inflated += a * a.transpose() * var_bias;
-            bias_coupling = Some(-a * var_bias);
+            inflated += a * a.transpose() * slot_var;
+            bias_coupling = Some(-a * slot_var);
             position_cap = START_UNBOUNDED_VARIANCE;
             yaw_cap = std::f64::consts::PI.powi(2);
         }
@@ -992,9 +1031,9 @@ impl Engine {
                 set(&mut p, idx::TARGET_VEL + k, s.target_velocity_sigma);
             }
         }
-        if self.settings.estimate_range_bias {
+        if self.uses_pair_slots() {
             for k in 0..self.rig.pair_count() {
-                set(&mut p, idx::RANGE_BIAS + k, s.range_bias_sigma);
+                p[(idx::RANGE_BIAS + k, idx::RANGE_BIAS + k)] = slot_var;
             }
         }
         if let Some(coupling) = bias_coupling {

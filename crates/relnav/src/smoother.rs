@@ -104,6 +104,9 @@ pub fn difference(a: &NominalState, b: &NominalState) -> ErrVec {
 #[derive(Clone, Debug, Default)]
 pub struct Recorder {
     steps: Vec<Step>,
+    /// Correlation time of the Gauss–Markov range errors in the pair slots
+    /// (their transition is `e^(−Δt/τ)`), when the filter holds them.
+    markov_time: Option<f64>,
 }
 
 impl Recorder {
@@ -111,7 +114,15 @@ impl Recorder {
     pub fn with_capacity(capacity: usize) -> Self {
         Self {
             steps: Vec::with_capacity(capacity),
+            markov_time: None,
         }
+    }
+
+    /// The pair slots hold Gauss–Markov range errors of correlation time
+    /// `tau` (s): [`crate::fusion::Engine::range_markov_considered`].
+    pub fn with_markov_time(mut self, tau: Option<f64>) -> Self {
+        self.markov_time = tau;
+        self
     }
 
     /// Number of steps recorded.
@@ -172,8 +183,13 @@ impl Recorder {
             let step = &self.steps[k];
             let next = &self.steps[k + 1];
             let dt = next.t - step.t;
-            let (x_s, p_s) = backward_step(step, next, dt, &x_next, &p_next);
-            out.push((step.t, x_s.clone(), p_s));
+            let decay = self.markov_time.map(|tau| (-dt / tau).exp());
+            let (x_s, p_s) = backward_step(step, next, dt, decay, &x_next, &p_next);
+            let reported = match decay {
+                Some(_) => p_s + considered_part(&expand(&step.p_post, &step.active)),
+                None => p_s,
+            };
+            out.push((step.t, x_s.clone(), reported));
             x_next = x_s;
             p_next = p_s;
         }
@@ -182,12 +198,42 @@ impl Recorder {
     }
 }
 
+/// The part of the filter's covariance of the estimated states that the
+/// considered range errors explain, `P_xc P_cc⁻¹ P_cx` (zero outside the
+/// estimated block). Those errors vary slowly, so the information before
+/// and after a time carries the same error: smoothing cannot average it
+/// away, and the smoother reports it on top of its own covariance.
+fn considered_part(p: &ErrCov) -> ErrCov {
+    let c0 = idx::RANGE_BIAS;
+    let slots: Vec<usize> = (c0..ERR_DIM)
+        .filter(|&i| p[(i, i)] > INACTIVE_VARIANCE)
+        .collect();
+    let mut out = ErrCov::zeros();
+    if slots.is_empty() {
+        return out;
+    }
+    let p_cc = DMatrix::from_fn(slots.len(), slots.len(), |r, c| p[(slots[r], slots[c])]);
+    let p_cx = DMatrix::from_fn(slots.len(), c0, |r, c| p[(slots[r], c)]);
+    let Some(chol) = p_cc.cholesky() else {
+        return out;
+    };
+    let explained = p_cx.transpose() * chol.solve(&p_cx);
+    for r in 0..c0 {
+        for c in 0..c0 {
+            out[(r, c)] = 0.5 * (explained[(r, c)] + explained[(c, r)]);
+        }
+    }
+    out
+}
+
 /// One RTS step: the smoothed state at `step` from the smoothed state of
-/// `next` (`x_next`, `p_next`), with the kinematic transition over `dt`.
+/// `next` (`x_next`, `p_next`), with the kinematic transition over `dt`
+/// and, with `decay = Some(φ)`, the pair slots' Gauss–Markov transition φ.
 fn backward_step(
     step: &Step,
     next: &Step,
     dt: f64,
+    decay: Option<f64>,
     x_next: &NominalState,
     p_next: &ErrCov,
 ) -> (NominalState, ErrCov) {
@@ -197,6 +243,13 @@ fn backward_step(
     for r in 0..ERR_DIM {
         for k in 0..3 {
             p_post_ft[(r, idx::POS + k)] += p_post[(r, idx::VEL + k)] * dt;
+        }
+    }
+    if let Some(phi) = decay {
+        for c in idx::RANGE_BIAS..ERR_DIM {
+            for r in 0..ERR_DIM {
+                p_post_ft[(r, c)] *= phi;
+            }
         }
     }
     let active = &next.active;
@@ -217,6 +270,16 @@ fn backward_step(
     let p_diff = DMatrix::from_fn(m, m, |r, c| {
         p_next[(active[r], active[c])] - p_prior_next[(r, c)]
     });
+    let mut gain_t = gain_t;
+    if decay.is_some() {
+        // Consider states: the filter never estimated them (their mean is
+        // zero throughout), so the smoother does not either.
+        for c in idx::RANGE_BIAS..ERR_DIM {
+            for r in 0..m {
+                gain_t[(r, c)] = 0.0;
+            }
+        }
+    }
     let correction = gain_t.transpose() * &delta; // ERR_DIM
     let mut dx = ErrVec::zeros();
     for r in 0..ERR_DIM {
@@ -291,7 +354,8 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
             .partial_cmp(&b.order_key())
             .unwrap_or(std::cmp::Ordering::Equal)
     });
-    let mut recorder = Recorder::with_capacity(events.len());
+    let mut recorder = Recorder::with_capacity(events.len())
+        .with_markov_time(engine.range_markov_considered().map(|(_, tau)| tau));
     let mut updates: Vec<(f64, Ekf)> = Vec::new();
     for event in events {
         engine.push_observed(event, |t, ekf| updates.push((t, ekf.clone())));

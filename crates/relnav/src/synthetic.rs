@@ -57,6 +57,8 @@ pub fn estimator_config(sim: &SimConfig) -> Config {
     let n = &mut config.noise;
     let floor = |v: f64| v.max(MIN_SIGMA);
     n.uwb_range = floor(s.uwb_range);
+    n.uwb_range_correlated = s.uwb_range_correlated;
+    n.uwb_range_correlation_time = s.uwb_range_correlation_time;
     n.flow = floor(s.flow);
     n.rangefinder = floor(s.rangefinder);
     n.baro = floor(s.baro);

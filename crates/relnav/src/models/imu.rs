@@ -49,6 +49,11 @@ pub struct RandomWalks {
     pub range_bias: f64,
     /// Number of range-bias slots in use.
     pub range_bias_slots: usize,
+    /// Time-correlated range errors held in the slots as first-order
+    /// Gauss–Markov processes `(σ, τ)` (m, s): each step scales their rows and
+    /// columns by `φ = e^(−dt/τ)` and adds `σ² (1 − φ²)`; `None` when the
+    /// slots hold learned biases (a random walk).
+    pub range_markov: Option<(f64, f64)>,
 }
 
 /// The error-state transition of one step from state `x` (before the step).

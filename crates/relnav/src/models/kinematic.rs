@@ -12,7 +12,7 @@ use nalgebra::Matrix3;
 
 use crate::filter::{BlockTransition, Ekf};
 use crate::models::imu::RandomWalks;
-use crate::state::{idx, ErrCov};
+use crate::state::{idx, ErrCov, ERR_DIM};
 
 /// Continuous-time noise of the kinematic model.
 #[derive(Clone, Copy, Debug)]
@@ -56,5 +56,18 @@ pub fn add_random_walks(p: &mut ErrCov, walks: &RandomWalks, dt: f64) {
     let q_bias = walks.range_bias * walks.range_bias * dt;
     for k in 0..walks.range_bias_slots {
         p[(idx::RANGE_BIAS + k, idx::RANGE_BIAS + k)] += q_bias;
+    }
+    if let Some((sigma, tau)) = walks.range_markov {
+        let phi = (-dt / tau).exp();
+        let slots = idx::RANGE_BIAS..idx::RANGE_BIAS + walks.range_bias_slots;
+        for j in slots.clone() {
+            for i in 0..ERR_DIM {
+                p[(i, j)] *= phi;
+                p[(j, i)] *= phi;
+            }
+            // The diagonal was scaled twice (φ²); the driving noise keeps
+            // the stationary variance σ².
+            p[(j, j)] += sigma * sigma * (1.0 - phi * phi);
+        }
     }
 }

@@ -242,6 +242,14 @@ pub struct NoiseConfig {
     /// UWB range white noise σ, m. Default 0.03: the 0.025–0.04 m scatter
     /// of the paper's logs against motion capture.
     pub uwb_range: f64,
+    /// UWB range, time-correlated error σ per antenna pair (a first-order
+    /// Gauss–Markov process: multipath and the antenna pattern, which
+    /// change as the MAV moves), m. Default 0: the real-flight error model
+    /// is used only when a rig states it (`relnav calibrate --error-model`).
+    pub uwb_range_correlated: f64,
+    /// Correlation time of [`NoiseConfig::uwb_range_correlated`], s.
+    /// Default 5.
+    pub uwb_range_correlation_time: f64,
     /// Optical flow white noise σ per axis, 1/s. Default 0.05.
     pub flow: f64,
     /// Rangefinder white noise σ, m. Default 0.02.
@@ -270,6 +278,8 @@ impl Default for NoiseConfig {
     fn default() -> Self {
         Self {
             uwb_range: 0.03,
+            uwb_range_correlated: 0.0,
+            uwb_range_correlation_time: 5.0,
             flow: 0.05,
             rangefinder: 0.02,
             baro: 0.3,
@@ -289,6 +299,8 @@ impl NoiseConfig {
     pub fn zero() -> Self {
         Self {
             uwb_range: 0.0,
+            uwb_range_correlated: 0.0,
+            uwb_range_correlation_time: 5.0,
             flow: 0.0,
             rangefinder: 0.0,
             baro: 0.0,
@@ -679,6 +691,7 @@ impl SimConfig {
         let noise = &self.noise;
         let checks = [
             ("noise.uwb_range", noise.uwb_range),
+            ("noise.uwb_range_correlated", noise.uwb_range_correlated),
             ("noise.flow", noise.flow),
             ("noise.rangefinder", noise.rangefinder),
             ("noise.baro", noise.baro),
@@ -692,6 +705,10 @@ impl SimConfig {
         for (key, sigma) in checks {
             require_non_negative(key, sigma)?;
         }
+        require_positive(
+            "noise.uwb_range_correlation_time",
+            noise.uwb_range_correlation_time,
+        )?;
         Ok(())
     }
 

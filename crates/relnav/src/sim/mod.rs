@@ -152,6 +152,7 @@ pub fn simulate_trajectory(config: &SimConfig, trajectory: &dyn Trajectory, seed
                 config,
                 &mut rng(NoiseStream::Uwb),
                 &mut rng(NoiseStream::Faults),
+                &mut sensors::CorrelatedRangeErrors::new(config, seed),
             )
         }),
         imu,

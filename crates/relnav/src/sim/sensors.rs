@@ -53,6 +53,9 @@ pub enum NoiseStream {
     Baro = 5,
     /// Magnetometer noise.
     Mag = 6,
+    /// Time-correlated UWB range errors ([`CorrelatedRangeErrors`]): a
+    /// stream of its own, so a rig without them draws the same white noise.
+    UwbCorrelated = 8,
     /// Fault draws (UWB dropouts and NLOS, flow dropouts): a stream of its
     /// own, so switching faults on leaves every noise sample unchanged.
     Faults = 7,
@@ -186,17 +189,65 @@ pub(super) fn imu_rows(
     (imu, biases)
 }
 
+/// The time-correlated part of the UWB range errors: per antenna pair a
+/// first-order Gauss–Markov process `g`, stationary with σ
+/// `noise.uwb_range_correlated` and correlation time `τ`; between two
+/// ranges of the pair `Δt` apart, `g ← φ g + σ √(1 − φ²) n`, `φ = e^(−Δt/τ)`,
+/// n ~ N(0, 1); the first range of a pair draws `g` ~ N(0, σ²).
+#[derive(Clone, Debug)]
+pub struct CorrelatedRangeErrors {
+    sigma: f64,
+    tau: f64,
+    n_responders: usize,
+    last: Vec<Option<(f64, f64)>>,
+    rng: SimRng,
+}
+
+impl CorrelatedRangeErrors {
+    /// The process of run `seed` for `config`'s rig and noise.
+    pub fn new(config: &SimConfig, seed: u64) -> Self {
+        let n_responders = config.rig.responders_t.len();
+        Self {
+            sigma: config.noise.uwb_range_correlated,
+            tau: config.noise.uwb_range_correlation_time,
+            n_responders,
+            last: vec![None; config.rig.requesters_b.len() * n_responders],
+            rng: noise_rng(seed, NoiseStream::UwbCorrelated),
+        }
+    }
+
+    /// The error of pair (`requester`, `responder`) at `t` (s, not before
+    /// the pair's last one), m; exactly 0 when σ is 0 (nothing is drawn).
+    pub fn sample(&mut self, t: f64, requester: usize, responder: usize) -> f64 {
+        if self.sigma <= 0.0 {
+            return 0.0;
+        }
+        let pair = requester * self.n_responders + responder;
+        let value = match self.last[pair] {
+            Some((t_last, g)) => {
+                let phi = (-(t - t_last).max(0.0) / self.tau).exp();
+                phi * g + gaussian(&mut self.rng, self.sigma * (1.0 - phi * phi).sqrt())
+            }
+            None => gaussian(&mut self.rng, self.sigma),
+        };
+        self.last[pair] = Some((t, value));
+        value
+    }
+}
+
 /// One UWB range, m, through the two-way time-of-flight model (6)
 /// ([`crate::ranging`]): the exchange over the true antenna distance
 /// (eq. (7) without bias) with the pair's bias `Δ_ij` and stamp noise of
 /// σ `2 σ_range / c`, then, with `config.sample_faults`, a dropout (`None`) or an
-/// NLOS excess. The noise sample is drawn whatever the faults, so that the
+/// NLOS excess; `correlated` (m, [`CorrelatedRangeErrors`]) is added to
+/// the range. The noise sample is drawn whatever the faults, so that the
 /// noise of a run does not depend on them.
 pub(super) fn uwb_measurement(
     state: &TrueState,
     config: &SimConfig,
     requester: usize,
     responder: usize,
+    correlated: f64,
     noise_rng: &mut SimRng,
     fault_rng: &mut SimRng,
 ) -> Option<f64> {
@@ -214,7 +265,7 @@ pub(super) fn uwb_measurement(
         config.range_bias(requester, responder),
         stamp_noise,
     );
-    let mut range = config.ranging.range(&exchange);
+    let mut range = config.ranging.range(&exchange) + correlated;
     let faults = &config.sample_faults;
     if faults.uwb_dropout > 0.0 && fault_rng.gen_bool(faults.uwb_dropout) {
         return None;
@@ -234,6 +285,7 @@ pub(super) fn uwb_rows(
     config: &SimConfig,
     rng: &mut SimRng,
     fault_rng: &mut SimRng,
+    correlated: &mut CorrelatedRangeErrors,
 ) -> Vec<[f64; 4]> {
     let schedule = &config.uwb_schedule;
     let mut rows = Vec::new();
@@ -247,8 +299,9 @@ pub(super) fn uwb_rows(
             }
             let state = trajectory.state(t);
             for &[requester, responder] in &step.pairs {
+                let slow = correlated.sample(t, requester, responder);
                 if let Some(range) =
-                    uwb_measurement(&state, config, requester, responder, rng, fault_rng)
+                    uwb_measurement(&state, config, requester, responder, slow, rng, fault_rng)
                 {
                     rows.push([t, requester as f64, responder as f64, range]);
                 }

@@ -92,6 +92,7 @@ pub struct SensorSuite {
     imu_rng: SimRng,
     uwb_rng: SimRng,
     uwb_fault_rng: SimRng,
+    uwb_correlated: sensors::CorrelatedRangeErrors,
     flow_rng: SimRng,
     flow_fault_rng: SimRng,
     rangefinder_rng: SimRng,
@@ -140,6 +141,7 @@ impl SensorSuite {
             imu_rng: noise_rng(seed, NoiseStream::Imu),
             uwb_rng: noise_rng(seed, NoiseStream::Uwb),
             uwb_fault_rng: noise_rng(seed, NoiseStream::Faults),
+            uwb_correlated: sensors::CorrelatedRangeErrors::new(config, seed),
             flow_rng: noise_rng(seed, NoiseStream::Flow),
             flow_fault_rng: noise_rng(seed ^ FLOW_FAULT_SEED, NoiseStream::Faults),
             rangefinder_rng: noise_rng(seed, NoiseStream::Rangefinder),
@@ -209,11 +211,13 @@ impl SensorSuite {
         if self.uwb_next() == t {
             let step = &config.uwb_schedule.steps[self.uwb_step];
             for &[requester, responder] in &step.pairs {
+                let slow = self.uwb_correlated.sample(t, requester, responder);
                 if let Some(range) = sensors::uwb_measurement(
                     state,
                     config,
                     requester,
                     responder,
+                    slow,
                     &mut self.uwb_rng,
                     &mut self.uwb_fault_rng,
                 ) {
