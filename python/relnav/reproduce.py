@@ -303,8 +303,10 @@ def _report(
         )
     lines += [
         "",
-        "Consistency: the mean NEES of the position (3 dof) over the window against the 95% "
-        "band of a consistent estimator for the independent samples it is worth.",
+        (
+            "Consistency: the mean NEES of the position (3 dof) over the window against the "
+            "95% band of a consistent estimator for the independent samples it is worth."
+        ),
         "",
         "| log | filter NEES | band | smoother NEES | band |",
         "|---|---|---|---|---|",
@@ -320,9 +322,11 @@ def _report(
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "Range error model of these flights against motion capture, each with its "
-        "leave-one-out calibration (`relnav.errormodel`; the source of the noise keys of "
-        "`relnav/data/icra2018.yaml`):",
+        (
+            "Range error model of these flights against motion capture, each with its "
+            "leave-one-out calibration (`relnav.errormodel`; the source of the noise keys of "
+            "`relnav/data/icra2018.yaml`):"
+        ),
         "",
         "```",
         format_error_model(model),
