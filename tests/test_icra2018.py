@@ -32,11 +32,18 @@ needs_data = pytest.mark.skipif(
 LOG_NAMES = list(yaml.safe_load((DATA / "MANIFEST.yaml").read_text())["logs"]) if HAVE_DATA else []
 
 # The issue's bounds on the 3D RMSE ratio to the onboard estimator, for
-# every log (measured: filter 0.35-0.74, smoother 0.30-0.66; the tightest
-# are niv20170821_Tmod's filter, 0.74, and niv20170812_2's smoother, 0.66,
-# with responder positions calibrated on the other logs).
+# every log (measured: filter 0.35-0.69, smoother 0.28-0.63; the tightest
+# are niv20170812_12's filter, 0.69, and niv20170811_T's and
+# niv20170812_12's smoother, 0.63, with responder positions calibrated on
+# the other logs).
 FILTER_RATIO = 0.8
 SMOOTHER_RATIO = 0.7
+# The mean position NEES over each log's window (a consistent estimator's
+# is 3): with the time-correlated range errors modelled, measured 3.9-6.2
+# (filter) and 4.4-11.7 (smoother); taken for white noise they were 9.5-16.3
+# and 34-49.
+FILTER_NEES = 7.0
+SMOOTHER_NEES = 13.0
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +83,38 @@ def test_filter_and_smoother_beat_the_onboard_estimator(reproduced, name):
         evals["smoother"]["rmse_3d"] / onboard
     )
     assert evals["smoother"]["rmse_3d"] <= evals["filter"]["rmse_3d"] * 1.01
+
+
+@needs_data
+@pytest.mark.parametrize("name", LOG_NAMES)
+def test_the_covariance_is_close_to_honest_on_real_flights(reproduced, name):
+    document, _ = reproduced
+    evals = document["logs"][name]
+    assert 1.0 < evals["filter"]["nees_mean"] < FILTER_NEES, evals["filter"]["nees_mean"]
+    assert 1.0 < evals["smoother"]["nees_mean"] < SMOOTHER_NEES, evals["smoother"]["nees_mean"]
+
+
+@needs_data
+@pytest.mark.parametrize("name", LOG_NAMES)
+def test_a_replica_with_the_other_flights_error_model_predicts_the_rmse(reproduced, name):
+    """Simulated ranges along the flight's truth with the range error model
+    fitted to the other flights give the flight's own filter RMSE within
+    1.5x (measured 0.9-1.3x; white 3 cm noise alone gives 0.6-0.8x)."""
+    document, _ = reproduced
+    evals = document["logs"][name]["filter"]
+    ratio = evals["replica_rmse_3d"] / evals["rmse_3d"]
+    assert 1 / 1.5 < ratio < 1.5, ratio
+
+
+@needs_data
+def test_reproduce_reports_the_fitted_error_model(reproduced):
+    _, out = reproduced
+    noise = yaml.safe_load((out / "error_model.yaml").read_text())["noise"]
+    # the correlated part is of the order of the white part on these flights
+    assert 0.01 < noise["uwb_range"] < 0.04
+    assert 0.01 < noise["uwb_range_correlated"] < 0.05
+    assert 1.0 < noise["uwb_range_correlation_time"] < 60.0
+    assert "Range error model" in (out / "report.md").read_text()
 
 
 @needs_data

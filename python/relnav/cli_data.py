@@ -235,14 +235,17 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(
             f"{'log':<18}"
             + "".join(f"  {key:>9}" for key in ESTIMATORS)
-            + "   ratios (filter, smoother)"
+            + "   ratios (filter, smoother)   NEES (filter, smoother)"
         )
         for name, evals in document["logs"].items():
             values = [evals[key]["rmse_3d"] for key in ESTIMATORS]
+            nees = [evals[key].get("nees_mean") for key in ("filter", "smoother")]
             print(
                 f"{name:<18}"
                 + "".join(f"  {v:9.3f}" for v in values)
                 + f"   {values[1] / values[0]:.2f}, {values[2] / values[0]:.2f}"
+                + "".ljust(17)
+                + ", ".join("-" if v is None else f"{v:.2f}" for v in nees)
             )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(

@@ -17,7 +17,12 @@ For every log listed in ``DIR/MANIFEST.yaml`` (the format of
    smoother over the manifest's window with the paper's error definition
    (:func:`relnav.evaluate.evaluate`: truth − estimate, the estimate
    interpolated to every truth row);
-5. draw the 3D path with truth and the error per axis over time.
+5. draw the 3D path with truth and the error per axis over time;
+6. fit the range error model (:mod:`relnav.errormodel`) to all logs, each
+   with its calibration (``OUT/error_model.yaml``: the noise keys, an
+   override for ``--config``), and, per log, run the filter on replicas of its
+   ranges simulated with the model of the *other* logs
+   (:func:`replica_rmse`): the RMSE the model predicts for the flight.
 
 It writes ``OUT/results.json`` (DESIGN.md: ``{"logs": {NAME: {"onboard":
 EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
@@ -49,6 +54,7 @@ from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
 from relnav.importers import icra2018
 from relnav.logio import Log, read_estimate, read_log, write_estimate
+from relnav.replica import replica
 
 __all__ = ["LogResult", "calibration_for", "reproduce", "run_log"]
 
@@ -140,6 +146,40 @@ def calibration_for(
     if heights:
         note += f"; target_height {keys['target_height']:+.4f} m from {', '.join(others)}"
     return keys, note
+
+
+REPLICA_SEEDS = (1, 2, 3)
+"""Seeds of the simulated replica of each flight's ranges."""
+
+
+def replica_rmse(
+    log: Log,
+    calibration_keys: Mapping[str, Any],
+    model: ErrorModel,
+    window: tuple[float, float] | None,
+    settings_path: str | os.PathLike[str] | None = None,
+) -> float:
+    """The filter's 3D RMSE over ``window`` on simulated replicas of
+    ``log``'s ranges (:func:`relnav.replica.replica` with the error
+    ``model``), averaged over :data:`REPLICA_SEEDS`: what the model
+    predicts the flight's RMSE to be."""
+    core = _core()
+    config = _config.engine_config(
+        log.path / "rig.yaml", settings_path, has_imu="imu" in log.streams
+    )
+    config.update(calibration_keys)
+    config = _config.validate(config, default_path=str(log.path / "rig.yaml"))
+    config_json = _config.to_json(config)
+    calibrated = dataclasses.replace(log, rig={**log.rig, **calibration_keys})
+    assert log.truth is not None
+    scores = []
+    for seed in REPLICA_SEEDS:
+        simulated = replica(calibrated, model, 0.0, seed)
+        rows, _ = core.run_batch(config_json, simulated.streams)
+        scores.append(
+            evaluate(np.asarray(rows), list(core.ESTIMATE_COLUMNS), log.truth, window)["rmse_3d"]
+        )
+    return float(np.mean(scores))
 
 
 def run_log(
@@ -240,21 +280,29 @@ def reproduce(
         bar.update()
     bar.close()
 
-    model = fit_error_model(calibrated, [manifest.logs[name].window for name in names])
+    windows = [manifest.logs[name].window for name in names]
+    model = fit_error_model(calibrated, windows)
+    if calibrate and len(names) > 1:
+        # Each flight's replica uses the error model of the other flights.
+        for k, name in enumerate(names):
+            others = [i for i in range(len(names)) if i != k]
+            loo = fit_error_model([calibrated[i] for i in others], [windows[i] for i in others])
+            keys = {
+                key: value
+                for key, value in calibrated[k].rig.items()
+                if key in ("responders_t", "range_offsets", "target_height")
+            }
+            predicted = replica_rmse(logs[name], keys, loo, windows[k])
+            results[name].evals["filter"]["replica_rmse_3d"] = predicted
     document = {
         "logs": {name: {key: r.evals[key] for key in ESTIMATORS} for name, r in results.items()},
         "scenarios": {},
-        "error_model": {
-            "noise": model.noise_keys(),
-            "tail_share": model.tail_share,
-            "nlos_share": model.nlos_share,
-            "per_log": model.per_log,
-        },
     }
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(
         json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8"
     )
+    write_rig(out / "error_model.yaml", {"noise": model.noise_keys()})
     (out / "report.md").write_text(
         _report(results, manifest, calibrate, data, out, model), encoding="utf-8"
     )
@@ -308,8 +356,14 @@ def _report(
             "95% band of a consistent estimator for the independent samples it is worth."
         ),
         "",
-        "| log | filter NEES | band | smoother NEES | band |",
-        "|---|---|---|---|---|",
+        (
+            "Replica: the filter's RMSE on simulated replicas of the flight's ranges (same "
+            "pairs, times and trajectory; the range error model of the *other* flights; "
+            f"{len(REPLICA_SEEDS)} seeds; `relnav.replica`), against the flight's own."
+        ),
+        "",
+        "| log | filter NEES | band | smoother NEES | band | filter RMSE | replica RMSE | ratio |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         cells = []
@@ -319,6 +373,12 @@ def _report(
             nees = e.get("nees_mean")
             cells.append("–" if nees is None else f"{nees:.2f}")
             cells.append("–" if band is None else f"{band[0]:.2f}–{band[1]:.2f}")
+        real = r.evals["filter"]["rmse_3d"]
+        predicted = r.evals["filter"].get("replica_rmse_3d")
+        cells.append(f"{real:.3f}")
+        cells += (
+            ["–", "–"] if predicted is None else [f"{predicted:.3f}", f"{predicted / real:.2f}"]
+        )
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += [
         "",

@@ -1,0 +1,55 @@
+"""The range error model fit (relnav.errormodel, ``relnav calibrate
+--error-model``) against simulated flights whose error model is known: the
+simulator's white and Gauss-Markov range errors are recovered, and a flight
+without correlated errors fits none."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from relnav.errormodel import fit_error_model, format_error_model
+from relnav.logio import read_log, write_log
+
+core = pytest.importorskip("relnav._core", reason="the native engine is not built")
+
+
+def _flight(folder: Path, noise: dict, seed: int) -> Path:
+    sim = {"duration": 120, "noise": noise}
+    streams, config_json = core.simulate_flight(json.dumps(sim), seed)
+    truth = streams.pop("truth")
+    return write_log(folder, json.loads(config_json), streams, truth)
+
+
+def test_the_simulated_error_model_is_recovered(tmp_path: Path) -> None:
+    noise = {"uwb_range": 0.01, "uwb_range_correlated": 0.03, "uwb_range_correlation_time": 5.0}
+    logs = [read_log(_flight(tmp_path / f"log{s}", noise, s)) for s in (1, 2, 3)]
+    model = fit_error_model(logs)
+    print(format_error_model(model))
+    assert model.uwb_white == pytest.approx(0.01, rel=0.25)
+    assert model.uwb_correlated == pytest.approx(0.03, rel=0.25)
+    assert model.correlation_time == pytest.approx(5.0, rel=0.4)
+    keys = model.noise_keys()
+    assert set(keys) >= {"uwb_range", "uwb_range_correlated", "uwb_range_correlation_time"}
+
+
+def test_white_ranges_fit_no_correlated_error(tmp_path: Path) -> None:
+    log = read_log(_flight(tmp_path / "log", {"uwb_range": 0.03}, 1))
+    model = fit_error_model([log])
+    assert model.uwb_white == pytest.approx(0.03, rel=0.15)
+    assert model.uwb_correlated < 0.01
+
+
+def test_calibrate_writes_the_error_model(tmp_path: Path, run_relnav) -> None:
+    noise = {"uwb_range": 0.01, "uwb_range_correlated": 0.03}
+    folder = _flight(tmp_path / "log", noise, 4)
+    result = run_relnav(
+        "calibrate", folder, "--error-model", "--keys-only", "--out", tmp_path / "rig.yaml"
+    )
+    assert result.returncode == 0, result.stderr
+    assert "pooled" in result.stdout
+    written = yaml.safe_load((tmp_path / "rig.yaml").read_text())
+    assert written["noise"]["uwb_range_correlated"] == pytest.approx(0.03, rel=0.35)
