@@ -101,6 +101,13 @@ def register(commands: Any) -> None:
         help="also fit the responder positions (responders_t), jointly with the offsets",
     )
     calibrate.add_argument(
+        "--error-model",
+        action="store_true",
+        help="also fit the range error model (white and time-correlated noise, correlation "
+        "time) and the kinematic model's acceleration noise, against the truth with the "
+        "rig's own calibration (relnav.errormodel)",
+    )
+    calibrate.add_argument(
         "--keys-only",
         action="store_true",
         help="write only the fitted keys (an override for --config), not the whole rig",
@@ -223,6 +230,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         calibration = joint
     print(format_calibration(calibration))
     rig = calibration.rig_keys() if args.keys_only else calibrated_rig(logs[0], calibration)
+    if args.error_model:
+        from relnav.errormodel import fit_error_model, format_error_model
+
+        model = fit_error_model(logs, [window] * len(logs))
+        print(format_error_model(model))
+        rig["noise"] = {**rig.get("noise", {}), **model.noise_keys()}
     inputs = [path for log in args.log for path in log_inputs(log, STREAM_COLUMNS)]
     write_rig(args.out, rig, inputs)
     print(f"wrote {args.out}")
@@ -271,14 +284,17 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(
             f"{'log':<18}"
             + "".join(f"  {key:>9}" for key in ESTIMATORS)
-            + "   ratios (filter, smoother)"
+            + "   ratios (filter, smoother)   NEES (filter, smoother)"
         )
         for name, evals in document["logs"].items():
             values = [evals[key]["rmse_3d"] for key in ESTIMATORS]
+            nees = [evals[key].get("nees_mean") for key in ("filter", "smoother")]
             print(
                 f"{name:<18}"
                 + "".join(f"  {v:9.3f}" for v in values)
                 + f"   {values[1] / values[0]:.2f}, {values[2] / values[0]:.2f}"
+                + "".ljust(17)
+                + ", ".join("-" if v is None else f"{v:.2f}" for v in nees)
             )
     if args.starts:
         from relnav.integrity import format_start_anywhere

@@ -18,7 +18,12 @@ For every log listed in ``DIR/MANIFEST.yaml`` (the format of
    (:func:`relnav.evaluate.evaluate`: truth − estimate, the estimate
    interpolated to every truth row);
 5. draw the 3D path with truth, the error per axis over time, and the
-   filter's Stanford plot (error against protection level).
+   filter's Stanford plot (error against protection level);
+6. fit the range error model (:mod:`relnav.errormodel`) to all logs, each
+   with its calibration (``OUT/error_model.yaml``: the noise keys, an
+   override for ``--config``), and, per log, run the filter on replicas of its
+   ranges simulated with the model of the *other* logs
+   (:func:`replica_rmse`): the RMSE the model predicts for the flight.
 
 It writes ``OUT/results.json`` (DESIGN.md: ``{"logs": {NAME: {"onboard":
 EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
@@ -27,6 +32,7 @@ EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import os
@@ -45,6 +51,7 @@ from relnav.calibrate import (
     merge_calibrations,
     write_rig,
 )
+from relnav.errormodel import ErrorModel, fit_error_model, format_error_model
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
 from relnav.importers import icra2018
@@ -56,6 +63,7 @@ from relnav.integrity import (
     start_anywhere,
 )
 from relnav.logio import Log, read_estimate, read_log, write_estimate
+from relnav.replica import replica
 from relnav.safeio import save_figure, write_text
 
 __all__ = ["LogResult", "calibration_for", "log_config_json", "reproduce", "run_log"]
@@ -162,6 +170,35 @@ def log_config_json(
     return _config.to_json(config)
 
 
+REPLICA_SEEDS = (1, 2, 3)
+"""Seeds of the simulated replica of each flight's ranges."""
+
+
+def replica_rmse(
+    log: Log,
+    calibration_keys: Mapping[str, Any],
+    model: ErrorModel,
+    window: tuple[float, float] | None,
+    settings_path: str | os.PathLike[str] | None = None,
+) -> float:
+    """The filter's 3D RMSE over ``window`` on simulated replicas of
+    ``log``'s ranges (:func:`relnav.replica.replica` with the error
+    ``model``), averaged over :data:`REPLICA_SEEDS`: what the model
+    predicts the flight's RMSE to be."""
+    core = _core()
+    config_json = log_config_json(log, calibration_keys, settings_path)
+    calibrated = dataclasses.replace(log, rig={**log.rig, **calibration_keys})
+    assert log.truth is not None
+    scores = []
+    for seed in REPLICA_SEEDS:
+        simulated = replica(calibrated, model, 0.0, seed)
+        rows, _ = core.run_batch(config_json, simulated.streams)
+        scores.append(
+            evaluate(np.asarray(rows), list(core.ESTIMATE_COLUMNS), log.truth, window)["rmse_3d"]
+        )
+    return float(np.mean(scores))
+
+
 def run_log(
     log: Log, calibration_keys: Mapping[str, Any], settings_path: str | os.PathLike[str] | None
 ) -> tuple[np.ndarray, np.ndarray, list[str], dict[str, Any]]:
@@ -224,6 +261,7 @@ def reproduce(
 
     results: dict[str, LogResult] = {}
     anywhere: dict[str, Any] = {}
+    calibrated: list[Log] = []
     for name in names:
         entry = manifest.logs[name]
         log = logs[name]
@@ -236,6 +274,7 @@ def reproduce(
             else ({}, "no calibration")
         )
         write_rig(out / "calibration" / f"{name}.yaml", keys)
+        calibrated.append(dataclasses.replace(log, rig={**log.rig, **keys}))
         filtered, smoothed, columns, _ = run_log(log, keys, None)
         estimates_dir = out / "estimates" / name
         write_estimate(estimates_dir / "filter.csv", filtered, columns)
@@ -265,6 +304,20 @@ def reproduce(
         bar.update()
     bar.close()
 
+    windows = [manifest.logs[name].window for name in names]
+    model = fit_error_model(calibrated, windows)
+    if calibrate and len(names) > 1:
+        # Each flight's replica uses the error model of the other flights.
+        for k, name in enumerate(names):
+            others = [i for i in range(len(names)) if i != k]
+            loo = fit_error_model([calibrated[i] for i in others], [windows[i] for i in others])
+            keys = {
+                key: value
+                for key, value in calibrated[k].rig.items()
+                if key in ("responders_t", "range_offsets", "target_height")
+            }
+            predicted = replica_rmse(logs[name], keys, loo, windows[k])
+            results[name].evals["filter"]["replica_rmse_3d"] = predicted
     document = {
         "logs": {name: {key: r.evals[key] for key in ESTIMATORS} for name, r in results.items()},
         "scenarios": {},
@@ -273,7 +326,8 @@ def reproduce(
         document["start_anywhere"] = anywhere
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "results.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
-    write_text(out / "report.md", _report(results, manifest, calibrate, data, out, anywhere))
+    write_rig(out / "error_model.yaml", {"noise": model.noise_keys()})
+    write_text(out / "report.md", _report(results, manifest, calibrate, data, out, model, anywhere))
     return document
 
 
@@ -291,6 +345,7 @@ def _report(
     calibrate: bool,
     data: Path,
     out: Path,
+    model: ErrorModel,
     anywhere: Mapping[str, Any] | None = None,
 ) -> str:
     lines = [
@@ -340,6 +395,49 @@ def _report(
         for key in ("filter", "smoother"):
             cells += _integrity_cells(r.evals[key])
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        (
+            "Consistency: the mean NEES of the position (3 dof) over the window against the "
+            "95% band of a consistent estimator for the independent samples it is worth."
+        ),
+        "",
+        (
+            "Replica: the filter's RMSE on simulated replicas of the flight's ranges (same "
+            "pairs, times and trajectory; the range error model of the *other* flights; "
+            f"{len(REPLICA_SEEDS)} seeds; `relnav.replica`), against the flight's own."
+        ),
+        "",
+        "| log | filter NEES | band | smoother NEES | band | filter RMSE | replica RMSE | ratio |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        cells = []
+        for key in ("filter", "smoother"):
+            e = r.evals[key]
+            band = e.get("nees_band")
+            nees = e.get("nees_mean")
+            cells.append("–" if nees is None else f"{nees:.2f}")
+            cells.append("–" if band is None else f"{band[0]:.2f}–{band[1]:.2f}")
+        real = r.evals["filter"]["rmse_3d"]
+        predicted = r.evals["filter"].get("replica_rmse_3d")
+        cells.append(f"{real:.3f}")
+        cells += (
+            ["–", "–"] if predicted is None else [f"{predicted:.3f}", f"{predicted / real:.2f}"]
+        )
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        (
+            "Range error model of these flights against motion capture, each with its "
+            "leave-one-out calibration (`relnav.errormodel`; the source of the noise keys of "
+            "`relnav/data/icra2018.yaml`):"
+        ),
+        "",
+        "```",
+        format_error_model(model),
+        "```",
+    ]
     lines += [
         "",
         (
