@@ -165,7 +165,12 @@ def log_config_json(
     config = _config.engine_config(
         log.path / "rig.yaml", settings_path, has_imu="imu" in log.streams
     )
-    config.update(calibration_keys)
+    keys = dict(calibration_keys)
+    if "noise" in keys:
+        # A fitted noise model overrides the configuration's noise keys it
+        # names, not the whole noise block.
+        config["noise"] = {**config.get("noise", {}), **keys.pop("noise")}
+    config.update(keys)
     config = _config.validate(config, default_path=str(log.path / "rig.yaml"))
     return _config.to_json(config)
 
@@ -259,13 +264,11 @@ def reproduce(
         )
         bar.update(0)
 
-    results: dict[str, LogResult] = {}
-    anywhere: dict[str, Any] = {}
+    windows = [manifest.logs[name].window for name in names]
+    keys_of: dict[str, dict[str, Any]] = {}
+    notes: dict[str, str] = {}
     calibrated: list[Log] = []
     for name in names:
-        entry = manifest.logs[name]
-        log = logs[name]
-        bar.set_postfix_str(f"run {name}")
         keys, note = (
             calibration_for(
                 name, logs, calibrations, {n: e.window for n, e in manifest.logs.items()}
@@ -273,8 +276,29 @@ def reproduce(
             if calibrate
             else ({}, "no calibration")
         )
+        keys_of[name], notes[name] = keys, note
+        calibrated.append(dataclasses.replace(logs[name], rig={**logs[name].rig, **keys}))
+    # Each flight is run, and its replica simulated, with the range error
+    # model of the *other* flights (each fitted with its own calibration):
+    # the figures are those of a flight the model has not seen.
+    loo_models: dict[str, ErrorModel] = {}
+    if calibrate and len(names) > 1:
+        for k, name in enumerate(names):
+            others = [i for i in range(len(names)) if i != k]
+            loo_models[name] = fit_error_model(
+                [calibrated[i] for i in others], [windows[i] for i in others]
+            )
+            keys_of[name]["noise"] = loo_models[name].noise_keys()
+            notes[name] += f"; range error model from {', '.join(names[i] for i in others)}"
+
+    results: dict[str, LogResult] = {}
+    anywhere: dict[str, Any] = {}
+    for name in names:
+        entry = manifest.logs[name]
+        log = logs[name]
+        bar.set_postfix_str(f"run {name}")
+        keys, note = keys_of[name], notes[name]
         write_rig(out / "calibration" / f"{name}.yaml", keys)
-        calibrated.append(dataclasses.replace(log, rig={**log.rig, **keys}))
         filtered, smoothed, columns, _ = run_log(log, keys, None)
         estimates_dir = out / "estimates" / name
         write_estimate(estimates_dir / "filter.csv", filtered, columns)
@@ -304,19 +328,15 @@ def reproduce(
         bar.update()
     bar.close()
 
-    windows = [manifest.logs[name].window for name in names]
     model = fit_error_model(calibrated, windows)
-    if calibrate and len(names) > 1:
-        # Each flight's replica uses the error model of the other flights.
-        for k, name in enumerate(names):
-            others = [i for i in range(len(names)) if i != k]
-            loo = fit_error_model([calibrated[i] for i in others], [windows[i] for i in others])
-            keys = {
+    for k, name in enumerate(names):
+        if name in loo_models:
+            replica_keys = {
                 key: value
-                for key, value in calibrated[k].rig.items()
-                if key in ("responders_t", "range_offsets", "target_height")
+                for key, value in keys_of[name].items()
+                if key in ("responders_t", "range_offsets", "target_height", "noise")
             }
-            predicted = replica_rmse(logs[name], keys, loo, windows[k])
+            predicted = replica_rmse(logs[name], replica_keys, loo_models[name], windows[k])
             results[name].evals["filter"]["replica_rmse_3d"] = predicted
     document = {
         "logs": {name: {key: r.evals[key] for key in ESTIMATORS} for name, r in results.items()},
