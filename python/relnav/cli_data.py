@@ -32,7 +32,8 @@ def register(commands: Any) -> None:
         "icra2018: a flight of the ICRA 2018 dataset (28- or 38-column CSV); the rig "
         "comes from the dataset's MANIFEST.yaml, the engine settings from relnav's "
         "packaged configuration for these logs; the onboard estimate is written as "
-        "LOG/onboard.csv.",
+        "LOG/onboard.csv. crazyflie: a Crazyflie uSD-card event log (version 2); the "
+        "anchors come from --manifest (the log found by its file name) or --anchors.",
     )
     importer.add_argument("format", choices=sorted(IMPORTERS), help="recording format")
     importer.add_argument("source", metavar="CSV", type=Path, help="the recording")
@@ -43,7 +44,13 @@ def register(commands: Any) -> None:
         "--manifest",
         metavar="FILE",
         type=Path,
-        help="the dataset's MANIFEST.yaml (default: the one beside CSV)",
+        help="the dataset's MANIFEST.yaml (icra2018 default: the one beside CSV)",
+    )
+    importer.add_argument(
+        "--anchors",
+        metavar="FILE",
+        type=Path,
+        help="crazyflie: a YAML file with anchors_w (and optionally tag_b), instead of --manifest",
     )
     importer.set_defaults(handler=_cmd_import)
 
@@ -142,11 +149,28 @@ def register(commands: Any) -> None:
 def _cmd_import(args: argparse.Namespace) -> int:
     from relnav.importers import IMPORTERS
 
+    if args.format == "crazyflie":
+        return _cmd_import_crazyflie(args)
+    if args.anchors is not None:
+        raise RelnavError(f"--anchors is for crazyflie logs, not {args.format}")
     folder, log, entry = IMPORTERS[args.format].import_log(args.source, args.out, args.manifest)
     rows = ", ".join(f"{name} {len(values)}" for name, values in log.streams.items())
     where = f"manifest entry {entry.name}" if entry is not None else "not in the manifest"
     print(f"{args.source}: {where}; attitude convention {log.convention}")
     print(f"wrote {folder}: {rows}, truth {len(log.truth)}, onboard {len(log.onboard)}")
+    return 0
+
+
+def _cmd_import_crazyflie(args: argparse.Namespace) -> int:
+    from relnav.importers import crazyflie
+
+    folder, streams, truth, entry = crazyflie.import_log(
+        args.source, args.out, manifest=args.manifest, anchors=args.anchors
+    )
+    rows = ", ".join(f"{name} {len(values)}" for name, values in streams.items())
+    where = f"manifest entry {entry['name']}" if entry is not None else "anchors file"
+    print(f"{args.source}: {where}")
+    print(f"wrote {folder}: {rows}, truth {0 if truth is None else len(truth)}")
     return 0
 
 

@@ -243,13 +243,15 @@ ENGINE_KEYS: dict[str, Any] = {
             "range_bias_rw",
             "yaw_offset_rw",
             "target_velocity_rw",
+            "tdoa",
         )
     },
     "filter": {
         "lag": _NONNEG,
         "output_rate": _POSITIVE,
         "gate": {
-            name: _PROBABILITY for name in ("uwb", "flow", "rangefinder", "baro", "mag", "attitude")
+            name: _PROBABILITY
+            for name in ("uwb", "flow", "rangefinder", "baro", "mag", "attitude", "tdoa")
         },
         "estimate_range_bias": _Bool(),
         "estimate_target_velocity": _Bool(),
@@ -259,9 +261,12 @@ ENGINE_KEYS: dict[str, Any] = {
         "rangefinder_max_tilt": _POSITIVE,
         "rangefinder_max_range": _POSITIVE,
         "target_extrapolate": _Bool(),
-        "robust": _Choice(("none", "huber", "geman_mcclure")),
+        "robust": _Choice(("none", "huber", "geman_mcclure", "cauchy")),
         "robust_threshold": _POSITIVE,
         "restart_after": _Count(0, 64),
+        "tdoa_robust": _Choice(("none", "huber", "geman_mcclure", "cauchy")),
+        "tdoa_robust_threshold": _POSITIVE,
+        "estimate_tdoa_offsets": _Bool(),
     },
     "initial": {
         # the last four are the engine's (config.rs), not yet in engine-api.md

@@ -64,6 +64,8 @@ STREAM_COLUMNS: dict[str, tuple[str, ...]] = {
     "attitude": ("t", "qw", "qx", "qy", "qz"),
     # q_wt as received over UWB, Hamilton, w-first
     "target": ("t", "qw", "qx", "qy", "qz"),
+    # indices into requesters_b / responders_t; diff = |p_a - r_b| - |p_a - r_a|, m
+    "tdoa": ("t", "requester", "responder_a", "responder_b", "diff"),
 }
 """Stream name -> its leading CSV columns (``LOG/<name>.csv``), in order."""
 
@@ -96,6 +98,16 @@ ESTIMATE_COVARIANCE_COLUMNS: tuple[str, ...] = ("cov_pxpy", "cov_pxpz", "cov_pyp
 """Position covariance off-diagonal of an estimate file, m^2, world frame."""
 
 _UWB_INDEX_COLUMNS = {"requester": "requesters_b", "responder": "responders_t"}
+_INDEX_COLUMNS = {
+    "uwb": _UWB_INDEX_COLUMNS,
+    "tdoa": {
+        "requester": "requesters_b",
+        "responder_a": "responders_t",
+        "responder_b": "responders_t",
+    },
+}
+UWB_STREAMS = ("uwb", "tdoa")
+"""The UWB streams: every log needs at least one of them."""
 MAX_RANGE_M = 1000.0
 """Largest UWB range accepted, m: the engine counts longer ones as invalid
 (docs/models.md); in a file they are a corrupt value, not a measurement."""
@@ -150,11 +162,11 @@ def read_log(folder: str | os.PathLike[str]) -> Log:
     rig = _config.load_rig(folder / "rig.yaml")
 
     streams: dict[str, np.ndarray] = {}
+    if not any((folder / f"{name}.csv").exists() for name in UWB_STREAMS):
+        raise RelnavError("file not found (every log needs uwb.csv or tdoa.csv)", folder / "uwb.csv")
     for name, columns in STREAM_COLUMNS.items():
         path = folder / f"{name}.csv"
         if not path.exists():
-            if name == "uwb":
-                raise RelnavError("file not found (every log needs uwb.csv)", path)
             continue
         values, _ = _read_table(path, columns)
         _check_rows(name, values, rig, path, _FileLines(path))
@@ -379,7 +391,7 @@ def _check_rows(
     """
     t = values[:, 0]
     step = np.diff(t)
-    if name == "uwb":
+    if name in UWB_STREAMS:
         # Several antenna pairs may range in the same instant; never backwards.
         backwards = np.flatnonzero(step < 0)
         if backwards.size:
@@ -401,9 +413,9 @@ def _check_rows(
                 line_of(row),
             )
 
-    if name == "uwb":
+    if name in UWB_STREAMS:
         assert rig is not None
-        for column, (index_name, rig_key) in enumerate(_UWB_INDEX_COLUMNS.items(), 1):
+        for column, (index_name, rig_key) in enumerate(_INDEX_COLUMNS[name].items(), 1):
             index = values[:, column]
             count = len(rig[rig_key])
             not_integer = np.flatnonzero(index != np.round(index))
@@ -419,6 +431,20 @@ def _check_rows(
                     f"{rig_key} (indices 0..{count - 1})"
                 )
             raise RelnavError(problem, path, line_of(first))
+    if name == "tdoa":
+        same = np.flatnonzero(values[:, 2] == values[:, 3])
+        if same.size:
+            row = int(same[0])
+            raise RelnavError(
+                f"responder_a and responder_b are both {values[row, 2]:g}", path, line_of(row)
+            )
+        absurd = np.flatnonzero(np.abs(values[:, 4]) > MAX_RANGE_M)
+        if absurd.size:
+            row = int(absurd[0])
+            raise RelnavError(
+                f"difference {values[row, 4]:g} m is beyond ±{MAX_RANGE_M:g} m", path, line_of(row)
+            )
+    if name == "uwb":
         negative = np.flatnonzero(values[:, 3] < 0)
         if negative.size:
             row = int(negative[0])
@@ -501,8 +527,8 @@ def write_log(
     unknown = sorted(set(streams) - set(STREAM_COLUMNS))
     if unknown:
         raise ValueError(f"unknown streams {unknown}; known: {list(STREAM_COLUMNS)}")
-    if "uwb" not in streams:
-        raise ValueError("a log needs a 'uwb' stream")
+    if not any(name in streams for name in UWB_STREAMS):
+        raise ValueError("a log needs a 'uwb' or a 'tdoa' stream")
 
     plain_rig = _plain(rig)
     checked_rig = _config.validate(plain_rig, default_path=str(folder / "rig.yaml"))
@@ -596,7 +622,7 @@ def _check_finite(values: np.ndarray, columns: Sequence[str], path: Path) -> Non
 def _column_format(stream: str, column: str) -> str:
     if column == "t":
         return _TIME_FORMAT
-    if stream == "uwb" and column in _UWB_INDEX_COLUMNS:
+    if column in _INDEX_COLUMNS.get(stream, {}):
         return _INDEX_FORMAT
     return _VALUE_FORMAT
 

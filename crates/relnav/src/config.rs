@@ -60,6 +60,10 @@ pub enum RobustKind {
     Huber,
     /// Geman–McClure: redescending influence.
     GemanMcclure,
+    /// Cauchy (Student-t with one degree of freedom): `w = 1/(1 + e²/c²)`,
+    /// redescending more gently than Geman–McClure; the loss of a noise
+    /// whose tails are heavy at every scale.
+    Cauchy,
 }
 
 /// The whole configuration.
@@ -137,6 +141,9 @@ pub struct Noise {
     pub yaw_offset_rw: f64,
     /// Target velocity random walk, m/s/√s.
     pub target_velocity_rw: f64,
+    /// UWB time difference of arrival, m (the core of a heavy-tailed
+    /// noise: the robust loss `filter.tdoa_robust` handles the tails).
+    pub tdoa: f64,
 }
 
 impl Default for Noise {
@@ -160,6 +167,7 @@ impl Default for Noise {
             range_bias_rw: 0.0005,
             yaw_offset_rw: 0.002,
             target_velocity_rw: 0.2,
+            tdoa: 0.25,
         }
     }
 }
@@ -180,6 +188,8 @@ pub struct Gates {
     pub mag: f64,
     /// External attitude.
     pub attitude: f64,
+    /// UWB time difference of arrival.
+    pub tdoa: f64,
 }
 
 impl Default for Gates {
@@ -191,6 +201,7 @@ impl Default for Gates {
             baro: 0.999,
             mag: 0.999,
             attitude: 0.9999,
+            tdoa: 0.999,
         }
     }
 }
@@ -231,6 +242,14 @@ pub struct FilterSettings {
     /// ranges were rejected by the gate (the estimate has diverged, or
     /// started wrong); 0 never restarts. At most 64.
     pub restart_after: u32,
+    /// Robust loss of the TDoA update.
+    pub tdoa_robust: RobustKind,
+    /// Threshold or scale of the TDoA robust loss, in units of the
+    /// innovation's standard deviation.
+    pub tdoa_robust_threshold: f64,
+    /// Estimate one TDoA offset per responder online (a pair's offset is
+    /// the difference of its two responders'), in the range-bias slots.
+    pub estimate_tdoa_offsets: bool,
 }
 
 impl Default for FilterSettings {
@@ -250,6 +269,9 @@ impl Default for FilterSettings {
             robust: RobustKind::Huber,
             robust_threshold: 2.5,
             restart_after: 48,
+            tdoa_robust: RobustKind::Huber,
+            tdoa_robust_threshold: 2.5,
+            estimate_tdoa_offsets: false,
         }
     }
 }
@@ -411,6 +433,11 @@ impl Config {
             ("noise.range_bias_rw", n.range_bias_rw),
             ("noise.yaw_offset_rw", n.yaw_offset_rw),
             ("noise.target_velocity_rw", n.target_velocity_rw),
+            ("noise.tdoa", n.tdoa),
+            (
+                "filter.tdoa_robust_threshold",
+                self.filter.tdoa_robust_threshold,
+            ),
             ("initial.position_sigma", self.initial.position_sigma),
             ("initial.velocity_sigma", self.initial.velocity_sigma),
             ("initial.attitude_sigma", self.initial.attitude_sigma),
@@ -454,6 +481,7 @@ impl Config {
             ("filter.gate.baro", f.gate.baro),
             ("filter.gate.mag", f.gate.mag),
             ("filter.gate.attitude", f.gate.attitude),
+            ("filter.gate.tdoa", f.gate.tdoa),
         ] {
             check_probability(key, value)?;
         }

@@ -341,6 +341,33 @@ pub fn position_variance(
                     inform(&mut ekf, &h, &r);
                 }
             }
+            Measurement::Tdoa {
+                requester,
+                responder_a,
+                responder_b,
+                ..
+            } => {
+                let (Some(a_i_b), Some(a_a_t), Some(a_b_t)) = (
+                    model.requesters_b.get(requester),
+                    model.responders_t.get(responder_a),
+                    model.responders_t.get(responder_b),
+                ) else {
+                    return Err(BoundError(format!(
+                        "tdoa [{requester}, {responder_a}, {responder_b}] is not in the rig"
+                    )));
+                };
+                let geometry = crate::models::tdoa::TdoaGeometry {
+                    a_i_b: Vector3::from(*a_i_b),
+                    a_a_t: Vector3::from(*a_a_t),
+                    a_b_t: Vector3::from(*a_b_t),
+                    q_wt: state.q_wt,
+                    offset: 0.0,
+                    bias_slots: None,
+                };
+                if let Some((_, h)) = crate::models::tdoa::innovation(&ekf.x, &geometry, 0.0) {
+                    inform(&mut ekf, &h, &r1(n.tdoa));
+                }
+            }
             // The target's attitude is known to the bound (it is the truth's).
             Measurement::Target { .. } | Measurement::Attitude { .. } => {}
         }

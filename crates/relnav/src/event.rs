@@ -21,11 +21,13 @@ pub enum Sensor {
     Baro,
     /// Magnetometer (`mag.csv`).
     Mag,
+    /// UWB time difference of arrival (`tdoa.csv`).
+    Tdoa,
 }
 
 impl Sensor {
     /// Number of sensor kinds.
-    pub const COUNT: usize = 8;
+    pub const COUNT: usize = 9;
     /// Every sensor, in the order events with equal timestamps are fused:
     /// target messages and IMU first, so measurements at the same instant see
     /// the newest target attitude and a state propagated with the newest rates.
@@ -38,6 +40,7 @@ impl Sensor {
         Sensor::Rangefinder,
         Sensor::Baro,
         Sensor::Mag,
+        Sensor::Tdoa,
     ];
 
     /// The stream's name in the log format (file name without `.csv`).
@@ -51,6 +54,7 @@ impl Sensor {
             Sensor::Rangefinder => "rangefinder",
             Sensor::Baro => "baro",
             Sensor::Mag => "mag",
+            Sensor::Tdoa => "tdoa",
         }
     }
 
@@ -69,6 +73,7 @@ impl Sensor {
             Sensor::Rangefinder => &["t", "range"],
             Sensor::Baro => &["t", "altitude"],
             Sensor::Mag => &["t", "mag_x", "mag_y", "mag_z"],
+            Sensor::Tdoa => &["t", "requester", "responder_a", "responder_b", "diff"],
         }
     }
 
@@ -131,6 +136,19 @@ pub enum Measurement {
         /// Quaternion, w-first.
         q_wt: [f64; 4],
     },
+    /// Time difference of arrival at requester antenna `requester` of the
+    /// messages of responders `responder_a` and `responder_b`, as a
+    /// distance: `‖p_a − r_b‖ − ‖p_a − r_a‖`, m.
+    Tdoa {
+        /// Requester (MAV antenna) index.
+        requester: usize,
+        /// First responder index.
+        responder_a: usize,
+        /// Second responder index.
+        responder_b: usize,
+        /// Distance difference, m.
+        diff: f64,
+    },
 }
 
 impl Measurement {
@@ -145,6 +163,7 @@ impl Measurement {
             Measurement::Mag { .. } => Sensor::Mag,
             Measurement::Attitude { .. } => Sensor::Attitude,
             Measurement::Target { .. } => Sensor::Target,
+            Measurement::Tdoa { .. } => Sensor::Tdoa,
         }
     }
 }
@@ -200,6 +219,12 @@ impl Event {
             Sensor::Target => Measurement::Target {
                 q_wt: [row[1], row[2], row[3], row[4]],
             },
+            Sensor::Tdoa => Measurement::Tdoa {
+                requester: antenna_index(row[1]),
+                responder_a: antenna_index(row[2]),
+                responder_b: antenna_index(row[3]),
+                diff: row[4],
+            },
         };
         Some(Event::new(row[0], measurement))
     }
@@ -218,6 +243,17 @@ impl Event {
                 responder,
                 ..
             } => (requester, responder),
+            Measurement::Tdoa {
+                requester,
+                responder_a,
+                responder_b,
+                ..
+            } => (
+                requester,
+                responder_a
+                    .saturating_mul(1 << 16)
+                    .saturating_add(responder_b),
+            ),
             _ => (0, 0),
         };
         (

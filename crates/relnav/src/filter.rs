@@ -37,6 +37,9 @@ pub enum RobustLoss {
     /// Geman–McClure with scale `c`: `w = 1 / (1 + e²/c²)²`, redescending, so
     /// gross outliers lose almost all influence.
     GemanMcClure(f64),
+    /// Cauchy with scale `c`: `w = 1 / (1 + e²/c²)`, the IRLS weight of a
+    /// Student-t noise with one degree of freedom.
+    Cauchy(f64),
 }
 
 impl RobustLoss {
@@ -55,6 +58,7 @@ impl RobustLoss {
                 let q = 1.0 + (e * e) / (c * c);
                 1.0 / (q * q)
             }
+            RobustLoss::Cauchy(c) => 1.0 / (1.0 + (e * e) / (c * c)),
         }
     }
 }

@@ -22,15 +22,18 @@ use crate::config::{Config, ConfigError, FlowModel, MotionModel, RobustKind};
 use crate::event::{Event, Measurement, Sensor};
 use crate::filter::{Ekf, Outcome, RobustLoss};
 use crate::gating::chi2_threshold;
-use crate::init::{multilaterate, BurstRange, HeightPrior, Priors, BURST_CAPACITY};
+use crate::init::{
+    multilaterate, multilaterate_tdoa, BurstRange, BurstTdoa, HeightPrior, Priors, BURST_CAPACITY,
+};
 use crate::math::{exp_so3, log_so3, quat_from_wxyz, yaw_rotation};
 use crate::models::imu::{ImuNoise, RandomWalks};
 use crate::models::kinematic::KinematicNoise;
 use crate::models::optical_flow::FlowParams;
 use crate::models::rangefinder::RangefinderParams;
+use crate::models::tdoa::TdoaGeometry;
 use crate::models::uwb_range::PairGeometry;
 use crate::models::{
-    attitude, barometer, imu, kinematic, magnetometer, optical_flow, rangefinder, uwb_range,
+    attitude, barometer, imu, kinematic, magnetometer, optical_flow, rangefinder, tdoa, uwb_range,
 };
 use crate::rig::Rig;
 use crate::state::{idx, ErrCov, NominalState};
@@ -92,6 +95,10 @@ const MAX_VARIANCE: f64 = 1.0e12;
 const RECENT_TIMES: usize = 15;
 /// The IMU is not held longer than this over a gap; the prediction waits, s.
 const IMU_HOLD_LIMIT: f64 = 0.1;
+/// Most time differences one TDoA start burst holds.
+const TDOA_BURST_CAPACITY: usize = 128;
+/// Distinct responder pairs a TDoA start needs.
+const TDOA_START_PAIRS: usize = 4;
 
 /// What happened to one sensor's events.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -145,6 +152,8 @@ struct Settings {
     gate_2d: [f64; Sensor::COUNT],
     gate_3d: [f64; Sensor::COUNT],
     uwb_loss: RobustLoss,
+    tdoa_loss: RobustLoss,
+    estimate_tdoa_offsets: bool,
     restart_after: u32,
 }
 
@@ -210,6 +219,13 @@ pub struct Engine {
     /// Keep [`Engine::last_prior`] up to date (for smoothers; off by default).
     record_priors: bool,
     last_prior: Option<(f64, Ekf)>,
+    /// The time differences of the TDoA start, `(t, difference)`, oldest first.
+    tdoa_burst: Vec<(f64, BurstTdoa)>,
+    /// The per-responder TDoA offsets are states (since the first time
+    /// difference after the start).
+    tdoa_offsets_active: bool,
+    /// The TDoA offsets were carried over a restart (already learned).
+    carried_offsets: bool,
 }
 
 fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
@@ -221,6 +237,7 @@ fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
     out[Sensor::Baro.index()] = chi2_threshold(dof, g.baro);
     out[Sensor::Mag.index()] = chi2_threshold(dof, g.mag);
     out[Sensor::Attitude.index()] = chi2_threshold(dof, g.attitude);
+    out[Sensor::Tdoa.index()] = chi2_threshold(dof, g.tdoa);
     out
 }
 
@@ -271,7 +288,17 @@ impl Engine {
                 RobustKind::None => RobustLoss::None,
                 RobustKind::Huber => RobustLoss::Huber(f.robust_threshold),
                 RobustKind::GemanMcclure => RobustLoss::GemanMcClure(f.robust_threshold),
+                RobustKind::Cauchy => RobustLoss::Cauchy(f.robust_threshold),
             },
+            tdoa_loss: match f.tdoa_robust {
+                RobustKind::None => RobustLoss::None,
+                RobustKind::Huber => RobustLoss::Huber(f.tdoa_robust_threshold),
+                RobustKind::GemanMcclure => RobustLoss::GemanMcClure(f.tdoa_robust_threshold),
+                RobustKind::Cauchy => RobustLoss::Cauchy(f.tdoa_robust_threshold),
+            },
+            estimate_tdoa_offsets: f.estimate_tdoa_offsets
+                && config.requesters_b.len() * config.responders_t.len()
+                    <= crate::state::MAX_BIAS_PAIRS,
             restart_after: f.restart_after,
         };
         let rig = Rig::from_config(&config);
@@ -319,6 +346,9 @@ impl Engine {
             bias_hold_from: None,
             record_priors: false,
             last_prior: None,
+            tdoa_burst: Vec::with_capacity(TDOA_BURST_CAPACITY),
+            tdoa_offsets_active: false,
+            carried_offsets: false,
         })
     }
 
@@ -493,7 +523,7 @@ impl Engine {
     /// One past the last error state in use: the optional blocks sit at the
     /// end of the layout, so everything beyond is zero and can be skipped.
     fn active_dim(&self) -> usize {
-        if self.settings.estimate_range_bias {
+        if self.settings.estimate_range_bias || self.tdoa_offsets_active {
             idx::RANGE_BIAS + self.rig.pair_count()
         } else if self.yaw_offset_active {
             idx::YAW_OFFSET + 1
@@ -522,12 +552,12 @@ impl Engine {
             } else {
                 0.0
             },
-            range_bias: if self.settings.estimate_range_bias {
+            range_bias: if self.settings.estimate_range_bias || self.tdoa_offsets_active {
                 n.range_bias_rw
             } else {
                 0.0
             },
-            range_bias_slots: if self.settings.estimate_range_bias {
+            range_bias_slots: if self.settings.estimate_range_bias || self.tdoa_offsets_active {
                 self.rig.pair_count()
             } else {
                 0
@@ -618,6 +648,12 @@ impl Engine {
                 responder,
                 range,
             } => self.fuse_range(t, requester, responder, range),
+            Measurement::Tdoa {
+                requester,
+                responder_a,
+                responder_b,
+                diff,
+            } => self.fuse_tdoa(t, requester, responder_a, responder_b, diff),
             Measurement::Flow { flow_b, quality } => {
                 if !flow_b.iter().all(|c| c.is_finite() && c.abs() <= MAX_FLOW)
                     || !quality.is_finite()
@@ -795,28 +831,13 @@ impl Engine {
                     r[(0, 0)] += variance;
                 }
                 let gate = self.settings.gate_1d[Sensor::Uwb.index()];
-                let held = match self.bias_hold_from {
-                    Some(from) if (self.ekf.x.p_tb_w - from).norm() < BIAS_LEARNING_TRAVEL => {
-                        idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
-                    }
-                    _ => {
-                        self.bias_hold_from = None;
-                        0..0
-                    }
-                };
+                let held = self.held_biases();
                 self.ekf
                     .update_considering(&nu, &h, &r, gate, self.settings.uwb_loss, held)
             }
             None => Outcome::Invalid,
         };
-        if matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
-            let gated = matches!(outcome, Outcome::Gated(_));
-            self.uwb_gated_history = (self.uwb_gated_history << 1) | u64::from(gated);
-            let limit = self.settings.restart_after;
-            if limit > 0 && self.uwb_gated_history.count_ones() >= limit {
-                self.restart();
-            }
-        }
+        self.count_for_restart(outcome);
         outcome
     }
 
@@ -829,6 +850,7 @@ impl Engine {
         self.carried = Some(self.ekf.clone());
         self.initialized = false;
         self.burst_len = 0;
+        self.tdoa_burst.clear();
     }
 
     /// The attitude to start from, and whether its yaw is known: roll and
@@ -945,6 +967,165 @@ impl Engine {
         self.start(t, &start, q_ref);
     }
 
+    fn tdoa_geometry(
+        &self,
+        t: f64,
+        requester: usize,
+        responder_a: usize,
+        responder_b: usize,
+    ) -> Option<TdoaGeometry> {
+        let pair_a = self.rig.pair(requester, responder_a)?;
+        let pair_b = self.rig.pair(requester, responder_b)?;
+        Some(TdoaGeometry {
+            a_i_b: self.rig.requesters_b[requester],
+            a_a_t: self.rig.responders_t[responder_a],
+            a_b_t: self.rig.responders_t[responder_b],
+            q_wt: self.target.at(t, self.settings.target_extrapolate),
+            offset: self.rig.range_offset(pair_b) - self.rig.range_offset(pair_a),
+            bias_slots: (self.settings.estimate_tdoa_offsets || self.settings.estimate_range_bias)
+                .then_some((pair_a, pair_b)),
+        })
+    }
+
+    fn fuse_tdoa(
+        &mut self,
+        t: f64,
+        requester: usize,
+        responder_a: usize,
+        responder_b: usize,
+        diff: f64,
+    ) -> Outcome {
+        if responder_a == responder_b || !diff.is_finite() || diff.abs() > MAX_RANGE {
+            return Outcome::Invalid;
+        }
+        let Some(geometry) = self.tdoa_geometry(t, requester, responder_a, responder_b) else {
+            return Outcome::Invalid;
+        };
+        if !self.initialized {
+            self.collect_tdoa_for_start(t, geometry, diff);
+            return Outcome::Skipped;
+        }
+        self.predict_to(t);
+        if geometry.bias_slots.is_some()
+            && !self.tdoa_offsets_active
+            && !self.settings.estimate_range_bias
+        {
+            // The offsets become states with their prior at the first
+            // difference; they are held (consider states) until the MAV has
+            // moved, as the range biases are.
+            self.tdoa_offsets_active = true;
+            let sigma = self.config.initial.range_bias_sigma;
+            for k in 0..self.rig.pair_count() {
+                let i = idx::RANGE_BIAS + k;
+                if self.ekf.p[(i, i)] == 0.0 {
+                    self.ekf.p[(i, i)] = sigma * sigma;
+                }
+            }
+            self.ekf.active_dim = self.active_dim();
+            if self.bias_hold_from.is_none() && !self.carried_offsets {
+                self.bias_hold_from = Some(self.ekf.x.p_tb_w);
+            }
+        }
+        let outcome = match tdoa::innovation(&self.ekf.x, &geometry, diff) {
+            Some((nu, h)) => {
+                let sigma = self.config.noise.tdoa;
+                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let gate = self.settings.gate_1d[Sensor::Tdoa.index()];
+                let held = self.held_biases();
+                self.ekf
+                    .update_considering(&nu, &h, &r, gate, self.settings.tdoa_loss, held)
+            }
+            None => Outcome::Invalid,
+        };
+        self.count_for_restart(outcome);
+        outcome
+    }
+
+    /// The bias slots held as consider states (the MAV has not yet moved
+    /// [`BIAS_LEARNING_TRAVEL`] from its start), or an empty range.
+    fn held_biases(&mut self) -> std::ops::Range<usize> {
+        match self.bias_hold_from {
+            Some(from) if (self.ekf.x.p_tb_w - from).norm() < BIAS_LEARNING_TRAVEL => {
+                idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
+            }
+            _ => {
+                self.bias_hold_from = None;
+                0..0
+            }
+        }
+    }
+
+    /// Counts a UWB outcome towards a restart ([`FilterSettings::restart_after`]).
+    fn count_for_restart(&mut self, outcome: Outcome) {
+        if matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
+            let gated = matches!(outcome, Outcome::Gated(_));
+            self.uwb_gated_history = (self.uwb_gated_history << 1) | u64::from(gated);
+            let limit = self.settings.restart_after;
+            if limit > 0 && self.uwb_gated_history.count_ones() >= limit {
+                self.restart();
+            }
+        }
+    }
+
+    fn collect_tdoa_for_start(&mut self, t: f64, geometry: TdoaGeometry, diff: f64) {
+        let keep_from = self
+            .tdoa_burst
+            .iter()
+            .position(|(tb, _)| *tb >= t - INIT_WINDOW)
+            .unwrap_or(self.tdoa_burst.len());
+        let mut drop = keep_from;
+        if self.tdoa_burst.len() - drop >= TDOA_BURST_CAPACITY {
+            drop += 1;
+        }
+        self.tdoa_burst.drain(..drop);
+        self.tdoa_burst.push((t, BurstTdoa { geometry, diff }));
+        let span = t - self.tdoa_burst[0].0;
+        if span < 0.8 * INIT_WINDOW {
+            return;
+        }
+        let burst: Vec<BurstTdoa> = self.tdoa_burst.iter().map(|(_, b)| *b).collect();
+        let mut pairs: Vec<(usize, usize)> = Vec::new();
+        for b in &burst {
+            let key = (
+                self.rig
+                    .responders_t
+                    .iter()
+                    .position(|a| *a == b.geometry.a_a_t)
+                    .unwrap_or(0),
+                self.rig
+                    .responders_t
+                    .iter()
+                    .position(|a| *a == b.geometry.a_b_t)
+                    .unwrap_or(0),
+            );
+            if !pairs.contains(&key) {
+                pairs.push(key);
+            }
+        }
+        if pairs.len() < TDOA_START_PAIRS {
+            return;
+        }
+        // Time differences from one antenna near the body origin say nothing
+        // of the heading: the start's yaw is the reference's (the
+        // magnetometer's, else zero), uncertain by `initial.yaw_sigma`, as
+        // for a range start whose lever arms do not determine it.
+        let (q_ref, _) = self.reference_attitude_and_heading(t - INIT_WINDOW);
+        let height = self.latest_rangefinder.and_then(|(t_rf, l)| {
+            let cos_tilt = q_ref.to_rotation_matrix().matrix()[(2, 2)];
+            (t - t_rf < INIT_WINDOW && cos_tilt > 0.5).then_some(HeightPrior {
+                z: l * cos_tilt - self.rig.target_height,
+                sigma: INIT_HEIGHT_SIGMA,
+            })
+        });
+        let Some(start) = multilaterate_tdoa(&burst, &q_ref, height) else {
+            return;
+        };
+        if start.rms_residual > INIT_MAX_RMS || start.inlier_fraction < INIT_MIN_INLIERS {
+            return;
+        }
+        self.start(t, &start, q_ref);
+    }
+
     fn start(&mut self, t: f64, start: &crate::init::Start, q_ref: UnitQuaternion<f64>) {
         let mut x = NominalState {
             q_wb: yaw_rotation(start.yaw) * q_ref,
@@ -1026,6 +1207,10 @@ impl Engine {
         // until the MAV has moved.
         self.bias_hold_from =
             (self.settings.estimate_range_bias && self.carried.is_none()).then_some(start.p_tb_w);
+        self.carried_offsets = self.carried.is_some() && self.tdoa_offsets_active;
+        if !self.carried_offsets {
+            self.tdoa_offsets_active = false;
+        }
         if let Some(previous) = self.carried.take() {
             x.b_g = previous.x.b_g;
             x.b_a = previous.x.b_a;

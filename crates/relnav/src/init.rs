@@ -311,3 +311,166 @@ pub fn multilaterate(
         bias_sensitivity,
     })
 }
+
+/// One time difference of the burst of a TDoA start.
+#[derive(Clone, Copy, Debug)]
+pub struct BurstTdoa {
+    /// The measurement's geometry (lever arms, target attitude, offset).
+    pub geometry: crate::models::tdoa::TdoaGeometry,
+    /// Measured difference `‖p_a − r_b‖ − ‖p_a − r_a‖`, m.
+    pub diff: f64,
+}
+
+/// Grid of starts of the TDoA multilateration per axis, across the
+/// responders' bounding box.
+const TDOA_START_GRID: usize = 3;
+
+fn tdoa_residual_and_gradient<'a>(
+    burst: &'a [BurstTdoa],
+    q_ref: &'a UnitQuaternion<f64>,
+    p: Vector3<f64>,
+) -> impl Iterator<Item = (f64, Vector3<f64>)> + 'a {
+    burst.iter().map(move |b| {
+        let g = &b.geometry;
+        let antenna = p + q_ref * g.a_i_b;
+        let r_a = antenna - g.q_wt * g.a_a_t;
+        let r_b = antenna - g.q_wt * g.a_b_t;
+        let (d_a, d_b) = (r_a.norm().max(1e-6), r_b.norm().max(1e-6));
+        (b.diff - (d_b - d_a) - g.offset, r_b / d_b - r_a / d_a)
+    })
+}
+
+/// Solves for the position from a burst of time differences (the yaw is
+/// not determined by them: the start's yaw is the reference's, reported
+/// with [`UNKNOWN_VARIANCE`]), or `None` with fewer than four differences
+/// or three distinct responder pairs. Gauss–Newton with Huber weights from
+/// a grid of starts across the responders' bounding box, the start that
+/// explains the most differences within [`INLIER_THRESHOLD`] kept (the
+/// truncated cost of [`multilaterate`]), then refined on its inliers.
+pub fn multilaterate_tdoa(
+    burst: &[BurstTdoa],
+    q_ref: &UnitQuaternion<f64>,
+    height: Option<HeightPrior>,
+) -> Option<Start> {
+    if burst.len() < 4 {
+        return None;
+    }
+    let distinct = burst
+        .iter()
+        .enumerate()
+        .filter(|(k, b)| {
+            !burst[..*k].iter().any(|o| {
+                o.geometry.a_a_t == b.geometry.a_a_t && o.geometry.a_b_t == b.geometry.a_b_t
+            })
+        })
+        .count();
+    if distinct < 3 {
+        return None;
+    }
+    let (mut lo, mut hi) = (
+        Vector3::repeat(f64::INFINITY),
+        Vector3::repeat(f64::NEG_INFINITY),
+    );
+    for b in burst {
+        for a in [b.geometry.a_a_t, b.geometry.a_b_t] {
+            let a_w = b.geometry.q_wt * a;
+            lo = lo.inf(&a_w);
+            hi = hi.sup(&a_w);
+        }
+    }
+    let solve = |mut p: Vector3<f64>, weight: &dyn Fn(f64) -> f64, tolerance: f64| {
+        for _ in 0..ITERATIONS {
+            let mut normal = nalgebra::Matrix3::<f64>::zeros();
+            let mut rhs = Vector3::<f64>::zeros();
+            for (r, g) in tdoa_residual_and_gradient(burst, q_ref, p) {
+                let w = weight(r);
+                normal += g * g.transpose() * w;
+                rhs += g * (r * w);
+            }
+            if let Some(h) = height {
+                let w = (HUBER_THRESHOLD / h.sigma).powi(2);
+                normal[(2, 2)] += w;
+                rhs[2] += (h.z - p.z) * w;
+            }
+            for k in 0..3 {
+                normal[(k, k)] += 1e-6 + 1e-3 * normal[(k, k)];
+            }
+            let Some(step) = normal.cholesky().map(|c| c.solve(&rhs)) else {
+                break;
+            };
+            // A step longer than the room is a wild one: shorten it.
+            let step = step * (1.0f64).min(2.0 / step.norm().max(1e-12));
+            p += step;
+            if step.norm() < tolerance {
+                break;
+            }
+        }
+        p
+    };
+    let cost = |p: &Vector3<f64>| {
+        let residuals: f64 = tdoa_residual_and_gradient(burst, q_ref, *p)
+            .map(|(r, _)| 0.5 * r.clamp(-INLIER_THRESHOLD, INLIER_THRESHOLD).powi(2))
+            .sum();
+        residuals
+            + height.map_or(0.0, |h| {
+                0.5 * ((p.z - h.z) / h.sigma * HUBER_THRESHOLD).powi(2)
+            })
+    };
+    let mut best: Option<(f64, Vector3<f64>)> = None;
+    let n_grid = TDOA_START_GRID;
+    for i in 0..n_grid {
+        for j in 0..n_grid {
+            for k in 0..n_grid {
+                let f = |c: usize| (c as f64 + 0.5) / n_grid as f64;
+                let mut p = lo + (hi - lo).component_mul(&Vector3::new(f(i), f(j), f(k)));
+                if let Some(h) = height {
+                    p.z = h.z;
+                }
+                let p = solve(p, &huber_weight, 1e-6);
+                let c = cost(&p);
+                if c.is_finite() && best.is_none_or(|(b, _)| c < b) {
+                    best = Some((c, p));
+                }
+            }
+        }
+    }
+    let (_, p) = best?;
+    let inlier = |r: f64| {
+        if r.abs() <= INLIER_THRESHOLD {
+            1.0
+        } else {
+            0.0
+        }
+    };
+    let p = solve(p, &inlier, 1e-7);
+    let (mut sum_sq, mut inliers) = (0.0, 0usize);
+    let mut information = nalgebra::Matrix3::<f64>::zeros();
+    for (r, g) in tdoa_residual_and_gradient(burst, q_ref, p) {
+        if r.abs() <= INLIER_THRESHOLD {
+            sum_sq += r * r;
+            inliers += 1;
+            information += g * g.transpose();
+        }
+    }
+    let rms = (sum_sq / inliers.max(1) as f64).sqrt();
+    let sigma = rms.max(MIN_RANGE_SIGMA);
+    let mut information = information / (sigma * sigma);
+    if let Some(h) = height {
+        information[(2, 2)] += 1.0 / (h.sigma * h.sigma);
+    }
+    let mut covariance = Matrix4::identity() * UNKNOWN_VARIANCE;
+    if let Some(inv) = information
+        .try_inverse()
+        .filter(|c| c.iter().all(|v| v.is_finite()))
+    {
+        covariance.fixed_view_mut::<3, 3>(0, 0).copy_from(&inv);
+    }
+    Some(Start {
+        p_tb_w: p,
+        yaw: 0.0,
+        rms_residual: rms,
+        inlier_fraction: inliers as f64 / burst.len() as f64,
+        covariance,
+        bias_sensitivity: SMatrix::zeros(),
+    })
+}

@@ -11,9 +11,12 @@ import importlib
 from collections.abc import Iterator, Mapping
 from types import ModuleType
 
-__all__ = ["IMPORTERS", "icra2018"]
+__all__ = ["IMPORTERS", "crazyflie", "icra2018"]
 
-_MODULES = {"icra2018": "relnav.importers.icra2018"}
+_MODULES = {
+    "icra2018": "relnav.importers.icra2018",
+    "crazyflie": "relnav.importers.crazyflie",
+}
 
 
 class _Importers(Mapping[str, ModuleType]):

@@ -13,6 +13,7 @@ pub mod kinematic;
 pub mod magnetometer;
 pub mod optical_flow;
 pub mod rangefinder;
+pub mod tdoa;
 pub mod uwb_range;
 
 /// Height of the MAV above the ground, m: `p_tb_w.z` plus the height of the

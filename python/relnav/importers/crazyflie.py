@@ -1,0 +1,477 @@
+"""Import a Crazyflie uSD-card event log (format version 2) into relnav's log format.
+
+The event log (written by the Crazyflie's ``usddeck`` in event mode, as in
+the UTIL dataset, utiasDSL/util-uwb-dataset) is, little-endian throughout:
+one byte ``0xBC``; ``uint16`` version (2) and ``uint16`` N; N event
+definitions (``uint16`` id, NUL-terminated name, ``uint16`` field count,
+NUL-terminated ``name(T)`` fields with ``T`` a :mod:`struct` code); records
+(``uint16`` event id, ``uint64`` timestamp in µs, the fields packed) up to
+4 bytes before the end; the CRC32 (zlib) of everything before it.
+
+Decoding walks the record headers once to find each record's offset (the
+record length follows from its id), then reads every event type's records
+in one numpy structured view: a 4 MB log decodes in about 0.1 s.
+
+What the importer writes (docs/log-format.md), ``t`` in seconds on the
+log's own clock (µs × 1e-6), the clock of the manifest's windows:
+
+- ``imu.csv``: at each ``estAcceleration`` sample, the specific force in
+  g × 9.81 (m/s²) and ``estGyroscope`` interpolated to that time, deg/s →
+  rad/s; both in the Crazyflie body frame (x forward, y left, z up), which
+  is relnav's ``b``;
+- ``tdoa.csv`` from ``estTDOA``: ``requester`` 0 (the tag),
+  ``responder_a = idA``, ``responder_b = idB``, ``diff = distanceDiff``.
+  The firmware logs ``distanceDiff = ‖p − a_idB‖ − ‖p − a_idA‖``, which is
+  relnav's ``diff = ‖p_a − r_b‖ − ‖p_a − r_a‖`` as it stands;
+- ``uwb.csv`` from ``estDistance`` (two-way ranging): requester 0,
+  responder ``id``, the range in m;
+- ``rangefinder.csv`` from ``estTOF``: mm → m, along body −z; zero and
+  saturated readings (≥ 8 m, the VL53L1x's limit) are not ranges and are
+  dropped;
+- ``baro.csv`` from ``estBarometer``: where the value changes (some
+  firmware logs it at the IMU rate, repeating each reading);
+- ``flow.csv`` from ``estFlow`` through the Crazyflie firmware's flow
+  model (``kalman_core/mm_flow.c`` and the flow deck driver): the deck
+  turns the PMW3901's counts into ``dpixel_x = −deltaY``,
+  ``dpixel_y = −deltaX``, and the firmware predicts
+  ``0.1 · dpixel_x = (dt N_pix / θ_pix)(v_x cos(tilt) / h − ω_y)`` and
+  ``0.1 · dpixel_y = (dt N_pix / θ_pix)(v_y cos(tilt) / h + ω_x)``, with
+  ``N_pix = 35`` pixels, ``θ_pix = 0.71674`` (the 42° aperture), 0.1 the
+  counts' resolution, ``dt`` the time since the previous sample and ``v``
+  the body velocity. So relnav's de-rotated flow (body velocity over
+  ground / height, 1/s) is ``flow_x = 0.1 · dpixel_x · θ_pix / (N_pix dt) + ω_y``
+  and ``flow_y = 0.1 · dpixel_y · θ_pix / (N_pix dt) − ω_x``, with the gyro
+  interpolated to the flow time (the ``cos(tilt)`` of a hover, ≥ 0.97 at
+  15°, is left to the flow noise). Checked against motion capture on the
+  UTIL logs (tests/test_crazyflie.py): sign and scale agree (the fitted
+  scale of flow vs truth is 1 within 10%). ``quality`` is 255 (the deck
+  logs none);
+- ``truth.csv`` from ``estPose`` (the motion-capture pose sent to the
+  vehicle): position; the quaternion, logged x, y, z, w, written w-first;
+  the velocity from a smoothing derivative (a local quadratic fit over
+  ±50 ms of samples, Savitzky–Golay);
+- ``rig.yaml``: the anchors as ``responders_t`` (a static target whose
+  frame is the world frame, ``w = t``, origin on the floor), the tag as
+  the one requester (``tag_b``). With a manifest the log is found by its
+  file name and gets its anchor set; with an anchors file, ``anchors_w``
+  and an optional ``tag_b`` are read from it.
+
+A malformed log (wrong magic byte, unknown version, bad CRC, truncated
+record, unknown event id) is a :class:`~relnav.errors.RelnavError` naming
+the file and the byte offset.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from relnav.errors import RelnavError
+
+__all__ = [
+    "FLOW_N_PIXELS",
+    "FLOW_RESOLUTION",
+    "FLOW_THETA_PIXELS",
+    "GRAVITY",
+    "MAGIC",
+    "VERSION",
+    "CrazyflieLog",
+    "convert",
+    "decode",
+    "import_log",
+]
+
+MAGIC = 0xBC
+"""First byte of an event log."""
+VERSION = 2
+"""The event-log format version read here."""
+GRAVITY = 9.81
+"""m/s² per g of the logged specific force."""
+FLOW_N_PIXELS = 35.0
+"""The flow model's pixel count across the aperture (mm_flow.c)."""
+FLOW_THETA_PIXELS = 0.71674
+"""The flow model's aperture, 2 sin(42°/2) (mm_flow.c)."""
+FLOW_RESOLUTION = 0.1
+"""The PMW3901 counts per model pixel (the flow deck's resolution register)."""
+TOF_MAX_RANGE_M = 8.0
+"""The VL53L1x's longest range; readings at or beyond it are saturated."""
+TRUTH_VELOCITY_HALF_WINDOW_S = 0.05
+"""Half-width of the smoothing derivative that gives truth velocity, s."""
+
+TIME_FIELD = "time"
+"""The decoded records' time field, s (µs × 1e-6); no event field has this name."""
+
+_HEADER = struct.Struct("<HH")
+_RECORD_HEAD = 10  # uint16 id + uint64 timestamp
+_FIELD_CODES = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "f": "<f4"}
+
+
+@dataclass
+class CrazyflieLog:
+    """A decoded event log: event name -> structured array with ``time`` (s)
+    and the event's fields (names as logged, e.g. ``acc.x``)."""
+
+    path: Path
+    events: dict[str, np.ndarray]
+
+    def has(self, name: str) -> bool:
+        """True when the log holds at least one ``name`` record."""
+        return name in self.events and len(self.events[name]) > 0
+
+
+def decode(path: str | os.PathLike[str]) -> CrazyflieLog:
+    """Decode an event log.
+
+    Raises:
+        RelnavError: the file is missing or malformed (one line: what and
+            at which byte).
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise RelnavError(f"cannot read the event log: {exc.strerror}", path) from None
+    if len(data) < 1 + _HEADER.size + 4:
+        raise RelnavError(f"{len(data)} bytes: too short for an event log", path)
+    if data[0] != MAGIC:
+        raise RelnavError(
+            f"byte 0 is 0x{data[0]:02X}, not the event log's magic 0x{MAGIC:02X}", path
+        )
+    version, count = _HEADER.unpack_from(data, 1)
+    if version != VERSION:
+        raise RelnavError(f"event log version {version}; relnav reads version {VERSION}", path)
+    stored_crc = struct.unpack_from("<I", data, len(data) - 4)[0]
+    crc = zlib.crc32(memoryview(data)[:-4])
+    if crc != stored_crc:
+        raise RelnavError(
+            f"CRC32 0x{crc:08X} of the content does not match the stored 0x{stored_crc:08X} "
+            "(a damaged or truncated file)",
+            path,
+        )
+    end = len(data) - 4
+    offset = 1 + _HEADER.size
+    definitions: dict[int, tuple[str, list[tuple[str, str]]]] = {}
+    try:
+        for _ in range(count):
+            (event_id,) = struct.unpack_from("<H", data, offset)
+            name, offset = _cstring(data, offset + 2, end)
+            (n_fields,) = struct.unpack_from("<H", data, offset)
+            offset += 2
+            fields = []
+            for _ in range(n_fields):
+                field, offset = _cstring(data, offset, end)
+                if len(field) < 4 or field[-3] != "(" or field[-1] != ")":
+                    raise RelnavError(f"event {name}: field {field!r} is not NAME(T)", path)
+                code = field[-2]
+                if code not in _FIELD_CODES:
+                    raise RelnavError(f"event {name}: field {field!r} has unknown type {code!r}", path)
+                if field[:-3] in ("_id", "_t", TIME_FIELD) or any(
+                    field[:-3] == f for f, _ in fields
+                ):
+                    raise RelnavError(f"event {name}: field name {field[:-3]!r} twice or reserved", path)
+                fields.append((field[:-3], _FIELD_CODES[code]))
+            definitions[event_id] = (name, fields)
+    except struct.error:
+        raise RelnavError(f"truncated event definitions at byte {offset}", path) from None
+    except ValueError as exc:  # _cstring
+        raise RelnavError(f"{exc} at byte {offset}", path) from None
+
+    dtypes = {
+        event_id: np.dtype([("_id", "<u2"), ("_t", "<u8"), *fields])
+        for event_id, (_, fields) in definitions.items()
+    }
+    sizes = {event_id: dtype.itemsize for event_id, dtype in dtypes.items()}
+    offsets: dict[int, list[int]] = {event_id: [] for event_id in definitions}
+    while offset < end:
+        if offset + 2 > end:
+            raise RelnavError(f"truncated record at byte {offset}", path)
+        event_id = data[offset] | (data[offset + 1] << 8)
+        size = sizes.get(event_id)
+        if size is None:
+            raise RelnavError(f"record at byte {offset} has unknown event id {event_id}", path)
+        if offset + size > end:
+            raise RelnavError(
+                f"truncated record at byte {offset}: event {definitions[event_id][0]} needs "
+                f"{size} bytes, {end - offset} remain",
+                path,
+            )
+        offsets[event_id].append(offset)
+        offset += size
+
+    raw = np.frombuffer(data, np.uint8)
+    events: dict[str, np.ndarray] = {}
+    for event_id, (name, fields) in definitions.items():
+        starts = np.asarray(offsets[event_id], dtype=np.int64)
+        dtype = dtypes[event_id]
+        if starts.size:
+            block = raw[starts[:, None] + np.arange(dtype.itemsize)]
+            records = np.ascontiguousarray(block).view(dtype).ravel()
+        else:
+            records = np.zeros(0, dtype)
+        out_dtype = np.dtype([(TIME_FIELD, "f8")] + [(f, "f8") for f, _ in fields])
+        table = np.empty(len(records), out_dtype)
+        table[TIME_FIELD] = records["_t"] * 1e-6
+        for field, _ in fields:
+            table[field] = records[field]
+        events[name] = table
+    return CrazyflieLog(path, events)
+
+
+def _cstring(data: bytes, offset: int, end: int) -> tuple[str, int]:
+    stop = data.find(b"\0", offset, end)
+    if stop < 0:
+        raise ValueError("unterminated name")
+    try:
+        return data[offset:stop].decode("ascii"), stop + 1
+    except UnicodeDecodeError:
+        raise ValueError("a name that is not ASCII") from None
+
+
+# --------------------------------------------------------------------------
+# Conversion
+# --------------------------------------------------------------------------
+
+
+def _increasing(t: np.ndarray) -> np.ndarray:
+    """Mask of rows whose time is after every earlier row's (the log format
+    needs strictly increasing times; the firmware's clock never goes back,
+    but two events may share a microsecond)."""
+    if t.size == 0:
+        return np.zeros(0, bool)
+    running = np.maximum.accumulate(t)
+    keep = np.ones(t.size, bool)
+    keep[1:] = t[1:] > running[:-1]
+    return keep
+
+
+def _savgol_derivative(t: np.ndarray, x: np.ndarray, half_window: float) -> np.ndarray:
+    """d x / d t by a local quadratic least-squares fit over the samples
+    within about ``t ± half_window`` (Savitzky–Golay on an irregular grid),
+    each column of ``x``; vectorised over the samples, one pass per
+    neighbour offset."""
+    n = t.size
+    if n < 3:
+        return np.zeros_like(x)
+    m = int(np.clip(round(half_window / max(float(np.median(np.diff(t))), 1e-6)), 1, 200))
+    index = np.arange(n)
+    sums = np.zeros((n, 5))
+    rhs = np.zeros((n, 3, x.shape[1]))
+    for j in range(-m, m + 1):
+        k = index + j
+        inside = (k >= 0) & (k < n)
+        kk = np.clip(k, 0, n - 1)
+        dt = np.where(inside, t[kk] - t, 0.0)
+        w = inside.astype(float)
+        for p in range(5):
+            sums[:, p] += w * dt**p
+        for p in range(3):
+            rhs[:, p, :] += (w * dt**p)[:, None] * x[kk]
+    normal = np.empty((n, 3, 3))
+    for r in range(3):
+        for c in range(3):
+            normal[:, r, c] = sums[:, r + c]
+    coef = np.linalg.solve(normal, rhs)
+    return coef[:, 1, :]
+
+
+def convert(
+    log: CrazyflieLog, anchors_w: np.ndarray, tag_b: np.ndarray
+) -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray | None]:
+    """The relnav log of a decoded event log: ``(rig, streams, truth)``."""
+    ev = log.events
+    streams: dict[str, np.ndarray] = {}
+    gyro_t = gyro = None
+    if log.has("estAcceleration") and log.has("estGyroscope"):
+        acc = ev["estAcceleration"]
+        g = ev["estGyroscope"]
+        gkeep = _increasing(g["time"])
+        gyro_t = g["time"][gkeep]
+        gyro = np.radians(np.stack([g["gyro.x"], g["gyro.y"], g["gyro.z"]], axis=1)[gkeep])
+        keep = _increasing(acc["time"]) & (acc["time"] >= gyro_t[0]) & (acc["time"] <= gyro_t[-1])
+        t = acc["time"][keep]
+        imu = np.empty((t.size, 7))
+        imu[:, 0] = t
+        for k in range(3):
+            imu[:, 1 + k] = np.interp(t, gyro_t, gyro[:, k])
+        imu[:, 4] = acc["acc.x"][keep] * GRAVITY
+        imu[:, 5] = acc["acc.y"][keep] * GRAVITY
+        imu[:, 6] = acc["acc.z"][keep] * GRAVITY
+        streams["imu"] = imu
+    n_anchors = len(anchors_w)
+    if log.has("estTDOA"):
+        d = ev["estTDOA"]
+        ok = (d["idA"] < n_anchors) & (d["idB"] < n_anchors) & (d["idA"] != d["idB"])
+        ok &= np.isfinite(d["distanceDiff"])
+        tdoa = np.stack(
+            [d["time"], np.zeros(len(d)), d["idA"], d["idB"], d["distanceDiff"]], axis=1
+        )[ok]
+        streams["tdoa"] = _unique_pairs_in_time(tdoa, (2, 3))
+    if log.has("estDistance"):
+        d = ev["estDistance"]
+        ok = (d["id"] < n_anchors) & np.isfinite(d["distance"]) & (d["distance"] > 0)
+        uwb = np.stack([d["time"], np.zeros(len(d)), d["id"], d["distance"]], axis=1)[ok]
+        streams["uwb"] = _unique_pairs_in_time(uwb, (2,))
+    if log.has("estTOF"):
+        d = ev["estTOF"]
+        r = d["range.zrange"] * 1e-3
+        keep = _increasing(d["time"]) & (r > 0) & (r < TOF_MAX_RANGE_M)
+        streams["rangefinder"] = np.stack([d["time"], r], axis=1)[keep]
+    if log.has("estBarometer"):
+        d = ev["estBarometer"]
+        alt = d["baro.asl"]
+        changed = np.ones(len(d), bool)
+        changed[1:] = alt[1:] != alt[:-1]
+        keep = changed & _increasing(d["time"]) & np.isfinite(alt)
+        streams["baro"] = np.stack([d["time"], alt], axis=1)[keep]
+    if log.has("estFlow") and gyro_t is not None and len(ev["estFlow"]) > 1:
+        d = ev["estFlow"]
+        t = d["time"]
+        dt = np.diff(t)
+        t1 = t[1:]
+        ok = (dt > 1e-3) & (dt < 0.1) & _increasing(t)[1:]
+        scale = FLOW_RESOLUTION * FLOW_THETA_PIXELS / FLOW_N_PIXELS
+        dpixel_x = -d["motion.deltaY"][1:]
+        dpixel_y = -d["motion.deltaX"][1:]
+        wx = np.interp(t1, gyro_t, gyro[:, 0])
+        wy = np.interp(t1, gyro_t, gyro[:, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fx = scale * dpixel_x / dt + wy
+            fy = scale * dpixel_y / dt - wx
+        flow = np.stack([t1, fx, fy, np.full(t1.size, 255.0)], axis=1)[ok]
+        streams["flow"] = flow[np.isfinite(flow).all(axis=1)]
+    truth = None
+    if log.has("estPose"):
+        d = ev["estPose"]
+        # The pose is logged faster than the motion capture sends it: keep
+        # the samples where it changed (a repeat would flatten the velocity).
+        fields = ["locSrv.x", "locSrv.y", "locSrv.z", "locSrv.qx", "locSrv.qy", "locSrv.qz"]
+        values = np.stack([d[f] for f in fields], axis=1)
+        changed = np.ones(len(d), bool)
+        changed[1:] = (values[1:] != values[:-1]).any(axis=1)
+        d = d[changed & _increasing(d["time"])]
+        p = np.stack([d["locSrv.x"], d["locSrv.y"], d["locSrv.z"]], axis=1)
+        q = np.stack([d["locSrv.qw"], d["locSrv.qx"], d["locSrv.qy"], d["locSrv.qz"]], axis=1)
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        v = _savgol_derivative(d["time"], p, TRUTH_VELOCITY_HALF_WINDOW_S)
+        truth = np.concatenate([d["time"][:, None], p, v, q], axis=1)
+    rig = {
+        "requesters_b": [[float(c) for c in tag_b]],
+        "responders_t": [[float(c) for c in a] for a in anchors_w],
+        "target_height": 0.0,
+    }
+    return rig, streams, truth
+
+
+def _unique_pairs_in_time(values: np.ndarray, id_columns: tuple[int, ...]) -> np.ndarray:
+    """Rows in time order, without a second row of the same pair at the
+    same time (the log format allows equal times for different pairs)."""
+    order = np.argsort(values[:, 0], kind="stable")
+    values = values[order]
+    key = values[:, id_columns[0]].copy()
+    for c in id_columns[1:]:
+        key = key * 64 + values[:, c]
+    keep = np.ones(len(values), bool)
+    same_t = np.flatnonzero(np.diff(values[:, 0]) == 0)
+    if same_t.size:
+        for i in same_t:
+            if key[i + 1] == key[i]:
+                keep[i + 1] = False
+    return values[keep]
+
+
+# --------------------------------------------------------------------------
+# Rig sources
+# --------------------------------------------------------------------------
+
+
+def _vector_list(value: Any, what: str, path: Path, width: int = 3) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RelnavError(f"{what} is not a list of numbers", path) from None
+    if array.ndim == 1 and width and array.shape == (width,):
+        return array
+    if array.ndim != 2 or array.shape[1] != width or not np.isfinite(array).all():
+        raise RelnavError(f"{what} must be a list of [x, y, z] in metres", path)
+    return array
+
+
+def rig_from_manifest(
+    manifest_path: Path, log_path: Path
+) -> tuple[np.ndarray, np.ndarray, Mapping[str, Any] | None]:
+    """``(anchors_w, tag_b, entry)`` of the log named like ``log_path`` in a
+    UTIL-style manifest (``rig.anchor_sets``, ``rig.tag_b``, ``logs``)."""
+    from relnav.config import load_yaml
+
+    manifest = load_yaml(manifest_path).data
+    rig = manifest.get("rig") if isinstance(manifest, Mapping) else None
+    logs = manifest.get("logs") if isinstance(manifest, Mapping) else None
+    if not isinstance(rig, Mapping) or not isinstance(logs, Mapping):
+        raise RelnavError("not a Crazyflie dataset manifest (needs rig: and logs:)", manifest_path)
+    entry = None
+    for name, candidate in logs.items():
+        if isinstance(candidate, Mapping) and str(candidate.get("file", name)) == log_path.name:
+            entry = dict(candidate, name=name)
+            break
+    if entry is None:
+        raise RelnavError(f"no entry for {log_path.name} in the manifest's logs", manifest_path)
+    sets = rig.get("anchor_sets", {})
+    chosen = sets.get(entry.get("anchor_set")) if isinstance(sets, Mapping) else None
+    if not isinstance(chosen, Mapping) or "anchors_w" not in chosen:
+        raise RelnavError(
+            f"log {entry['name']}: anchor set {entry.get('anchor_set')!r} is not in rig.anchor_sets",
+            manifest_path,
+        )
+    anchors = _vector_list(chosen["anchors_w"], "anchors_w", manifest_path)
+    tag = _vector_list(rig.get("tag_b", [0.0, 0.0, 0.0]), "rig.tag_b", manifest_path)
+    return anchors, tag.reshape(3), entry
+
+
+def rig_from_anchors(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``(anchors_w, tag_b)`` of an anchors file (``anchors_w``, optional ``tag_b``)."""
+    from relnav.config import load_yaml
+
+    data = load_yaml(path).data
+    if not isinstance(data, Mapping) or "anchors_w" not in data:
+        raise RelnavError("an anchors file needs anchors_w: [[x, y, z], ...]", path)
+    anchors = _vector_list(data["anchors_w"], "anchors_w", path)
+    if anchors.ndim != 2 or len(anchors) < 2:
+        raise RelnavError("anchors_w must list at least two anchors", path)
+    tag = _vector_list(data.get("tag_b", [0.0, 0.0, 0.0]), "tag_b", path)
+    return anchors, tag.reshape(3)
+
+
+def import_log(
+    source: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    manifest: str | os.PathLike[str] | None = None,
+    anchors: str | os.PathLike[str] | None = None,
+) -> tuple[Path, dict[str, np.ndarray], np.ndarray | None, Mapping[str, Any] | None]:
+    """Decode ``source`` and write the relnav log ``out``.
+
+    Returns:
+        ``(folder, streams, truth, manifest entry or None)``.
+    """
+    from relnav.logio import write_log
+
+    source = Path(source)
+    if (manifest is None) == (anchors is None):
+        raise RelnavError("give exactly one of --manifest MANIFEST.yaml and --anchors FILE")
+    if manifest is not None:
+        anchors_w, tag_b, entry = rig_from_manifest(Path(manifest), source)
+    else:
+        assert anchors is not None
+        (anchors_w, tag_b), entry = rig_from_anchors(Path(anchors)), None
+    log = decode(source)
+    rig, streams, truth = convert(log, anchors_w, tag_b)
+    if "tdoa" not in streams and "uwb" not in streams:
+        raise RelnavError("the event log holds no UWB data (estTDOA or estDistance)", source)
+    folder = write_log(out, rig, streams, truth)
+    return folder, streams, truth, entry
