@@ -141,7 +141,7 @@ def register(commands: Any) -> None:
         run.add_argument(
             "--smooth",
             action="store_true",
-            help="write the RTS-smoothed estimate (offline; kinematic motion model)",
+            help="write the RTS-smoothed estimate (offline)",
         )
         run.set_defaults(handler=_smoothable(run.get_default("handler")))
 

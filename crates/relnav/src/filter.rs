@@ -100,6 +100,31 @@ impl BlockTransition {
         f
     }
 
+    /// `M ← F M` in place over the first `dim` columns (the rows pass of
+    /// [`BlockTransition::propagate`] alone): accumulates a product of
+    /// transitions, e.g. for a smoother.
+    pub fn apply_left(&self, m: &mut ErrCov, dim: usize) {
+        let dim = dim.min(ERR_DIM);
+        let blocks = &self.blocks[..self.len];
+        let mut deltas = [[[0.0f64; 3]; ERR_DIM]; Self::MAX_BLOCKS];
+        for (delta, &(_, col, ref b)) in deltas.iter_mut().zip(blocks) {
+            for (c, d) in delta.iter_mut().enumerate().take(dim) {
+                for (i, di) in d.iter_mut().enumerate() {
+                    *di = b[(i, 0)] * m[(col, c)]
+                        + b[(i, 1)] * m[(col + 1, c)]
+                        + b[(i, 2)] * m[(col + 2, c)];
+                }
+            }
+        }
+        for (delta, &(row, _, _)) in deltas.iter().zip(blocks) {
+            for (c, d) in delta.iter().enumerate().take(dim) {
+                for (i, di) in d.iter().enumerate() {
+                    m[(row + i, c)] += di;
+                }
+            }
+        }
+    }
+
     /// `P ← F P Fᵀ` in place: first the rows (`F P`), then the columns
     /// (`(F P) Fᵀ`), each block's contribution computed from the matrix
     /// before that pass. Symmetric up to rounding; the next update mirrors

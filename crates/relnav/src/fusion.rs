@@ -36,7 +36,7 @@ use crate::models::{
     attitude, barometer, imu, kinematic, magnetometer, optical_flow, rangefinder, tdoa, uwb_range,
 };
 use crate::rig::Rig;
-use crate::state::{idx, ErrCov, NominalState};
+use crate::state::{idx, ErrCov, NominalState, ERR_DIM};
 
 /// Column names of an estimate row (DESIGN.md's estimate file).
 pub const ESTIMATE_COLUMNS: [&str; 20] = [
@@ -97,6 +97,8 @@ const RECENT_TIMES: usize = 15;
 const IMU_HOLD_LIMIT: f64 = 0.1;
 /// Most time differences one TDoA start burst holds.
 const TDOA_BURST_CAPACITY: usize = 128;
+/// Largest position variance of an accepted TDoA start, m² (σ 0.3 m).
+const TDOA_START_MAX_VARIANCE: f64 = 0.09;
 /// Distinct responder pairs a TDoA start needs.
 const TDOA_START_PAIRS: usize = 4;
 
@@ -226,6 +228,11 @@ pub struct Engine {
     tdoa_offsets_active: bool,
     /// The TDoA offsets were carried over a restart (already learned).
     carried_offsets: bool,
+    /// With [`Engine::record_priors`]: the product of the error-state
+    /// transitions of every prediction since [`Engine::reset_transition`].
+    transition: ErrCov,
+    /// Starts (the first and every restart) so far.
+    starts: u32,
 }
 
 fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
@@ -349,6 +356,8 @@ impl Engine {
             tdoa_burst: Vec::with_capacity(TDOA_BURST_CAPACITY),
             tdoa_offsets_active: false,
             carried_offsets: false,
+            transition: ErrCov::identity(),
+            starts: 0,
         })
     }
 
@@ -404,6 +413,25 @@ impl Engine {
     /// and the filter right after it, before any update at that time.
     pub fn last_prior(&self) -> Option<&(f64, Ekf)> {
         self.last_prior.as_ref()
+    }
+
+    /// With [`Engine::record_priors`]: the error-state transition `Φ` from
+    /// the last [`Engine::reset_transition`] (or start) to the current
+    /// state, the product of every prediction's `F` (IMU steps, kinematic
+    /// steps over IMU gaps): `δx_now = Φ δx_then + noise`.
+    pub fn transition(&self) -> &ErrCov {
+        &self.transition
+    }
+
+    /// Restarts the product of [`Engine::transition`] at the identity.
+    pub fn reset_transition(&mut self) {
+        self.transition = ErrCov::identity();
+    }
+
+    /// How many times the filter has started (the first start and every
+    /// restart): a smoother must not smooth across a start.
+    pub fn starts(&self) -> u32 {
+        self.starts
     }
 
     /// Offers an event; fuses every buffered event that has left the lag window.
@@ -573,6 +601,7 @@ impl Engine {
         let walks = self.random_walks();
         match self.settings.motion_model {
             MotionModel::Kinematic => {
+                self.record_kinematic_transition(t - self.t_state);
                 kinematic::propagate(
                     &mut self.ekf,
                     t - self.t_state,
@@ -587,6 +616,10 @@ impl Engine {
                     // Hold the last sample over at most IMU_HOLD_LIMIT past it.
                     let until = t.min(t_imu + IMU_HOLD_LIMIT);
                     if until > from {
+                        if self.record_priors {
+                            let f = imu::transition(&self.ekf.x, &gyro_b, &accel_b, until - from);
+                            f.apply_left(&mut self.transition, ERR_DIM);
+                        }
                         imu::propagate(
                             &mut self.ekf,
                             &gyro_b,
@@ -602,6 +635,7 @@ impl Engine {
                     // An IMU gap (lost or late samples): coast at constant
                     // velocity, the covariance growing as the kinematic
                     // model's, so the estimate stays honest until it returns.
+                    self.record_kinematic_transition(t - from);
                     kinematic::propagate(
                         &mut self.ekf,
                         t - from,
@@ -614,6 +648,16 @@ impl Engine {
         }
         if self.record_priors {
             self.last_prior = Some((t, self.ekf.clone()));
+        }
+    }
+
+    /// With [`Engine::record_priors`]: multiplies the kinematic step's
+    /// transition (`δp += δv dt`) into [`Engine::transition`].
+    fn record_kinematic_transition(&mut self, dt: f64) {
+        if self.record_priors && dt > 0.0 {
+            let mut f = crate::filter::BlockTransition::default();
+            f.add(idx::POS, idx::VEL, Matrix3::identity() * dt);
+            f.apply_left(&mut self.transition, ERR_DIM);
         }
     }
 
@@ -961,7 +1005,14 @@ impl Engine {
         let Some(start) = multilaterate(&ranges, &q_ref, &priors) else {
             return;
         };
-        if start.rms_residual > INIT_MAX_RMS || start.inlier_fraction < INIT_MIN_INLIERS {
+        // Outliers (and responders all to one side) can make a consistent
+        // start of a poorly determined position, metres off: a start must
+        // pin the position down.
+        let poorly_determined = (0..3).any(|k| start.covariance[(k, k)] > TDOA_START_MAX_VARIANCE);
+        if start.rms_residual > INIT_MAX_RMS
+            || start.inlier_fraction < INIT_MIN_INLIERS
+            || poorly_determined
+        {
             return;
         }
         self.start(t, &start, q_ref);
@@ -1230,6 +1281,8 @@ impl Engine {
         self.ekf.active_dim = self.active_dim();
         self.t_state = t;
         self.initialized = true;
+        self.starts += 1;
+        self.transition = ErrCov::identity();
         self.burst_len = 0;
         if let Some((_, gyro_b, accel_b)) = self.last_imu {
             self.last_imu = Some((t, gyro_b, accel_b));

@@ -321,6 +321,9 @@ pub struct BurstTdoa {
     pub diff: f64,
 }
 
+/// A TDoA start further than this outside the responders' bounding box is
+/// refused, m.
+const TDOA_START_OUTSIDE_MARGIN: f64 = 1.0;
 /// Grid of starts of the TDoA multilateration per axis, across the
 /// responders' bounding box.
 const TDOA_START_GRID: usize = 3;
@@ -443,6 +446,13 @@ pub fn multilaterate_tdoa(
         }
     };
     let p = solve(p, &inlier, 1e-7);
+    // Time differences place a tag well only among the responders (outside
+    // their hull the hyperbolae become parallel): a solution far outside
+    // their bounding box is a mode made of outliers, not a start.
+    let margin = Vector3::repeat(TDOA_START_OUTSIDE_MARGIN);
+    if (p - (lo - margin)).min() < 0.0 || ((hi + margin) - p).min() < 0.0 {
+        return None;
+    }
     let (mut sum_sq, mut inliers) = (0.0, 0usize);
     let mut information = nalgebra::Matrix3::<f64>::zeros();
     for (r, g) in tdoa_residual_and_gradient(burst, q_ref, p) {

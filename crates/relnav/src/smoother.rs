@@ -1,15 +1,20 @@
-//! Rauch–Tung–Striebel (RTS) smoother for the kinematic motion model, in
-//! error-state form: a whole log is filtered forward, then every fused step
-//! is corrected backwards with the information of the measurements after it.
+//! Rauch–Tung–Striebel (RTS) smoother, in error-state form, for both motion
+//! models: a whole log is filtered forward, then every fused step is
+//! corrected backwards with the information of the measurements after it.
 //!
 //! The forward pass records, per filter step `k` (one prediction, then every
-//! update at that time): the time `t_k`, the prior `(x̂⁻_k, P⁻_k)` right after
-//! the prediction ([`Engine::last_prior`]) and the posterior `(x̂⁺_k, P⁺_k)`
-//! after the last update at `t_k`. For the kinematic model
-//! ([`crate::models::kinematic`]) the transition between two steps is known
-//! from `Δt = t_{k+1} − t_k` alone: `p ← p + v Δt`, everything else identity,
-//! so the error-state transition is `F_k = I + E_p E_vᵀ Δt` (several
-//! predictions between two recorded steps compose to the same form).
+//! measurement update at that time): the time `t_k`, the prior `(x̂⁻_k, P⁻_k)`
+//! right after the prediction ([`Engine::last_prior`]), the posterior
+//! `(x̂⁺_k, P⁺_k)` after the last update at `t_k`, and the error-state
+//! transition `F_{k−1}` from the previous step's posterior to this prior
+//! ([`Engine::transition`]): the product of every prediction in between —
+//! for the inertial model one strapdown step per IMU sample
+//! ([`crate::models::imu::transition`]: attitude, velocity and position
+//! driven by the attitude and bias errors), for the kinematic model
+//! `I + E_p E_vᵀ Δt`. IMU samples are inputs, not steps: between two
+//! updates a step's transition is the product over all of them. The
+//! recursion does not cross a (re)start of the filter: each run between
+//! starts is smoothed on its own.
 //!
 //! Backward pass, from `x̂ˢ_N = x̂⁺_N`, `Pˢ_N = P⁺_N`, for `k = N−1 … 0`:
 //!
@@ -35,8 +40,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::config::{Config, ConfigError, MotionModel};
-use crate::event::Event;
+use crate::config::{Config, ConfigError};
+use crate::event::{Event, Sensor};
 use crate::filter::Ekf;
 use crate::fusion::{estimate_row, Counters, Engine, EstimateRow};
 use crate::math::log_so3;
@@ -49,6 +54,10 @@ const INACTIVE_VARIANCE: f64 = 1e-18;
 #[derive(Clone, Debug)]
 struct Step {
     t: f64,
+    /// The filter's start this step belongs to ([`Engine::starts`]).
+    segment: u32,
+    /// Transition from the previous step's posterior to this prior, on `active`.
+    transition: DMatrix<f64>,
     x_prior: NominalState,
     x_post: NominalState,
     /// Error-state indices kept (non-zero variance in the prior or posterior).
@@ -129,16 +138,33 @@ impl Recorder {
     /// last step, else the last step's posterior is replaced (a further
     /// update at the same time).
     pub fn observe(&mut self, t: f64, ekf: &Ekf, last_prior: Option<&(f64, Ekf)>) {
+        self.observe_with(t, ekf, last_prior, &ErrCov::identity(), 0);
+    }
+
+    /// As [`Recorder::observe`], with the transition `transition` from the
+    /// previous step's posterior to this step's prior and the filter's
+    /// start `segment` ([`Engine::transition`], [`Engine::starts`]). Returns
+    /// true when a new step was made (the caller then restarts the
+    /// transition's product).
+    pub fn observe_with(
+        &mut self,
+        t: f64,
+        ekf: &Ekf,
+        last_prior: Option<&(f64, Ekf)>,
+        transition: &ErrCov,
+        segment: u32,
+    ) -> bool {
         if let Some(last) = self.steps.last_mut() {
-            if t <= last.t {
+            if t <= last.t && segment == last.segment {
                 last.x_post = ekf.x.clone();
                 let active = active_indices(&expand(&last.p_prior, &last.active), &ekf.p);
                 if active != last.active {
                     last.p_prior = compact(&expand(&last.p_prior, &last.active), &active);
+                    last.transition = compact(&expand(&last.transition, &last.active), &active);
                     last.active = active;
                 }
                 last.p_post = compact(&ekf.p, &last.active);
-                return;
+                return false;
             }
         }
         // The first update after the start has no prediction before it: its
@@ -150,12 +176,15 @@ impl Recorder {
         let active = active_indices(&p_prior, &ekf.p);
         self.steps.push(Step {
             t,
+            segment,
+            transition: compact(transition, &active),
             p_prior: compact(&p_prior, &active),
             p_post: compact(&ekf.p, &active),
             active,
             x_prior,
             x_post: ekf.x.clone(),
         });
+        true
     }
 
     /// Runs the backward pass; returns `(t, x̂ˢ, Pˢ)` per step, in time order.
@@ -171,8 +200,12 @@ impl Recorder {
         for k in (0..n.saturating_sub(1)).rev() {
             let step = &self.steps[k];
             let next = &self.steps[k + 1];
-            let dt = next.t - step.t;
-            let (x_s, p_s) = backward_step(step, next, dt, &x_next, &p_next);
+            let (x_s, p_s) = if next.segment == step.segment {
+                backward_step(step, next, &x_next, &p_next)
+            } else {
+                // A new start: the run before it is smoothed from its own end.
+                (step.x_post.clone(), expand(&step.p_post, &step.active))
+            };
             out.push((step.t, x_s.clone(), p_s));
             x_next = x_s;
             p_next = p_s;
@@ -187,18 +220,13 @@ impl Recorder {
 fn backward_step(
     step: &Step,
     next: &Step,
-    dt: f64,
     x_next: &NominalState,
     p_next: &ErrCov,
 ) -> (NominalState, ErrCov) {
     let p_post = expand(&step.p_post, &step.active);
-    // P⁺ Fᵀ with F = I + E_p E_vᵀ dt: column block POS gains column block VEL · dt.
-    let mut p_post_ft = p_post;
-    for r in 0..ERR_DIM {
-        for k in 0..3 {
-            p_post_ft[(r, idx::POS + k)] += p_post[(r, idx::VEL + k)] * dt;
-        }
-    }
+    // P⁺ Fᵀ with F the recorded transition from this posterior to the next prior.
+    let phi = expand(&next.transition, &next.active);
+    let p_post_ft: ErrCov = p_post * phi.transpose();
     let active = &next.active;
     let m = active.len();
     let p_prior_next = &next.p_prior;
@@ -253,18 +281,12 @@ pub struct SmoothedResult {
 pub enum SmootherError {
     /// The configuration is invalid.
     Config(ConfigError),
-    /// The smoother knows the transition of the kinematic model only.
-    NotKinematic,
 }
 
 impl std::fmt::Display for SmootherError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Config(e) => write!(f, "{e}"),
-            Self::NotKinematic => write!(
-                f,
-                "motion_model: the smoother supports the kinematic motion model only"
-            ),
         }
     }
 }
@@ -279,9 +301,6 @@ impl std::error::Error for SmootherError {}
 /// not needed: it is set to zero, which releases every event as it is pushed
 /// and lets the recorder pair each update with the prediction before it.
 pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult, SmootherError> {
-    if config.motion_model != MotionModel::Kinematic {
-        return Err(SmootherError::NotKinematic);
-    }
     config.filter.lag = 0.0;
     let period = 1.0 / config.filter.output_rate;
     let mut engine = Engine::new(config).map_err(SmootherError::Config)?;
@@ -291,17 +310,33 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
             .partial_cmp(&b.order_key())
             .unwrap_or(std::cmp::Ordering::Equal)
     });
-    let mut recorder = Recorder::with_capacity(events.len());
+    let mut recorder = Recorder::with_capacity(events.len() / 4);
     let mut updates: Vec<(f64, Ekf)> = Vec::new();
     for event in events {
-        engine.push_observed(event, |t, ekf| updates.push((t, ekf.clone())));
+        // IMU samples and target messages are inputs of the prediction, not
+        // steps: their transitions accumulate into the next step's.
+        let is_step = !matches!(event.measurement.sensor(), Sensor::Imu | Sensor::Target);
+        let mut keep = |t: f64, ekf: &Ekf| {
+            if is_step {
+                updates.push((t, ekf.clone()));
+            }
+        };
+        // Sorted events, each fused as it is pushed (the flush empties the
+        // zero-lag window), so the engine's prior and transition belong to it.
+        engine.push_observed(event, &mut keep);
+        engine.flush_observed(&mut keep);
         for (t, ekf) in updates.drain(..) {
-            recorder.observe(t, &ekf, engine.last_prior());
+            let made = recorder.observe_with(
+                t,
+                &ekf,
+                engine.last_prior(),
+                engine.transition(),
+                engine.starts(),
+            );
+            if made {
+                engine.reset_transition();
+            }
         }
-    }
-    engine.flush_observed(|t, ekf| updates.push((t, ekf.clone())));
-    for (t, ekf) in updates.drain(..) {
-        recorder.observe(t, &ekf, engine.last_prior());
     }
 
     let counters = *engine.counters();
@@ -388,7 +423,7 @@ mod tests {
 
     fn kinematic_config(sim: &SimConfig) -> Config {
         let mut config = synthetic::estimator_config(sim);
-        config.motion_model = MotionModel::Kinematic;
+        config.motion_model = crate::config::MotionModel::Kinematic;
         config.noise.attitude_roll_pitch = ATTITUDE_SIGMA;
         config.noise.attitude_yaw = ATTITUDE_SIGMA;
         config
@@ -439,12 +474,30 @@ mod tests {
     }
 
     #[test]
-    fn inertial_model_is_refused() {
-        let sim = SimConfig::default();
-        let config = synthetic::estimator_config(&sim);
-        assert_eq!(
-            run(config, Vec::new()).unwrap_err(),
-            SmootherError::NotKinematic
-        );
+    fn smoothing_an_inertial_flight_beats_filtering_with_nees_in_band() {
+        // The demo's flight: the paper's square with every sensor, IMU-driven.
+        let sim = SimConfig {
+            duration: 40.0,
+            ..SimConfig::default()
+        };
+        let mut nees = Vec::new();
+        for seed in [1, 2] {
+            let log = simulate(&sim, seed);
+            let result = run(synthetic::estimator_config(&sim), synthetic::events(&log)).unwrap();
+            let filtered = score(&result.filtered, &log.truth, SETTLE, sim.duration).unwrap();
+            let smoothed = score(&result.smoothed, &log.truth, SETTLE, sim.duration).unwrap();
+            let rmse_3d =
+                |s: &crate::metrics::Scores| s.rmse.iter().map(|e| e * e).sum::<f64>().sqrt();
+            let (f, s) = (rmse_3d(&filtered), rmse_3d(&smoothed));
+            assert!(f < 0.05, "seed {seed}: the filter itself works ({f:.3} m)");
+            assert!(
+                s < 0.75 * f,
+                "seed {seed}: smoothed {s:.4} m vs filtered {f:.4} m"
+            );
+            nees.push(smoothed.nees_mean);
+        }
+        let mean = nees.iter().sum::<f64>() / nees.len() as f64;
+        // 3 dof: a consistent smoother's NEES is near 3.
+        assert!((2.3..4.0).contains(&mean), "smoothed NEES {nees:?}");
     }
 }
