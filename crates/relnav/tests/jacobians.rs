@@ -11,9 +11,10 @@ use rand::{Rng, SeedableRng};
 use relnav::math::{exp_so3, log_so3};
 use relnav::models::optical_flow::FlowParams;
 use relnav::models::rangefinder::RangefinderParams;
+use relnav::models::tdoa::TdoaGeometry;
 use relnav::models::uwb_range::PairGeometry;
 use relnav::models::{
-    attitude, barometer, imu, magnetometer, optical_flow, rangefinder, uwb_range,
+    attitude, barometer, imu, magnetometer, optical_flow, rangefinder, tdoa, uwb_range,
 };
 use relnav::state::{idx, ErrJac, ErrVec, NominalState, ERR_DIM, MAX_BIAS_PAIRS};
 
@@ -169,6 +170,59 @@ fn uwb_range_second_order_terms_match_sampling() {
         (variance - predicted).abs() < 0.15 * variance,
         "variance {variance:.5} vs {predicted:.5} (first order alone {first_order_variance:.5})"
     );
+}
+
+#[test]
+fn tdoa_jacobian() {
+    // Both lever arms, a rotated target and the two offset slots.
+    let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+    for _ in 0..STATES {
+        let x = random_state(&mut rng);
+        let a = rng.gen_range(0..MAX_BIAS_PAIRS);
+        let b = (a + rng.gen_range(1..MAX_BIAS_PAIRS)) % MAX_BIAS_PAIRS;
+        let geometry = TdoaGeometry {
+            a_i_b: random_vec(&mut rng, 0.4),
+            a_a_t: random_vec(&mut rng, 4.0),
+            a_b_t: random_vec(&mut rng, 4.0),
+            q_wt: UnitQuaternion::from_euler_angles(0.05, -0.02, rng.gen_range(-3.0..3.0)),
+            offset: 0.03,
+            bias_slots: Some((a, b)),
+        };
+        let z = 0.7;
+        let (_, h) = tdoa::innovation(&x, &geometry, z).unwrap();
+        check("tdoa", &x, &h, |y| {
+            tdoa::innovation(y, &geometry, z).unwrap().0
+        });
+        assert_eq!(h[(0, idx::RANGE_BIAS + b)], 1.0);
+        assert_eq!(h[(0, idx::RANGE_BIAS + a)], -1.0);
+    }
+}
+
+#[test]
+fn tdoa_sign_and_geometry() {
+    // diff = ‖p_a − r_b‖ − ‖p_a − r_a‖ with the antenna placed in w through
+    // R_wb: the MAV next to responder a gives a positive difference.
+    let x = NominalState {
+        q_wb: UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        p_tb_w: Vector3::new(1.0, 0.0, 0.0),
+        ..NominalState::default()
+    };
+    let geometry = TdoaGeometry {
+        a_i_b: Vector3::new(1.0, 0.0, 0.0), // body x is world y: antenna at (1, 1, 0)
+        a_a_t: Vector3::new(1.0, 1.0, 1.0),
+        a_b_t: Vector3::new(-3.0, 1.0, 0.0),
+        q_wt: UnitQuaternion::identity(),
+        offset: 0.0,
+        bias_slots: None,
+    };
+    let (d, _, _) = tdoa::predict(&x, &geometry).unwrap();
+    assert!((d - (4.0 - 1.0)).abs() < 1e-12, "{d}");
+    // A responder on the antenna: no direction, no measurement.
+    let singular = TdoaGeometry {
+        a_a_t: Vector3::new(1.0, 1.0, 0.0),
+        ..geometry
+    };
+    assert!(tdoa::innovation(&x, &singular, 0.0).is_none());
 }
 
 #[test]
