@@ -234,7 +234,29 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             print(
                 f"{name:<20}  {result['rmse_3d']:8.3f}  {result.get('nees_mean', float('nan')):6.2f}"
             )
+    util = False
     if args.data is not None:
+        from relnav.reproduce_util import is_util_manifest
+
+        util = is_util_manifest(args.data / "MANIFEST.yaml")
+    if util:
+        from relnav.reproduce_util import reproduce_util
+
+        util_document = reproduce_util(
+            args.data, args.out, settings_path=args.config, figures=not args.no_figures
+        )
+        document["logs"] = util_document["logs"]
+        document["baseline"] = util_document["baseline"]
+        print(
+            f"{'log':<18}  {'ESKF':>6}  {'filter':>7}  {'smoother':>8}   ratios (filter, smoother)"
+        )
+        for name, evals in document["logs"].items():
+            base = document["baseline"].get(name, {}).get("rmse_3d")
+            f, s = evals["filter"]["rmse_3d"], evals["smoother"]["rmse_3d"]
+            ratios = f"{f / base:.2f}, {s / base:.2f}" if base else "-"
+            shown = f"{base:6.3f}" if base else f"{'-':>6}"
+            print(f"{name:<18}  {shown}  {f:7.3f}  {s:8.3f}   {ratios}")
+    elif args.data is not None:
         logs = reproduce(
             args.data,
             args.out,

@@ -163,7 +163,9 @@ def read_log(folder: str | os.PathLike[str]) -> Log:
 
     streams: dict[str, np.ndarray] = {}
     if not any((folder / f"{name}.csv").exists() for name in UWB_STREAMS):
-        raise RelnavError("file not found (every log needs uwb.csv or tdoa.csv)", folder / "uwb.csv")
+        raise RelnavError(
+            "file not found (every log needs uwb.csv or tdoa.csv)", folder / "uwb.csv"
+        )
     for name, columns in STREAM_COLUMNS.items():
         path = folder / f"{name}.csv"
         if not path.exists():

@@ -62,7 +62,14 @@ def _rows(
     Parsed with the standard library's csv reader, a block of rows at a
     time: no pandas, so the whole command stays small in memory."""
     width = len(columns)
-    is_uwb = path.stem == "uwb"
+    index_columns = {
+        "uwb": ((1, n_requesters, "requester"), (2, n_responders, "responder")),
+        "tdoa": (
+            (1, n_requesters, "requester"),
+            (2, n_responders, "responder_a"),
+            (3, n_responders, "responder_b"),
+        ),
+    }.get(path.stem, ())
     with path.open("r", encoding="utf-8", newline="") as handle:
         reader = csv.reader(handle)
         header = [name.strip() for name in next(reader, [])]
@@ -104,11 +111,8 @@ def _rows(
             if (steps < 0).any():
                 row_index = int(np.argmax(steps < 0))
                 raise RelnavError("time goes backwards", path, first_line + row_index)
-            if is_uwb:
-                for column, limit, what in (
-                    (1, n_requesters, "requester"),
-                    (2, n_responders, "responder"),
-                ):
+            if index_columns:
+                for column, limit, what in index_columns:
                     index = values[:, column]
                     wrong = (index != np.round(index)) | (index < 0) | (index >= limit)
                     if wrong.any():
@@ -151,8 +155,10 @@ def stream_run(
     log_dir = Path(log_dir)
     if not log_dir.is_dir():
         raise RelnavError("log folder not found", log_dir)
-    if not (log_dir / "uwb.csv").is_file():
-        raise RelnavError("file not found (every log needs uwb.csv)", log_dir / "uwb.csv")
+    if not any((log_dir / f"{name}.csv").is_file() for name in ("uwb", "tdoa")):
+        raise RelnavError(
+            "file not found (every log needs uwb.csv or tdoa.csv)", log_dir / "uwb.csv"
+        )
     rig = _config.load_rig(log_dir / "rig.yaml")
     has_imu = (log_dir / "imu.csv").is_file()
     engine_config = _config.engine_config(log_dir / "rig.yaml", override, has_imu=has_imu)

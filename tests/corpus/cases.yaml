@@ -59,7 +59,7 @@
 - {name: uwb-binary, reader: log, file: log/uwb-binary.csv, as: uwb.csv, line: 2,
    error: "not UTF-8 text"}
 - {name: uwb-missing, reader: log, file: null, remove: uwb.csv, where: log/uwb.csv, line: null,
-   error: "file not found (every log needs uwb.csv)"}
+   error: "file not found (every log needs uwb.csv or tdoa.csv)"}
 - {name: baro-duplicate-time, reader: log, file: log/baro-duplicate-time.csv, as: baro.csv,
    line: 4, error: "t = 10.1 s is not after the previous row's t = 10.1 s (time must strictly increase)"}
 - {name: baro-backward-time, reader: log, file: log/baro-backward-time.csv, as: baro.csv, line: 4,

@@ -52,9 +52,11 @@ log's own clock (µs × 1e-6), the clock of the manifest's windows:
   ±50 ms of samples, Savitzky–Golay);
 - ``rig.yaml``: the anchors as ``responders_t`` (a static target whose
   frame is the world frame, ``w = t``, origin on the floor), the tag as
-  the one requester (``tag_b``). With a manifest the log is found by its
-  file name and gets its anchor set; with an anchors file, ``anchors_w``
-  and an optional ``tag_b`` are read from it.
+  the one requester (``tag_b``), over the platform's sensor settings
+  (``relnav/data/crazyflie.yaml``: flow-deck noise, the accelerometer's
+  in-flight offsets; the same for every log). With a manifest the log is
+  found by its file name and gets its anchor set; with an anchors file,
+  ``anchors_w`` and an optional ``tag_b`` are read from it.
 
 A malformed log (wrong magic byte, unknown version, bad CRC, truncated
 record, unknown event id) is a :class:`~relnav.errors.RelnavError` naming
@@ -67,7 +69,7 @@ import os
 import struct
 import zlib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +78,7 @@ import numpy as np
 from relnav.errors import RelnavError
 
 __all__ = [
+    "CONFIG_RESOURCE",
     "FLOW_N_PIXELS",
     "FLOW_RESOLUTION",
     "FLOW_THETA_PIXELS",
@@ -85,7 +88,9 @@ __all__ = [
     "CrazyflieLog",
     "convert",
     "decode",
+    "encode",
     "import_log",
+    "platform_config",
 ]
 
 MAGIC = 0xBC
@@ -120,6 +125,10 @@ class CrazyflieLog:
 
     path: Path
     events: dict[str, np.ndarray]
+    definitions: list[tuple[int, str, list[tuple[str, str]]]] = field(default_factory=list)
+    """``(id, name, [(field, struct code), ...])`` per event type, in file order."""
+    offsets: dict[str, np.ndarray] = field(default_factory=dict)
+    """Event name -> byte offset of each of its records (the record order)."""
 
     def has(self, name: str) -> bool:
         """True when the log holds at least one ``name`` record."""
@@ -158,6 +167,7 @@ def decode(path: str | os.PathLike[str]) -> CrazyflieLog:
     end = len(data) - 4
     offset = 1 + _HEADER.size
     definitions: dict[int, tuple[str, list[tuple[str, str]]]] = {}
+    codes: dict[int, list[str]] = {}
     try:
         for _ in range(count):
             (event_id,) = struct.unpack_from("<H", data, offset)
@@ -171,12 +181,17 @@ def decode(path: str | os.PathLike[str]) -> CrazyflieLog:
                     raise RelnavError(f"event {name}: field {field!r} is not NAME(T)", path)
                 code = field[-2]
                 if code not in _FIELD_CODES:
-                    raise RelnavError(f"event {name}: field {field!r} has unknown type {code!r}", path)
+                    raise RelnavError(
+                        f"event {name}: field {field!r} has unknown type {code!r}", path
+                    )
                 if field[:-3] in ("_id", "_t", TIME_FIELD) or any(
-                    field[:-3] == f for f, _ in fields
+                    field[:-3] == known for known, _ in fields
                 ):
-                    raise RelnavError(f"event {name}: field name {field[:-3]!r} twice or reserved", path)
+                    raise RelnavError(
+                        f"event {name}: field name {field[:-3]!r} twice or reserved", path
+                    )
                 fields.append((field[:-3], _FIELD_CODES[code]))
+                codes.setdefault(event_id, []).append(code)
             definitions[event_id] = (name, fields)
     except struct.error:
         raise RelnavError(f"truncated event definitions at byte {offset}", path) from None
@@ -207,6 +222,7 @@ def decode(path: str | os.PathLike[str]) -> CrazyflieLog:
 
     raw = np.frombuffer(data, np.uint8)
     events: dict[str, np.ndarray] = {}
+    record_offsets: dict[str, np.ndarray] = {}
     for event_id, (name, fields) in definitions.items():
         starts = np.asarray(offsets[event_id], dtype=np.int64)
         dtype = dtypes[event_id]
@@ -218,10 +234,53 @@ def decode(path: str | os.PathLike[str]) -> CrazyflieLog:
         out_dtype = np.dtype([(TIME_FIELD, "f8")] + [(f, "f8") for f, _ in fields])
         table = np.empty(len(records), out_dtype)
         table[TIME_FIELD] = records["_t"] * 1e-6
-        for field, _ in fields:
-            table[field] = records[field]
+        for name_, _ in fields:
+            table[name_] = records[name_]
         events[name] = table
-    return CrazyflieLog(path, events)
+        record_offsets[name] = starts
+    order = [
+        (event_id, name, [(f, c) for (f, _), c in zip(fields, codes.get(event_id, []))])
+        for event_id, (name, fields) in definitions.items()
+    ]
+    return CrazyflieLog(path, events, order, record_offsets)
+
+
+def encode(log: CrazyflieLog) -> bytes:
+    """The event-log bytes of ``log`` (the inverse of :func:`decode`): the
+    definitions in order, each record at its offset, the CRC32 at the end.
+    Times are written back as whole microseconds."""
+    head = bytearray([MAGIC])
+    head += _HEADER.pack(VERSION, len(log.definitions))
+    for event_id, name, fields in log.definitions:
+        head += struct.pack("<H", event_id) + name.encode("ascii") + b"\0"
+        head += struct.pack("<H", len(fields))
+        for field_name, code in fields:
+            head += f"{field_name}({code})".encode("ascii") + b"\0"
+    sizes = {
+        name: _RECORD_HEAD + struct.calcsize("<" + "".join(c for _, c in fields))
+        for _, name, fields in log.definitions
+    }
+    end = len(head) + sum(len(log.events[name]) * sizes[name] for _, name, _ in log.definitions)
+    body = np.zeros(end, np.uint8)
+    body[: len(head)] = np.frombuffer(bytes(head), np.uint8)
+    for event_id, name, fields in log.definitions:
+        table = log.events[name]
+        if len(table) == 0:
+            continue
+        dtype = np.dtype(
+            [("_id", "<u2"), ("_t", "<u8"), *[(f, _FIELD_CODES[c]) for f, c in fields]]
+        )
+        records = np.zeros(len(table), dtype)
+        records["_id"] = event_id
+        records["_t"] = np.round(table[TIME_FIELD] * 1e6).astype(np.uint64)
+        for field_name, _ in fields:
+            records[field_name] = table[field_name]
+        starts = log.offsets[name]
+        body[starts[:, None] + np.arange(dtype.itemsize)] = records.view(np.uint8).reshape(
+            len(table), dtype.itemsize
+        )
+    content = body.tobytes()
+    return content + struct.pack("<I", zlib.crc32(content))
 
 
 def _cstring(data: bytes, offset: int, end: int) -> tuple[str, int]:
@@ -365,8 +424,23 @@ def convert(
         "requesters_b": [[float(c) for c in tag_b]],
         "responders_t": [[float(c) for c in a] for a in anchors_w],
         "target_height": 0.0,
+        **platform_config(),
     }
     return rig, streams, truth
+
+
+CONFIG_RESOURCE = "crazyflie.yaml"
+"""The packaged platform settings (``relnav/data``)."""
+
+
+def platform_config() -> dict[str, Any]:
+    """The Crazyflie platform's engine settings (``relnav/data/crazyflie.yaml``)."""
+    from importlib import resources
+
+    import yaml
+
+    text = resources.files("relnav.data").joinpath(CONFIG_RESOURCE).read_text(encoding="utf-8")
+    return dict(yaml.safe_load(text) or {})
 
 
 def _unique_pairs_in_time(values: np.ndarray, id_columns: tuple[int, ...]) -> np.ndarray:

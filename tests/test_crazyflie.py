@@ -1,0 +1,282 @@
+"""The Crazyflie uSD-card event-log importer and the UTIL flights.
+
+A synthetic event log (built with the importer's own encoder) checks the
+units, frames and every malformed case; the real-log tests read
+``RELNAV_DATA`` (default ``../shared/data`` relative to the repository root)
+and skip, saying why, when the UTIL logs are missing.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from relnav.importers import crazyflie
+from relnav.logio import read_log
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("RELNAV_DATA", REPO.parent / "shared" / "data")) / "util"
+HAVE_DATA = (DATA / "MANIFEST.yaml").is_file()
+needs_data = pytest.mark.skipif(
+    not HAVE_DATA,
+    reason=f"UTIL logs not found at {DATA} (set RELNAV_DATA to the folder holding util/)",
+)
+MANIFEST = yaml.safe_load((DATA / "MANIFEST.yaml").read_text()) if HAVE_DATA else {"logs": {}}
+LOG_NAMES = list(MANIFEST["logs"])
+FLYING = [name for name, e in MANIFEST["logs"].items() if e.get("util_eskf_rmse_3d")]
+
+ANCHORS = [
+    [-3.0, -4.0, 0.2],
+    [-3.2, 3.8, 2.9],
+    [3.7, 3.7, 0.2],
+    [4.1, -4.3, 3.2],
+]
+
+DEFINITIONS = [
+    (1, "estAcceleration", [("acc.x", "f"), ("acc.y", "f"), ("acc.z", "f")]),
+    (5, "estGyroscope", [("gyro.x", "f"), ("gyro.y", "f"), ("gyro.z", "f")]),
+    (9, "estTDOA", [("idA", "B"), ("idB", "B"), ("distanceDiff", "f")]),
+    (10, "estTOF", [("range.zrange", "H")]),
+    (2, "estBarometer", [("baro.asl", "f")]),
+    (
+        6,
+        "estPose",
+        [
+            ("locSrv.x", "f"),
+            ("locSrv.y", "f"),
+            ("locSrv.z", "f"),
+            ("locSrv.qx", "f"),
+            ("locSrv.qy", "f"),
+            ("locSrv.qz", "f"),
+            ("locSrv.qw", "f"),
+        ],
+    ),
+]
+
+
+def _table(rows: list[list[float]], fields: list[tuple[str, str]]) -> np.ndarray:
+    dtype = np.dtype([(crazyflie.TIME_FIELD, "f8")] + [(f, "f8") for f, _ in fields])
+    out = np.zeros(len(rows), dtype)
+    for k, name in enumerate(dtype.names):
+        out[name] = [r[k] for r in rows]
+    return out
+
+
+def _synthetic_log() -> bytes:
+    """Two seconds at rest, level, at (1, 2, 0.5), yawed 90° (q = (0, 0, s, s)
+    in x, y, z, w order), 100 Hz IMU, a TDoA pair, ToF and a barometer that
+    repeats its readings."""
+    n = 200
+    t = 1.0 + np.arange(n) * 0.01
+    s = np.sqrt(0.5)
+    rows = {
+        "estAcceleration": [[ti, 0.0, 0.0, 1.0] for ti in t],
+        "estGyroscope": [[ti + 1e-5, 0.0, 0.0, 57.29577951308232] for ti in t],
+        "estTDOA": [[ti + 2e-5, 0, 1, 0.25] for ti in t[::2]],
+        "estTOF": [[ti + 3e-5, 500] for ti in t[::4]],
+        "estBarometer": [[ti + 4e-5, 100.0 + 0.1 * (k // 10)] for k, ti in enumerate(t)],
+        "estPose": [[ti + 5e-5, 1.0, 2.0, 0.5, 0.0, 0.0, s, s] for ti in t[::3]],
+    }
+    events = {name: _table(rows[name], fields) for _, name, fields in DEFINITIONS}
+    # Records in time order, as the firmware writes them.
+    head = 5 + sum(
+        2 + len(name) + 1 + 2 + sum(len(f) + 4 for f, _ in fields)
+        for _, name, fields in DEFINITIONS
+    )
+    sizes = {
+        name: 10 + struct.calcsize("<" + "".join(c for _, c in fields))
+        for _, name, fields in DEFINITIONS
+    }
+    order = sorted(
+        (float(events[name][crazyflie.TIME_FIELD][k]), name, k)
+        for _, name, _ in DEFINITIONS
+        for k in range(len(events[name]))
+    )
+    offsets = {name: np.zeros(len(events[name]), np.int64) for _, name, _ in DEFINITIONS}
+    position = head
+    for _, name, k in order:
+        offsets[name][k] = position
+        position += sizes[name]
+    log = crazyflie.CrazyflieLog(Path("synthetic"), events, DEFINITIONS, offsets)
+    return crazyflie.encode(log)
+
+
+def _write(tmp_path: Path, data: bytes, name: str = "log00") -> Path:
+    path = tmp_path / name
+    path.write_bytes(data)
+    return path
+
+
+def _anchors_file(tmp_path: Path) -> Path:
+    path = tmp_path / "anchors.yaml"
+    path.write_text(yaml.safe_dump({"anchors_w": ANCHORS, "tag_b": [0.0, 0.0, 0.1]}))
+    return path
+
+
+def test_synthetic_log_imports_with_units_and_frames(tmp_path: Path, run_relnav) -> None:
+    source = _write(tmp_path, _synthetic_log())
+    out = tmp_path / "log"
+    result = run_relnav(
+        "import", "crazyflie", source, "--out", out, "--anchors", _anchors_file(tmp_path)
+    )
+    assert result.returncode == 0, result.stderr
+    log = read_log(out)
+    imu = log.streams["imu"]
+    np.testing.assert_allclose(imu[:, 6], 9.81, rtol=1e-6)  # g -> m/s^2
+    np.testing.assert_allclose(imu[:, 3], 1.0, rtol=1e-6)  # 57.3 deg/s -> 1 rad/s
+    np.testing.assert_allclose(log.streams["rangefinder"][:, 1], 0.5)  # mm -> m
+    baro = log.streams["baro"]
+    assert len(baro) == 20  # a reading repeated at the IMU rate is one sample
+    np.testing.assert_allclose(np.diff(baro[:, 1]), 0.1, rtol=1e-3)  # float32 in the log
+    tdoa = log.streams["tdoa"]
+    np.testing.assert_allclose(tdoa[0, 1:], [0, 0, 1, 0.25])
+    # Pose x, y, z, w -> w-first; identical poses are one motion-capture sample.
+    assert log.truth is not None and len(log.truth) == 1
+    np.testing.assert_allclose(log.truth[0, 7:11], [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-7)
+    assert log.rig["responders_t"] == ANCHORS
+    assert log.rig["requesters_b"] == [[0.0, 0.0, 0.1]]
+
+
+def _tampered(case: str) -> bytes:
+    data = bytearray(_synthetic_log())
+    if case == "magic":
+        data[0] = 0xBD
+    elif case == "version":
+        data[1:3] = struct.pack("<H", 3)
+    elif case == "crc":
+        data[-5] ^= 0xFF
+    elif case == "truncated":
+        # Cut into the last record, with a CRC that matches what is left.
+        content = bytes(data[:-4])[:-3]
+        return content + struct.pack("<I", zlib.crc32(content))
+    elif case == "unknown_event":
+        content = bytes(data[:-4]) + struct.pack("<HQ", 77, 5)
+        return content + struct.pack("<I", zlib.crc32(content))
+    return bytes(data)
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("magic", "not the event log's magic 0xBC"),
+        ("version", "event log version 3"),
+        ("crc", "does not match the stored"),
+        ("truncated", "truncated record at byte"),
+        ("unknown_event", "unknown event id 77"),
+    ],
+)
+def test_a_malformed_log_is_one_line_and_exit_2(
+    tmp_path: Path, run_relnav, case: str, message: str
+) -> None:
+    source = _write(tmp_path, _tampered(case))
+    out = tmp_path / "log"
+    result = run_relnav(
+        "import", "crazyflie", source, "--out", out, "--anchors", _anchors_file(tmp_path)
+    )
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and str(source) in lines[0], result.stderr
+    assert not out.exists()
+
+
+def test_import_needs_exactly_one_rig_source(tmp_path: Path, run_relnav) -> None:
+    source = _write(tmp_path, _synthetic_log())
+    result = run_relnav("import", "crazyflie", source, "--out", tmp_path / "log")
+    assert result.returncode == 2
+    assert "exactly one of --manifest" in result.stderr
+
+
+@needs_data
+@pytest.mark.parametrize("name", LOG_NAMES)
+def test_every_util_log_decodes_and_encodes_back_byte_for_byte(name: str) -> None:
+    source = DATA / MANIFEST["logs"][name]["file"]
+    log = crazyflie.decode(source)
+    assert crazyflie.encode(log) == source.read_bytes()
+    for event in MANIFEST["logs"][name]["events"]:
+        assert log.has(event), event
+
+
+@needs_data
+def test_flow_sign_and_scale_against_motion_capture(tmp_path: Path) -> None:
+    # De-rotated flow ≈ body velocity over ground / height (docs/log-format.md);
+    # a flipped axis, a missing resolution factor (×10) or the gyro term
+    # with the wrong sign would each fail.
+    folder, _, _, _ = crazyflie.import_log(
+        DATA / "0425-traj17", tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
+    )
+    log = read_log(folder)
+    truth, flow = log.truth, log.streams["flow"]
+    assert truth is not None
+    t = flow[:, 0]
+    keep = (t > truth[0, 0]) & (t < truth[-1, 0])
+    t, flow = t[keep], flow[keep]
+
+    def at(k: int) -> np.ndarray:
+        return np.interp(t, truth[:, 0], truth[:, k])
+
+    qw, qx, qy, qz = (at(k) for k in (7, 8, 9, 10))
+    v_w = np.stack([at(4), at(5), at(6)], axis=1)
+    # R_wb^T v_w, rows of R_wb as columns
+    r = np.array(
+        [
+            [1 - 2 * (qy**2 + qz**2), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+            [2 * (qx * qy + qw * qz), 1 - 2 * (qx**2 + qz**2), 2 * (qy * qz - qw * qx)],
+            [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx**2 + qy**2)],
+        ]
+    )
+    v_b = np.einsum("jin,nj->ni", r, v_w)
+    height = at(3)
+    air = height > 0.4
+    for axis in range(2):
+        predicted = v_b[air, axis] / height[air]
+        measured = flow[air, 1 + axis]
+        scale = predicted @ measured / (predicted @ predicted)
+        correlation = np.corrcoef(predicted, measured)[0, 1]
+        assert 0.8 < scale < 1.1 and correlation > 0.45, (axis, scale, correlation)
+
+
+@needs_data
+@pytest.mark.parametrize("name", FLYING)
+def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str) -> None:
+    # Measured (relnav reproduce --data util): filter 0.35-1.34 and smoother
+    # 0.22-0.68 of the dataset's ESKF over the airborne window; the bounds
+    # below hold those with a margin. Not diverged: the error stays under a
+    # metre over the airborne window from one second after take-off (on
+    # 0426-traj5 a start on the ground, from differences that are mostly
+    # outliers there, is 3 m off until the vehicle leaves the ground).
+    from relnav import config as _config
+    from relnav.evaluate import evaluate
+    from relnav.reproduce import _core
+
+    entry = MANIFEST["logs"][name]
+    folder, _, _, _ = crazyflie.import_log(
+        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
+    )
+    log = read_log(folder)
+    core = _core()
+    config = _config.engine_config(folder / "rig.yaml", None, has_imu=True)
+    filtered, smoothed, _ = core.run_batch_smoothed(_config.to_json(config), log.streams)
+    assert log.truth is not None
+    t0 = log.truth[0, 0]
+    a, b = entry["airborne_window"]
+    columns = list(core.ESTIMATE_COLUMNS)
+    base = entry["util_eskf_rmse_3d"]
+    for key, rows, bound in (("filter", filtered, 1.5), ("smoother", smoothed, 0.75)):
+        rows = np.asarray(rows)
+        result = evaluate(rows, columns, log.truth, [a - t0, b - t0])
+        assert result["rmse_3d"] < bound * base, (key, result["rmse_3d"], base)
+        in_air = (log.truth[:, 0] >= a + 1.0) & (log.truth[:, 0] <= b)
+        error = np.stack(
+            [
+                log.truth[in_air, k] - np.interp(log.truth[in_air, 0], rows[:, 0], rows[:, k])
+                for k in (1, 2, 3)
+            ],
+            axis=1,
+        )
+        assert np.linalg.norm(error, axis=1).max() < 1.0, key
