@@ -64,6 +64,9 @@ def _assert_table_equal(read: np.ndarray, written: np.ndarray) -> None:
 
 def test_round_trip_keeps_every_stream_truth_and_rig(tmp_path: Path) -> None:
     streams, truth = _streams(), _truth()
+    uwb = streams["uwb"]
+    # time differences: requester, responder_a, responder_b, diff
+    streams["tdoa"] = np.column_stack([uwb[:, 0], uwb[:, 2], uwb[:, 1], uwb[:, 2], uwb[:, 3] - 4])
     write_log(tmp_path / "log", RIG, streams, truth)
     log = read_log(tmp_path / "log")
 
@@ -110,7 +113,7 @@ def test_write_log_rejects_bad_arrays(tmp_path: Path) -> None:
         write_log(tmp_path, RIG, {**streams, "lidar": streams["baro"]})
     with pytest.raises(ValueError, match=r"imu: expected an \(n, 7\) array"):
         write_log(tmp_path, RIG, {**streams, "imu": streams["imu"][:, :6]})
-    with pytest.raises(ValueError, match="needs a 'uwb' stream"):
+    with pytest.raises(ValueError, match="needs a 'uwb' or a 'tdoa' stream"):
         write_log(tmp_path, RIG, {"imu": streams["imu"]})
     baro = streams["baro"].copy()
     baro[3, 1] = np.nan
