@@ -244,8 +244,8 @@ def test_flow_sign_and_scale_against_motion_capture(tmp_path: Path) -> None:
 @needs_data
 @pytest.mark.parametrize("name", FLYING)
 def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str) -> None:
-    # Measured (relnav reproduce --data util): filter 0.35-1.34 and smoother
-    # 0.22-0.68 of the dataset's ESKF over the airborne window; the bounds
+    # Measured (relnav reproduce --data util): filter 0.39-1.06 and smoother
+    # 0.24-0.73 of the dataset's ESKF over the airborne window; the bounds
     # below hold those with a margin. Not diverged: the error stays under a
     # metre over the airborne window from one second after take-off (on
     # 0426-traj5 a start on the ground, from differences that are mostly
@@ -267,7 +267,7 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str) -> No
     a, b = entry["airborne_window"]
     columns = list(core.ESTIMATE_COLUMNS)
     base = entry["util_eskf_rmse_3d"]
-    for key, rows, bound in (("filter", filtered, 1.5), ("smoother", smoothed, 0.75)):
+    for key, rows, bound in (("filter", filtered, 1.3), ("smoother", smoothed, 0.85)):
         rows = np.asarray(rows)
         result = evaluate(rows, columns, log.truth, [a - t0, b - t0])
         assert result["rmse_3d"] < bound * base, (key, result["rmse_3d"], base)

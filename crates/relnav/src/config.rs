@@ -141,8 +141,9 @@ pub struct Noise {
     pub yaw_offset_rw: f64,
     /// Target velocity random walk, m/s/√s.
     pub target_velocity_rw: f64,
-    /// UWB time difference of arrival, m (the core of a heavy-tailed
-    /// noise: the robust loss `filter.tdoa_robust` handles the tails).
+    /// UWB time difference of arrival, m: the core of a heavy-tailed
+    /// noise (the robust loss `filter.tdoa_robust` handles the tails),
+    /// widened for its correlation in time (docs/models.md).
     pub tdoa: f64,
 }
 
@@ -167,7 +168,7 @@ impl Default for Noise {
             range_bias_rw: 0.0005,
             yaw_offset_rw: 0.002,
             target_velocity_rw: 0.2,
-            tdoa: 0.25,
+            tdoa: 0.5,
         }
     }
 }
