@@ -34,14 +34,17 @@ def register(commands: Any) -> None:
         "comes from the dataset's MANIFEST.yaml, the engine settings from relnav's "
         "packaged configuration for these logs; the onboard estimate is written as "
         "LOG/onboard.csv. rosbag: a ROS 1 bag or a ROS 2 bag (sqlite3 or MCAP) with a "
-        "topic map (--topics, docs/rosbag.md).",
+        "topic map (--topics, docs/rosbag.md). crazyflie: a Crazyflie uSD-card event log "
+        "(version 2); the anchors come from --manifest (the log found by its file name) "
+        "or --anchors.",
     )
     importer.add_argument("format", choices=sorted(IMPORTERS), help="recording format")
     importer.add_argument(
         "source",
         metavar="SOURCE",
         type=Path,
-        help="the recording (icra2018: a CSV file; rosbag: a .bag file or a ROS 2 bag folder)",
+        help="the recording (icra2018: a CSV file; rosbag: a .bag file or a ROS 2 bag folder; "
+        "crazyflie: a uSD-card log file)",
     )
     importer.add_argument(
         "--out", metavar="LOG", type=Path, required=True, help="log folder to write"
@@ -50,7 +53,13 @@ def register(commands: Any) -> None:
         "--manifest",
         metavar="FILE",
         type=Path,
-        help="the dataset's MANIFEST.yaml (default: the one beside CSV)",
+        help="the dataset's MANIFEST.yaml (icra2018 default: the one beside CSV)",
+    )
+    importer.add_argument(
+        "--anchors",
+        metavar="FILE",
+        type=Path,
+        help="crazyflie: a YAML file with anchors_w (and optionally tag_b), instead of --manifest",
     )
     importer.add_argument(
         "--topics",
@@ -158,7 +167,7 @@ def register(commands: Any) -> None:
         run.add_argument(
             "--smooth",
             action="store_true",
-            help="write the RTS-smoothed estimate (offline; kinematic motion model)",
+            help="write the RTS-smoothed estimate (offline)",
         )
         run.set_defaults(handler=_smoothable(run.get_default("handler")))
 
@@ -166,6 +175,10 @@ def register(commands: Any) -> None:
 def _cmd_import(args: argparse.Namespace) -> int:
     from relnav.importers import IMPORTERS
 
+    if args.format == "crazyflie":
+        return _cmd_import_crazyflie(args)
+    if args.anchors is not None:
+        raise RelnavError(f"--anchors is for crazyflie logs, not {args.format}")
     if args.format == "rosbag":
         return _import_rosbag(args)
     folder, log, entry = IMPORTERS[args.format].import_log(args.source, args.out, args.manifest)
@@ -185,6 +198,19 @@ def _import_rosbag(args: argparse.Namespace) -> int:
     rows = ", ".join(f"{name} {len(values)}" for name, values in log.streams.items())
     truth = f", truth {len(log.truth)}" if log.truth is not None else ""
     print(f"wrote {folder}: {rows}{truth}")
+    return 0
+
+
+def _cmd_import_crazyflie(args: argparse.Namespace) -> int:
+    from relnav.importers import crazyflie
+
+    folder, streams, truth, entry = crazyflie.import_log(
+        args.source, args.out, manifest=args.manifest, anchors=args.anchors
+    )
+    rows = ", ".join(f"{name} {len(values)}" for name, values in streams.items())
+    where = f"manifest entry {entry['name']}" if entry is not None else "anchors file"
+    print(f"{args.source}: {where}")
+    print(f"wrote {folder}: {rows}, truth {0 if truth is None else len(truth)}")
     return 0
 
 
@@ -256,7 +282,29 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
                 f"{name:<20}  {result['rmse_3d']:8.3f}  {result.get('nees_mean', float('nan')):6.2f}"
                 f"  {_pl_share(result):>10}"
             )
+    util = False
     if args.data is not None:
+        from relnav.reproduce_util import is_util_manifest
+
+        util = is_util_manifest(args.data / "MANIFEST.yaml")
+    if util:
+        from relnav.reproduce_util import reproduce_util
+
+        util_document = reproduce_util(
+            args.data, args.out, settings_path=args.config, figures=not args.no_figures
+        )
+        document["logs"] = util_document["logs"]
+        document["baseline"] = util_document["baseline"]
+        print(
+            f"{'log':<18}  {'ESKF':>6}  {'filter':>7}  {'smoother':>8}   ratios (filter, smoother)"
+        )
+        for name, evals in document["logs"].items():
+            base = document["baseline"].get(name, {}).get("rmse_3d")
+            f, s = evals["filter"]["rmse_3d"], evals["smoother"]["rmse_3d"]
+            ratios = f"{f / base:.2f}, {s / base:.2f}" if base else "-"
+            shown = f"{base:6.3f}" if base else f"{'-':>6}"
+            print(f"{name:<18}  {shown}  {f:7.3f}  {s:8.3f}   {ratios}")
+    elif args.data is not None:
         logs = reproduce(
             args.data,
             args.out,

@@ -68,14 +68,18 @@ class StreamResult(dict):
 
 
 def merged_blocks(
-    readers: Sequence[CsvReader], ranks: Sequence[int], uwb_rank: int
+    readers: Sequence[CsvReader],
+    ranks: Sequence[int],
+    uwb_rank: int,
+    tdoa_rank: int | None = None,
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """The rows of every reader in the engine's event order, a block at a time.
 
     Yields (sensor ranks (n,) int64, rows (n, widest stream) float64): the
     rows of every stream up to the earliest last time of the blocks at hand,
     sorted by (t, sensor rank, requester, responder) as the engine orders
-    events. Each stream is in time order (the reader checks it), so no later
+    events (a tdoa row's responder is its pair, responder_a * 2^16 +
+    responder_b, as in the engine's order key). Each stream is in time order (the reader checks it), so no later
     block can hold an earlier row.
     """
     width = max(len(reader.names) for reader in readers)
@@ -110,8 +114,11 @@ def merged_blocks(
             codes[start : start + len(part)] = rank
             start += len(part)
         is_uwb = codes == uwb_rank
-        requester = np.where(is_uwb, rows[:, 1], 0.0)
+        is_tdoa = codes == tdoa_rank if tdoa_rank is not None else np.zeros(total, dtype=bool)
+        requester = np.where(is_uwb | is_tdoa, rows[:, 1], 0.0)
         responder = np.where(is_uwb, rows[:, 2], 0.0)
+        if is_tdoa.any():
+            responder = np.where(is_tdoa, rows[:, 2] * 65536.0 + rows[:, 3], responder)
         order = np.lexsort((responder, requester, codes, rows[:, 0]))
         yield codes[order], rows[order]
 
@@ -184,7 +191,7 @@ def stream_run(
         by_rank = {ranks[name]: name for name in names}
         try:
             for codes, rows in merged_blocks(
-                readers, [ranks[name] for name in names], ranks["uwb"]
+                readers, [ranks[name] for name in names], ranks["uwb"], ranks.get("tdoa")
             ):
                 if first_t is None:
                     first_t = float(rows[0, 0])

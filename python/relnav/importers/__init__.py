@@ -11,9 +11,13 @@ import importlib
 from collections.abc import Iterator, Mapping
 from types import ModuleType
 
-__all__ = ["IMPORTERS", "icra2018", "rosbag"]
+__all__ = ["IMPORTERS", "crazyflie", "icra2018", "rosbag"]
 
-_MODULES = {"icra2018": "relnav.importers.icra2018", "rosbag": "relnav.importers.rosbag"}
+_MODULES = {
+    "icra2018": "relnav.importers.icra2018",
+    "rosbag": "relnav.importers.rosbag",
+    "crazyflie": "relnav.importers.crazyflie",
+}
 
 
 class _Importers(Mapping[str, ModuleType]):
