@@ -279,7 +279,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.json is not None:
         from relnav.safeio import refuse_inputs
 
-        refuse_inputs(args.json, [args.log / "rig.yaml", args.log / "uwb.csv"], "--json")
+        refuse_inputs(
+            args.json,
+            [args.log / "rig.yaml", args.log / "uwb.csv", args.log / "tdoa.csv"],
+            "--json",
+        )
     result = stream_run(args.log, args.out, args.config)
     parts = [f"{name} {count}" for name, count in result["streams"].items()]
     print(f"log {args.log}: {result['duration']:.1f} s; rows: {', '.join(parts)}")

@@ -67,6 +67,8 @@ STREAM_COLUMNS: dict[str, tuple[str, ...]] = {
     "attitude": ("t", "qw", "qx", "qy", "qz"),
     # q_wt as received over UWB, Hamilton, w-first
     "target": ("t", "qw", "qx", "qy", "qz"),
+    # indices into requesters_b / responders_t; diff = |p_a - r_b| - |p_a - r_a|, m
+    "tdoa": ("t", "requester", "responder_a", "responder_b", "diff"),
 }
 """Stream name -> its leading CSV columns (``LOG/<name>.csv``), in order."""
 
@@ -103,6 +105,16 @@ ESTIMATE_PROTECTION_COLUMNS: tuple[str, ...] = ("hpl", "vpl")
 engine's integrity risk per row; docs/log-format.md)."""
 
 _UWB_INDEX_COLUMNS = {"requester": "requesters_b", "responder": "responders_t"}
+_INDEX_COLUMNS = {
+    "uwb": _UWB_INDEX_COLUMNS,
+    "tdoa": {
+        "requester": "requesters_b",
+        "responder_a": "responders_t",
+        "responder_b": "responders_t",
+    },
+}
+UWB_STREAMS = ("uwb", "tdoa")
+"""The UWB streams: every log needs at least one of them."""
 MAX_RANGE_M = 1000.0
 """Largest UWB range accepted, m: the engine counts longer ones as invalid
 (docs/models.md); in a file they are a corrupt value, not a measurement."""
@@ -165,13 +177,15 @@ def read_log(folder: str | os.PathLike[str]) -> Log:
 
 
 def check_log_folder(folder: Path) -> None:
-    """A log folder with its ``uwb.csv``, or a one-line error."""
+    """A log folder with its ``uwb.csv`` or ``tdoa.csv``, or a one-line error."""
     if not folder.exists():
         raise RelnavError("log folder not found", folder)
     if not folder.is_dir():
         raise RelnavError("not a folder (a log is a folder with rig.yaml and uwb.csv)", folder)
-    if not input_exists(folder / "uwb.csv"):
-        raise RelnavError("file not found (every log needs uwb.csv)", folder / "uwb.csv")
+    if not any(input_exists(folder / f"{name}.csv") for name in UWB_STREAMS):
+        raise RelnavError(
+            "file not found (every log needs uwb.csv or tdoa.csv)", folder / "uwb.csv"
+        )
 
 
 def read_truth(path: str | os.PathLike[str]) -> np.ndarray:
@@ -236,6 +250,8 @@ _COLUMN_BOUNDS: dict[str, tuple[float, str]] = {
     "mag_z": (1.0e9, ""),
     "requester": (1.0e6, ""),
     "responder": (1.0e6, ""),
+    "responder_a": (1.0e6, ""),
+    "responder_b": (1.0e6, ""),
 }
 _RANGEFINDER_BOUND = (1.0e4, "m")
 
@@ -531,7 +547,7 @@ class _RowChecker:
         else:
             t_all, lines_all = t, lines
         step = np.diff(t_all)
-        if name == "uwb":
+        if name in UWB_STREAMS:
             # Several antenna pairs may range in the same instant; never backwards.
             backwards = np.flatnonzero(step < 0)
             if backwards.size:
@@ -554,7 +570,7 @@ class _RowChecker:
                 )
         self.previous = (float(t[-1]), int(lines[-1]))
 
-        if name == "uwb":
+        if name in UWB_STREAMS:
             self._check_uwb(values, lines)
 
         if name in ("attitude", "target", "truth", "estimate"):
@@ -592,9 +608,11 @@ class _RowChecker:
             )
 
     def _check_uwb(self, values: np.ndarray, lines: np.ndarray) -> None:
-        rig, path = self.rig, self.path
+        """The UWB streams' rules: antenna indices inside the rig (uwb and
+        tdoa), then each stream's own value checks."""
+        rig, path, name = self.rig, self.path, self.name
         assert rig is not None
-        for column, (index_name, rig_key) in enumerate(_UWB_INDEX_COLUMNS.items(), 1):
+        for column, (index_name, rig_key) in enumerate(_INDEX_COLUMNS[name].items(), 1):
             index = values[:, column]
             count = len(rig[rig_key])
             not_integer = np.flatnonzero(index != np.round(index))
@@ -610,6 +628,24 @@ class _RowChecker:
                     f"{rig_key} (indices 0..{count - 1})"
                 )
             raise RelnavError(problem, path, int(lines[first]))
+        if name == "tdoa":
+            same = np.flatnonzero(values[:, 2] == values[:, 3])
+            if same.size:
+                row = int(same[0])
+                raise RelnavError(
+                    f"responder_a and responder_b are both {values[row, 2]:g}",
+                    path,
+                    int(lines[row]),
+                )
+            absurd = np.flatnonzero(np.abs(values[:, 4]) > MAX_RANGE_M)
+            if absurd.size:
+                row = int(absurd[0])
+                raise RelnavError(
+                    f"difference {values[row, 4]:g} m is beyond ±{MAX_RANGE_M:g} m",
+                    path,
+                    int(lines[row]),
+                )
+            return
         negative = np.flatnonzero(values[:, 3] < 0)
         if negative.size:
             row = int(negative[0])
@@ -699,8 +735,8 @@ def write_log(
     unknown = sorted(set(streams) - set(STREAM_COLUMNS))
     if unknown:
         raise ValueError(f"unknown streams {unknown}; known: {list(STREAM_COLUMNS)}")
-    if "uwb" not in streams:
-        raise ValueError("a log needs a 'uwb' stream")
+    if not any(name in streams for name in UWB_STREAMS):
+        raise ValueError("a log needs a 'uwb' or a 'tdoa' stream")
 
     plain_rig = _plain(rig)
     checked_rig = _config.validate(plain_rig, default_path=str(folder / "rig.yaml"))
@@ -809,7 +845,7 @@ def _check_finite(values: np.ndarray, columns: Sequence[str], path: Path) -> Non
 def _column_format(stream: str, column: str) -> str:
     if column == "t":
         return _TIME_FORMAT
-    if stream == "uwb" and column in _UWB_INDEX_COLUMNS:
+    if column in _INDEX_COLUMNS.get(stream, {}):
         return _INDEX_FORMAT
     return _VALUE_FORMAT
 

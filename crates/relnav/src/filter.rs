@@ -37,6 +37,9 @@ pub enum RobustLoss {
     /// Geman–McClure with scale `c`: `w = 1 / (1 + e²/c²)²`, redescending, so
     /// gross outliers lose almost all influence.
     GemanMcClure(f64),
+    /// Cauchy with scale `c`: `w = 1 / (1 + e²/c²)`, the IRLS weight of a
+    /// Student-t noise with one degree of freedom.
+    Cauchy(f64),
 }
 
 impl RobustLoss {
@@ -55,6 +58,7 @@ impl RobustLoss {
                 let q = 1.0 + (e * e) / (c * c);
                 1.0 / (q * q)
             }
+            RobustLoss::Cauchy(c) => 1.0 / (1.0 + (e * e) / (c * c)),
         }
     }
 }
@@ -94,6 +98,31 @@ impl BlockTransition {
             view += b;
         }
         f
+    }
+
+    /// `M ← F M` in place over the first `dim` columns (the rows pass of
+    /// [`BlockTransition::propagate`] alone): accumulates a product of
+    /// transitions, e.g. for a smoother.
+    pub fn apply_left(&self, m: &mut ErrCov, dim: usize) {
+        let dim = dim.min(ERR_DIM);
+        let blocks = &self.blocks[..self.len];
+        let mut deltas = [[[0.0f64; 3]; ERR_DIM]; Self::MAX_BLOCKS];
+        for (delta, &(_, col, ref b)) in deltas.iter_mut().zip(blocks) {
+            for (c, d) in delta.iter_mut().enumerate().take(dim) {
+                for (i, di) in d.iter_mut().enumerate() {
+                    *di = b[(i, 0)] * m[(col, c)]
+                        + b[(i, 1)] * m[(col + 1, c)]
+                        + b[(i, 2)] * m[(col + 2, c)];
+                }
+            }
+        }
+        for (delta, &(row, _, _)) in deltas.iter().zip(blocks) {
+            for (c, d) in delta.iter().enumerate().take(dim) {
+                for (i, di) in d.iter().enumerate() {
+                    m[(row + i, c)] += di;
+                }
+            }
+        }
     }
 
     /// `P ← F P Fᵀ` in place: first the rows (`F P`), then the columns

@@ -22,18 +22,22 @@ use crate::config::{Config, ConfigError, FlowModel, MotionModel, RobustKind};
 use crate::event::{Event, Measurement, Sensor};
 use crate::filter::{Ekf, Outcome, RobustLoss};
 use crate::gating::chi2_threshold;
-use crate::init::{multilaterate_all, BurstRange, HeightPrior, Priors, BURST_CAPACITY, MAX_STARTS};
+use crate::init::{
+    multilaterate_all, multilaterate_tdoa, BurstRange, BurstTdoa, HeightPrior, Priors,
+    BURST_CAPACITY, MAX_STARTS,
+};
 use crate::math::{exp_so3, log_so3, quat_from_wxyz, yaw_rotation};
 use crate::models::imu::{ImuNoise, RandomWalks};
 use crate::models::kinematic::KinematicNoise;
 use crate::models::optical_flow::FlowParams;
 use crate::models::rangefinder::RangefinderParams;
+use crate::models::tdoa::TdoaGeometry;
 use crate::models::uwb_range::PairGeometry;
 use crate::models::{
-    attitude, barometer, imu, kinematic, magnetometer, optical_flow, rangefinder, uwb_range,
+    attitude, barometer, imu, kinematic, magnetometer, optical_flow, rangefinder, tdoa, uwb_range,
 };
 use crate::rig::Rig;
-use crate::state::{idx, ErrCov, NominalState};
+use crate::state::{idx, ErrCov, NominalState, ERR_DIM};
 
 /// Column names of an estimate row (the log format's estimate file).
 pub const ESTIMATE_COLUMNS: [&str; 22] = [
@@ -133,6 +137,10 @@ const MAX_VARIANCE: f64 = 1.0e12;
 const RECENT_TIMES: usize = 15;
 /// The IMU is not held longer than this over a gap; the prediction waits, s.
 const IMU_HOLD_LIMIT: f64 = 0.1;
+/// Most time differences one TDoA start burst holds.
+const TDOA_BURST_CAPACITY: usize = 128;
+/// Distinct responder pairs a TDoA start needs.
+const TDOA_START_PAIRS: usize = 4;
 
 /// What happened to one sensor's events.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -187,12 +195,20 @@ pub struct IntegrityCounters {
 /// state that the fusion changes per filter. The engine's own fields hold
 /// the primary hypothesis; an alternative is swapped in to fuse an event
 /// with the same code.
+///
+/// The smoother's record ([`Engine::transition`], [`Engine::last_prior`])
+/// is the primary's alone: alternatives are fused with recording off, and
+/// every swap or prune of the bank starts a new smoother segment
+/// ([`Engine::starts`]), since the filter the estimate comes from changes
+/// there and the RTS recursion must not cross that.
 #[derive(Clone, Debug)]
 struct Hypothesis {
     ekf: Ekf,
     t_state: f64,
     baro_started: bool,
     yaw_offset_active: bool,
+    tdoa_offsets_active: bool,
+    carried_offsets: bool,
     bias_hold_from: Option<Vector3<f64>>,
     uwb_gated_history: u64,
     /// Since when its likelihood has been [`PRUNE_LOG_RATIO`] below the best's.
@@ -241,6 +257,8 @@ struct Settings {
     gate_2d: [f64; Sensor::COUNT],
     gate_3d: [f64; Sensor::COUNT],
     uwb_loss: RobustLoss,
+    tdoa_loss: RobustLoss,
+    estimate_tdoa_offsets: bool,
     restart_after: u32,
 }
 
@@ -317,6 +335,18 @@ pub struct Engine {
     alternative_failed: bool,
     monitor: Monitor,
     integrity: IntegrityCounters,
+    /// The time differences of the TDoA start, `(t, difference)`, oldest first.
+    tdoa_burst: Vec<(f64, BurstTdoa)>,
+    /// The per-responder TDoA offsets are states (since the first time
+    /// difference after the start).
+    tdoa_offsets_active: bool,
+    /// The TDoA offsets were carried over a restart (already learned).
+    carried_offsets: bool,
+    /// With [`Engine::record_priors`]: the product of the error-state
+    /// transitions of every prediction since [`Engine::reset_transition`].
+    transition: ErrCov,
+    /// Starts (the first and every restart) so far.
+    starts: u32,
 }
 
 fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
@@ -328,6 +358,7 @@ fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
     out[Sensor::Baro.index()] = chi2_threshold(dof, g.baro);
     out[Sensor::Mag.index()] = chi2_threshold(dof, g.mag);
     out[Sensor::Attitude.index()] = chi2_threshold(dof, g.attitude);
+    out[Sensor::Tdoa.index()] = chi2_threshold(dof, g.tdoa);
     out
 }
 
@@ -380,7 +411,17 @@ impl Engine {
                 RobustKind::None => RobustLoss::None,
                 RobustKind::Huber => RobustLoss::Huber(f.robust_threshold),
                 RobustKind::GemanMcclure => RobustLoss::GemanMcClure(f.robust_threshold),
+                RobustKind::Cauchy => RobustLoss::Cauchy(f.robust_threshold),
             },
+            tdoa_loss: match f.tdoa_robust {
+                RobustKind::None => RobustLoss::None,
+                RobustKind::Huber => RobustLoss::Huber(f.tdoa_robust_threshold),
+                RobustKind::GemanMcclure => RobustLoss::GemanMcClure(f.tdoa_robust_threshold),
+                RobustKind::Cauchy => RobustLoss::Cauchy(f.tdoa_robust_threshold),
+            },
+            estimate_tdoa_offsets: f.estimate_tdoa_offsets
+                && config.requesters_b.len() * config.responders_t.len()
+                    <= crate::state::MAX_BIAS_PAIRS,
             restart_after: f.restart_after,
         };
         let rig = Rig::from_config(&config);
@@ -434,6 +475,11 @@ impl Engine {
             alternative_failed: false,
             monitor: Monitor::default(),
             integrity: IntegrityCounters::default(),
+            tdoa_burst: Vec::with_capacity(TDOA_BURST_CAPACITY),
+            tdoa_offsets_active: false,
+            carried_offsets: false,
+            transition: ErrCov::identity(),
+            starts: 0,
         })
     }
 
@@ -504,6 +550,27 @@ impl Engine {
     /// and the filter right after it, before any update at that time.
     pub fn last_prior(&self) -> Option<&(f64, Ekf)> {
         self.last_prior.as_ref()
+    }
+
+    /// With [`Engine::record_priors`]: the error-state transition `Φ` from
+    /// the last [`Engine::reset_transition`] (or start) to the current
+    /// state, the product of every prediction's `F` (IMU steps, kinematic
+    /// steps over IMU gaps): `δx_now = Φ δx_then + noise`.
+    pub fn transition(&self) -> &ErrCov {
+        &self.transition
+    }
+
+    /// Restarts the product of [`Engine::transition`] at the identity.
+    pub fn reset_transition(&mut self) {
+        self.transition = ErrCov::identity();
+    }
+
+    /// How many times the filter has started (the first start and every
+    /// restart), plus every swap or prune of the hypothesis bank (the
+    /// filter the estimate comes from changes there): a smoother must not
+    /// smooth across a start.
+    pub fn starts(&self) -> u32 {
+        self.starts
     }
 
     /// Offers an event; fuses every buffered event that has left the lag window.
@@ -648,6 +715,8 @@ impl Engine {
         std::mem::swap(&mut self.t_state, &mut h.t_state);
         std::mem::swap(&mut self.baro_started, &mut h.baro_started);
         std::mem::swap(&mut self.yaw_offset_active, &mut h.yaw_offset_active);
+        std::mem::swap(&mut self.tdoa_offsets_active, &mut h.tdoa_offsets_active);
+        std::mem::swap(&mut self.carried_offsets, &mut h.carried_offsets);
         std::mem::swap(&mut self.bias_hold_from, &mut h.bias_hold_from);
         std::mem::swap(&mut self.uwb_gated_history, &mut h.uwb_gated_history);
         std::mem::swap(&mut self.primary_weak_since, &mut h.weak_since);
@@ -669,6 +738,9 @@ impl Engine {
         );
         let mut bank = std::mem::take(&mut self.bank);
         self.running_alternative = true;
+        // The smoother's record is the primary's: the alternatives'
+        // predictions must not multiply into its transition or prior.
+        let record_priors = std::mem::replace(&mut self.record_priors, false);
         for h in bank.iter_mut() {
             self.swap_hypothesis(h);
             self.alternative_failed = false;
@@ -685,10 +757,22 @@ impl Engine {
             ) = shared;
         }
         self.running_alternative = false;
+        self.record_priors = record_priors;
         let before = bank.len();
         bank.retain(|h| !h.failed);
         self.integrity.hypotheses_pruned += (before - bank.len()) as u64;
+        if bank.len() != before {
+            self.new_segment();
+        }
         self.bank = bank;
+    }
+
+    /// Starts a new smoother segment: a (re)start, or the bank swapped or
+    /// pruned a hypothesis, so the estimate's filter is not the
+    /// continuation of the one before and the recorded transition restarts.
+    fn new_segment(&mut self) {
+        self.starts += 1;
+        self.transition = ErrCov::identity();
     }
 
     /// Drops the primary hypothesis; the most likely alternative takes its
@@ -706,6 +790,7 @@ impl Engine {
         let mut h = self.bank.swap_remove(k);
         self.swap_hypothesis(&mut h);
         self.integrity.hypotheses_pruned += 1;
+        self.new_segment();
     }
 
     /// Prunes the hypotheses the evidence has decided against (their
@@ -751,6 +836,9 @@ impl Engine {
         let before = self.bank.len();
         self.bank.retain(|h| !h.failed);
         self.integrity.hypotheses_pruned += (before - self.bank.len()) as u64;
+        if self.bank.len() != before {
+            self.new_segment();
+        }
         let mut weak_since = self.primary_weak_since;
         let primary_decided = decided(&mut weak_since, self.ekf.log_likelihood);
         self.primary_weak_since = weak_since;
@@ -819,7 +907,7 @@ impl Engine {
     /// [`MONITOR_MAX_INFLATION`] restarts the filter instead.
     fn monitor_add(&mut self, sensor: Sensor, nis: f64) {
         let dof = match sensor {
-            Sensor::Uwb | Sensor::Rangefinder | Sensor::Baro => 1.0,
+            Sensor::Uwb | Sensor::Tdoa | Sensor::Rangefinder | Sensor::Baro => 1.0,
             Sensor::Flow => match self.settings.flow_model {
                 FlowModel::Full => 2.0,
                 FlowModel::Augmented => 3.0,
@@ -878,7 +966,7 @@ impl Engine {
     /// One past the last error state in use: the optional blocks sit at the
     /// end of the layout, so everything beyond is zero and can be skipped.
     fn active_dim(&self) -> usize {
-        if self.uses_pair_slots() {
+        if self.uses_pair_slots() || self.tdoa_offsets_active {
             idx::RANGE_BIAS + self.rig.pair_count()
         } else if self.yaw_offset_active {
             idx::YAW_OFFSET + 1
@@ -930,10 +1018,12 @@ impl Engine {
                     .range_markov
                     .map_or(0.0, |(sigma, tau)| 2.0 * sigma * sigma / tau);
                 (n.range_bias_rw * n.range_bias_rw + markov).sqrt()
+            } else if self.tdoa_offsets_active {
+                n.range_bias_rw
             } else {
                 0.0
             },
-            range_bias_slots: if self.uses_pair_slots() {
+            range_bias_slots: if self.uses_pair_slots() || self.tdoa_offsets_active {
                 self.rig.pair_count()
             } else {
                 0
@@ -950,6 +1040,7 @@ impl Engine {
         let walks = self.random_walks();
         match self.settings.motion_model {
             MotionModel::Kinematic => {
+                self.record_kinematic_transition(t - self.t_state);
                 kinematic::propagate(
                     &mut self.ekf,
                     t - self.t_state,
@@ -964,6 +1055,10 @@ impl Engine {
                     // Hold the last sample over at most IMU_HOLD_LIMIT past it.
                     let until = t.min(t_imu + IMU_HOLD_LIMIT);
                     if until > from {
+                        if self.record_priors {
+                            let f = imu::transition(&self.ekf.x, &gyro_b, &accel_b, until - from);
+                            f.apply_left(&mut self.transition, ERR_DIM);
+                        }
                         imu::propagate(
                             &mut self.ekf,
                             &gyro_b,
@@ -979,6 +1074,7 @@ impl Engine {
                     // An IMU gap (lost or late samples): coast at constant
                     // velocity, the covariance growing as the kinematic
                     // model's, so the estimate stays honest until it returns.
+                    self.record_kinematic_transition(t - from);
                     kinematic::propagate(
                         &mut self.ekf,
                         t - from,
@@ -991,6 +1087,16 @@ impl Engine {
         }
         if self.record_priors {
             self.last_prior = Some((t, self.ekf.clone()));
+        }
+    }
+
+    /// With [`Engine::record_priors`]: multiplies the kinematic step's
+    /// transition (`δp += δv dt`) into [`Engine::transition`].
+    fn record_kinematic_transition(&mut self, dt: f64) {
+        if self.record_priors && dt > 0.0 {
+            let mut f = crate::filter::BlockTransition::default();
+            f.add(idx::POS, idx::VEL, Matrix3::identity() * dt);
+            f.apply_left(&mut self.transition, ERR_DIM);
         }
     }
 
@@ -1025,6 +1131,12 @@ impl Engine {
                 responder,
                 range,
             } => self.fuse_range(t, requester, responder, range),
+            Measurement::Tdoa {
+                requester,
+                responder_a,
+                responder_b,
+                diff,
+            } => self.fuse_tdoa(t, requester, responder_a, responder_b, diff),
             Measurement::Flow { flow_b, quality } => {
                 if !flow_b.iter().all(|c| c.is_finite() && c.abs() <= MAX_FLOW)
                     || !quality.is_finite()
@@ -1202,37 +1314,13 @@ impl Engine {
                     r[(0, 0)] += variance;
                 }
                 let gate = self.settings.gate_1d[Sensor::Uwb.index()];
-                let held = match self.bias_hold_from {
-                    // Correlated range errors are never learned: a consider
-                    // state keeps their uncertainty in every update.
-                    _ if self.range_markov_considered().is_some() => {
-                        idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
-                    }
-                    Some(from) if (self.ekf.x.p_tb_w - from).norm() < BIAS_LEARNING_TRAVEL => {
-                        idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
-                    }
-                    _ => {
-                        self.bias_hold_from = None;
-                        0..0
-                    }
-                };
+                let held = self.held_biases();
                 self.ekf
                     .update_considering(&nu, &h, &r, gate, self.settings.uwb_loss, held)
             }
             None => Outcome::Invalid,
         };
-        if matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
-            let gated = matches!(outcome, Outcome::Gated(_));
-            self.uwb_gated_history = (self.uwb_gated_history << 1) | u64::from(gated);
-            let limit = self.settings.restart_after;
-            if limit > 0 && self.uwb_gated_history.count_ones() >= limit {
-                if self.bank.is_empty() || self.running_alternative {
-                    self.restart();
-                } else {
-                    self.reject_primary();
-                }
-            }
-        }
+        self.count_for_restart(outcome);
         outcome
     }
 
@@ -1253,6 +1341,7 @@ impl Engine {
         self.carried = Some(self.ekf.clone());
         self.initialized = false;
         self.burst_len = 0;
+        self.tdoa_burst.clear();
     }
 
     /// The attitude to start from, and whether its yaw is known: roll and
@@ -1372,6 +1461,8 @@ impl Engine {
         // biases), then swapped out; the best starts last, as the primary.
         let carried = self.carried.clone();
         let (baro_started, yaw_offset_active) = (self.baro_started, self.yaw_offset_active);
+        let (tdoa_offsets_active, carried_offsets) =
+            (self.tdoa_offsets_active, self.carried_offsets);
         self.bank.clear();
         for alternative in starts.iter().skip(1).take(MAX_STARTS - 1) {
             if alternative.rms_residual > INIT_MAX_RMS
@@ -1386,6 +1477,8 @@ impl Engine {
                 t_state: t,
                 baro_started,
                 yaw_offset_active,
+                tdoa_offsets_active,
+                carried_offsets,
                 bias_hold_from: None,
                 uwb_gated_history: 0,
                 weak_since: None,
@@ -1399,6 +1492,179 @@ impl Engine {
         }
         self.carried = carried;
         self.start(t, best, q_ref);
+    }
+
+    fn tdoa_geometry(
+        &self,
+        t: f64,
+        requester: usize,
+        responder_a: usize,
+        responder_b: usize,
+    ) -> Option<TdoaGeometry> {
+        let pair_a = self.rig.pair(requester, responder_a)?;
+        let pair_b = self.rig.pair(requester, responder_b)?;
+        Some(TdoaGeometry {
+            a_i_b: self.rig.requesters_b[requester],
+            a_a_t: self.rig.responders_t[responder_a],
+            a_b_t: self.rig.responders_t[responder_b],
+            q_wt: self.target.at(t, self.settings.target_extrapolate),
+            offset: self.rig.range_offset(pair_b) - self.rig.range_offset(pair_a),
+            bias_slots: (self.settings.estimate_tdoa_offsets || self.settings.estimate_range_bias)
+                .then_some((pair_a, pair_b)),
+        })
+    }
+
+    fn fuse_tdoa(
+        &mut self,
+        t: f64,
+        requester: usize,
+        responder_a: usize,
+        responder_b: usize,
+        diff: f64,
+    ) -> Outcome {
+        if responder_a == responder_b || !diff.is_finite() || diff.abs() > MAX_RANGE {
+            return Outcome::Invalid;
+        }
+        let Some(geometry) = self.tdoa_geometry(t, requester, responder_a, responder_b) else {
+            return Outcome::Invalid;
+        };
+        if !self.initialized {
+            self.collect_tdoa_for_start(t, geometry, diff);
+            return Outcome::Skipped;
+        }
+        self.predict_to(t);
+        if geometry.bias_slots.is_some()
+            && !self.tdoa_offsets_active
+            && !self.settings.estimate_range_bias
+        {
+            // The offsets become states with their prior at the first
+            // difference; they are held (consider states) until the MAV has
+            // moved, as the range biases are.
+            self.tdoa_offsets_active = true;
+            let sigma = self.config.initial.range_bias_sigma;
+            for k in 0..self.rig.pair_count() {
+                let i = idx::RANGE_BIAS + k;
+                if self.ekf.p[(i, i)] == 0.0 {
+                    self.ekf.p[(i, i)] = sigma * sigma;
+                }
+            }
+            self.ekf.active_dim = self.active_dim();
+            if self.bias_hold_from.is_none() && !self.carried_offsets {
+                self.bias_hold_from = Some(self.ekf.x.p_tb_w);
+            }
+        }
+        let outcome = match tdoa::innovation(&self.ekf.x, &geometry, diff) {
+            Some((nu, h)) => {
+                let sigma = self.config.noise.tdoa;
+                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let gate = self.settings.gate_1d[Sensor::Tdoa.index()];
+                let held = self.held_biases();
+                self.ekf
+                    .update_considering(&nu, &h, &r, gate, self.settings.tdoa_loss, held)
+            }
+            None => Outcome::Invalid,
+        };
+        self.count_for_restart(outcome);
+        outcome
+    }
+
+    /// The bias slots held as consider states (the MAV has not yet moved
+    /// [`BIAS_LEARNING_TRAVEL`] from its start), or an empty range.
+    fn held_biases(&mut self) -> std::ops::Range<usize> {
+        match self.bias_hold_from {
+            // Correlated range errors are never learned: a consider state
+            // keeps their uncertainty in every update.
+            _ if self.range_markov_considered().is_some() => {
+                idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
+            }
+            Some(from) if (self.ekf.x.p_tb_w - from).norm() < BIAS_LEARNING_TRAVEL => {
+                idx::RANGE_BIAS..idx::RANGE_BIAS + self.rig.pair_count()
+            }
+            _ => {
+                self.bias_hold_from = None;
+                0..0
+            }
+        }
+    }
+
+    /// Counts a UWB outcome (a range or a time difference) towards a
+    /// restart ([`FilterSettings::restart_after`]): with too many of the
+    /// latest gated the filter restarts; while the start is ambiguous the
+    /// primary hypothesis is dropped instead and the most likely
+    /// alternative takes over (an alternative being fused that fails so is
+    /// dropped itself, see [`Engine::restart`]).
+    fn count_for_restart(&mut self, outcome: Outcome) {
+        if matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
+            let gated = matches!(outcome, Outcome::Gated(_));
+            self.uwb_gated_history = (self.uwb_gated_history << 1) | u64::from(gated);
+            let limit = self.settings.restart_after;
+            if limit > 0 && self.uwb_gated_history.count_ones() >= limit {
+                if self.bank.is_empty() || self.running_alternative {
+                    self.restart();
+                } else {
+                    self.reject_primary();
+                }
+            }
+        }
+    }
+
+    fn collect_tdoa_for_start(&mut self, t: f64, geometry: TdoaGeometry, diff: f64) {
+        let keep_from = self
+            .tdoa_burst
+            .iter()
+            .position(|(tb, _)| *tb >= t - INIT_WINDOW)
+            .unwrap_or(self.tdoa_burst.len());
+        let mut drop = keep_from;
+        if self.tdoa_burst.len() - drop >= TDOA_BURST_CAPACITY {
+            drop += 1;
+        }
+        self.tdoa_burst.drain(..drop);
+        self.tdoa_burst.push((t, BurstTdoa { geometry, diff }));
+        let span = t - self.tdoa_burst[0].0;
+        if span < 0.8 * INIT_WINDOW {
+            return;
+        }
+        let burst: Vec<BurstTdoa> = self.tdoa_burst.iter().map(|(_, b)| *b).collect();
+        let mut pairs: Vec<(usize, usize)> = Vec::new();
+        for b in &burst {
+            let key = (
+                self.rig
+                    .responders_t
+                    .iter()
+                    .position(|a| *a == b.geometry.a_a_t)
+                    .unwrap_or(0),
+                self.rig
+                    .responders_t
+                    .iter()
+                    .position(|a| *a == b.geometry.a_b_t)
+                    .unwrap_or(0),
+            );
+            if !pairs.contains(&key) {
+                pairs.push(key);
+            }
+        }
+        if pairs.len() < TDOA_START_PAIRS {
+            return;
+        }
+        // Time differences from one antenna near the body origin say nothing
+        // of the heading: the start's yaw is the reference's (the
+        // magnetometer's, else zero), uncertain by `initial.yaw_sigma`, as
+        // for a range start whose lever arms do not determine it.
+        let (q_ref, _) = self.reference_attitude_and_heading(t - INIT_WINDOW);
+        let height = self.latest_rangefinder.and_then(|(t_rf, l)| {
+            let cos_tilt = q_ref.to_rotation_matrix().matrix()[(2, 2)];
+            (t - t_rf < INIT_WINDOW && cos_tilt > 0.5).then_some(HeightPrior {
+                z: l * cos_tilt - self.rig.target_height,
+                sigma: INIT_HEIGHT_SIGMA,
+            })
+        });
+        let Some(start) = multilaterate_tdoa(&burst, &q_ref, height) else {
+            return;
+        };
+        if start.rms_residual > INIT_MAX_RMS || start.inlier_fraction < INIT_MIN_INLIERS {
+            return;
+        }
+        self.start(t, &start, q_ref);
     }
 
     fn start(&mut self, t: f64, start: &crate::init::Start, q_ref: UnitQuaternion<f64>) {
@@ -1490,6 +1756,10 @@ impl Engine {
         // until the MAV has moved.
         self.bias_hold_from =
             (self.settings.estimate_range_bias && self.carried.is_none()).then_some(start.p_tb_w);
+        self.carried_offsets = self.carried.is_some() && self.tdoa_offsets_active;
+        if !self.carried_offsets {
+            self.tdoa_offsets_active = false;
+        }
         if let Some(previous) = self.carried.take() {
             x.b_g = previous.x.b_g;
             x.b_a = previous.x.b_a;
@@ -1512,6 +1782,7 @@ impl Engine {
         self.uwb_gated_history = 0;
         self.primary_weak_since = None;
         self.monitor = Monitor::default();
+        self.new_segment();
         self.burst_len = 0;
         if let Some((_, gyro_b, accel_b)) = self.last_imu {
             self.last_imu = Some((t, gyro_b, accel_b));
