@@ -86,3 +86,19 @@ def test_the_engine_writes_values_as_percent_9g() -> None:
     rows = np.column_stack([np.abs(values) % 1e9, values, -values])
     expected = "".join(f"{row[0]:.6f},{row[1]:.9g},{row[2]:.9g}\n" for row in rows)
     assert _core.format_csv_rows(rows, 6, 9).decode() == expected
+
+
+def test_smoothed_rows_are_on_the_same_regular_grid(log_dir, tmp_path):
+    """``run --smooth`` writes one row every ``1 / output_rate`` from its
+    first estimate on, as the filter's runs do, and its rows start where
+    the filter's do."""
+    out = tmp_path / "smooth.csv"
+    assert main(["run", str(log_dir), "--out", str(out), "--smooth"]) == 0
+    est, columns = read_estimate(out)
+    assert columns == list(_core.ESTIMATE_COLUMNS)
+    engine_config = _config.engine_config(log_dir / "rig.yaml", None, has_imu=True)
+    period = 1.0 / engine_config.get("filter", {}).get("output_rate", 100.0)
+    assert len(est) > 1500
+    np.testing.assert_allclose(np.diff(est[:, 0]), period, atol=2e-6)
+    filtered, _ = _core.run_batch(_config.to_json(engine_config), read_log(log_dir).streams)
+    assert abs(est[0, 0] - filtered[0, 0]) < period

@@ -43,7 +43,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::config::{Config, ConfigError};
 use crate::event::{Event, Sensor};
 use crate::filter::Ekf;
-use crate::fusion::{estimate_row, Counters, Engine, EstimateRow, IntegrityCounters};
+use crate::fusion::{Counters, Engine, EstimateRow, IntegrityCounters};
 use crate::math::log_so3;
 use crate::state::{idx, ErrCov, ErrVec, NominalState, ERR_DIM, MAX_BIAS_PAIRS};
 
@@ -370,7 +370,7 @@ impl std::error::Error for SmootherError {}
 /// and lets the recorder pair each update with the prediction before it.
 pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult, SmootherError> {
     config.filter.lag = 0.0;
-    let period = 1.0 / config.filter.output_rate;
+    let output_rate = config.filter.output_rate;
     let mut engine = Engine::new(config).map_err(SmootherError::Config)?;
     engine.record_priors(true);
     events.sort_by(|a, b| {
@@ -415,9 +415,9 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
             .steps
             .iter()
             .map(|s| (s.t, s.x_post.clone(), expand(&s.p_post, &s.active))),
-        period,
+        output_rate,
     );
-    let smoothed = sample(recorder.smooth().into_iter(), period);
+    let smoothed = sample(recorder.smooth().into_iter(), output_rate);
     Ok(SmoothedResult {
         filtered,
         smoothed,
@@ -426,25 +426,20 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
     })
 }
 
-/// Estimate rows of `steps` at one per `period` (s): the first step at or
-/// after each output time.
+/// Estimate rows of `steps` on the regular output grid of `output_rate`
+/// ([`crate::batch::Grid`], as a filter run's rows): one row every
+/// `1 / output_rate` from the first step on, each from the latest step
+/// before it.
 fn sample(
     steps: impl Iterator<Item = (f64, NominalState, ErrCov)>,
-    period: f64,
+    output_rate: f64,
 ) -> Vec<EstimateRow> {
-    let mut rows = Vec::new();
-    let mut next_output = f64::NEG_INFINITY;
+    let mut grid = crate::batch::Grid::new(output_rate);
     for (t, x, p) in steps {
-        if t >= next_output {
-            rows.push(estimate_row(t, &Ekf::new(x, p)));
-            next_output = if next_output.is_finite() && t - next_output < period {
-                next_output + period
-            } else {
-                t + period
-            };
-        }
+        grid.observe(t, &Ekf::new(x, p));
     }
-    rows
+    grid.finish();
+    grid.take()
 }
 
 #[cfg(test)]
