@@ -1,7 +1,7 @@
 """``relnav faults``: the robustness study through the command line.
 
 One real run (one seed, every scenario) checks what the command writes and
-that its table says what issue 6 asks of the engine: 10% NLOS costs at most
+that its table meets the engine's robustness requirements: 10% NLOS costs at most
 20% RMSE, online biases come within 20% of the bias-free flight over the
 second half, the UWB outage is back under 0.15 m within 2 s, and the NEES
 of the clean flight is in its band. The numbers come from the command, as
@@ -21,7 +21,7 @@ from relnav import faults
 from relnav.faults import FAULT_INTERVALS, RECOVERY_BOUND_M, _recovery_time
 
 core = pytest.importorskip("relnav._core", reason="the native engine is not built")
-if not hasattr(core, "run_fault_scenario"):  # an engine built before issue 6
+if not hasattr(core, "run_fault_scenario"):  # an engine built without the fault scenarios
     pytest.skip("the engine has no fault scenarios; pip install -e .", allow_module_level=True)
 
 SCENARIOS = [entry["name"] for entry in core.fault_scenarios()]

@@ -1,5 +1,5 @@
 """The ICRA 2018 flight logs: importer, calibration, filter and smoother
-against the estimator that flew (issue 4).
+against the estimator that flew.
 
 The real-log tests read ``RELNAV_DATA`` (default ``../shared/data``
 relative to the repository root) and skip, saying why, when the logs are

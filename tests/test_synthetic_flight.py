@@ -1,6 +1,6 @@
 """The estimator end to end on a synthetic flight with known truth.
 
-The paper's setup (DESIGN.md): UWB sigma 3 cm, 8 antenna pairs at 69 Hz, MAV
+The paper's setup: UWB sigma 3 cm, 8 antenna pairs at 69 Hz, MAV
 antennas on a 0.55 m square, responders 1 m apart at 1.75 m, IMU,
 rangefinder and flow. ``relnav run`` then ``relnav eval`` must give a position
 RMSE under 0.10 m on each axis with the NEES inside its 95% band.

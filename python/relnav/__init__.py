@@ -9,7 +9,7 @@ that the pure-Python front end — :mod:`relnav.logio` (log files),
 (accuracy, NEES), :mod:`relnav.plots`, :mod:`relnav.cli` — works, and its
 errors are readable, before the engine is built.
 
-Frames (DESIGN.md): ``w`` world z-up, ``b`` MAV body x-forward y-left z-up,
+Frames: ``w`` world z-up, ``b`` MAV body x-forward y-left z-up,
 ``t`` target body. Quaternions are Hamilton, stored w-first.
 """
 

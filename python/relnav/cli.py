@@ -1,4 +1,4 @@
-"""The ``relnav`` command line (docs/cli.md; the contract is in DESIGN.md).
+"""The ``relnav`` command line (docs/cli.md).
 
 Commands here: ``run`` (a log through the engine into an estimate file),
 ``eval`` (an estimate against a log's motion capture, the paper's table)
@@ -157,23 +157,23 @@ def _build_parser() -> _Parser:
 
     cli_data.register(commands)
 
-    from relnav import cli_sim  # simulate (issue 3)
+    from relnav import cli_sim  # simulate
 
     cli_sim.register(commands)
 
-    from relnav import cli_flow  # flow (issue 5)
+    from relnav import cli_flow  # flow
 
     cli_flow.register(commands)
 
-    from relnav import faults  # faults: the robustness study (issue 6)
+    from relnav import faults  # faults: the robustness study
 
     faults.register(commands)
 
-    from relnav import sweep  # sweep: Monte Carlo on Dask (issue 7)
+    from relnav import sweep  # sweep: Monte Carlo on Dask
 
     sweep.register(commands)
 
-    from relnav import streaming  # run --stream: bounded memory (issue 7)
+    from relnav import streaming  # run --stream: bounded memory
 
     streaming.register(commands)
 

@@ -1,4 +1,4 @@
-"""``relnav simulate``: the paper's experiments as simulated logs (issue 3).
+"""``relnav simulate``: the paper's experiments as simulated logs.
 
 ``relnav simulate --list`` prints the scenarios; ``relnav simulate SCENARIO
 --out LOG [--seed N] [--open-loop] [--setpoints FILE|generated]

@@ -16,7 +16,7 @@ of docs/engine-api.md. This module builds it:
    prediction);
 5. serialise to JSON with every number as a float.
 
-Frames and units are those of DESIGN.md: ``requesters_b`` in the MAV body
+Frames and units are those of the log format (docs/log-format.md): ``requesters_b`` in the MAV body
 frame (x forward, y left, z up), ``responders_t`` in the target frame,
 ``mag_field_w`` in the world frame (z up); lengths in metres.
 """

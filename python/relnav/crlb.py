@@ -50,7 +50,7 @@ __all__ = [
 ]
 
 RATIO_TARGET = 1.2
-"""Issue 7's target for RMSE / bound on every scenario and axis."""
+"""The largest RMSE / bound relnav accepts on any scenario and axis."""
 
 AXES = ("x", "y", "z")
 

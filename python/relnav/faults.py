@@ -1,4 +1,4 @@
-"""``relnav faults``: the robustness study of issue 6 — every fault scenario
+"""``relnav faults``: the robustness study — every fault scenario
 of the engine (``relnav::robustness``), over several seeds, scored against
 the clean flight with the same seed.
 
@@ -60,8 +60,8 @@ CLEAN = "clean"
 NEES_WINDOW_S = 20.0
 """NEES is also scored window by window (from ``SETTLE_S``, this long, the
 last one shorter): a filter consistent on average can still be
-overconfident for a while (learning biases, after an outage), and issue 6
-asks for NEES in band throughout."""
+overconfident for a while (learning biases, after an outage), and a user
+acts on the σ at every moment, so NEES must be in band throughout."""
 
 SETTLE_S = 5.0
 """Scores start here, s after take-off: the start-up transient is not a fault
@@ -87,7 +87,7 @@ BIAS_SCENARIOS = ("bias-0.3", "bias-0.3-online")
 """Scenarios also scored over the second half of the flight."""
 
 RECOVERY_BOUND_M = 0.15
-"""After the UWB outage the error must get back under this, m (issue 6), ..."""
+"""After the UWB outage the error must get back under this, m, ..."""
 
 RECOVERY_WITHIN_S = 2.0
 """... within this long after the ranges return, s."""

@@ -25,7 +25,7 @@ For every log listed in ``DIR/MANIFEST.yaml`` (the format of
    ranges simulated with the model of the *other* logs
    (:func:`replica_rmse`): the RMSE the model predicts for the flight.
 
-It writes ``OUT/results.json`` (DESIGN.md: ``{"logs": {NAME: {"onboard":
+It writes ``OUT/results.json`` (``{"logs": {NAME: {"onboard":
 EVAL, "filter": EVAL, "smoother": EVAL}}, "scenarios": {}}``) and
 ``OUT/report.md``, a Markdown table with the ratios to the onboard estimator.
 """

@@ -3,7 +3,7 @@ three tables, flown closed loop over several seeds, run, scored, and set
 side by side with the paper's numbers in a Markdown report with figures.
 
 Call :func:`reproduce_scenarios`; its result is the ``"scenarios"`` part of
-``results.json`` (DESIGN.md): one EVAL per scenario, the ``eval --json``
+``results.json``: one EVAL per scenario, the ``eval --json``
 object with the mean over seeds, plus ``*_spread`` (standard deviation over
 seeds), ``seeds`` and ``runs`` (each seed's own EVAL).
 """

@@ -1,4 +1,4 @@
-//! Bindings of the correlation flow (issue 5, docs/flow.md): frames in,
+//! Bindings of the correlation flow (docs/flow.md): frames in,
 //! flow rows out, and the simulated downward camera.
 
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};

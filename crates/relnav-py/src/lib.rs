@@ -8,7 +8,7 @@ mod csv;
 mod flow;
 mod json;
 mod live; // relnav live: the relnav-live crate's command line
-mod sweep; // issue 7: Monte Carlo runs and the Cramér–Rao bound
+mod sweep; // Monte Carlo runs and the Cramér–Rao bound
 
 use std::collections::HashMap;
 
@@ -276,7 +276,7 @@ fn simulate_flight<'py>(
 }
 
 // ---------------------------------------------------------------- scenarios
-// (issue 3: the paper's experiments, flown open or closed loop)
+// (the paper's experiments, flown open or closed loop)
 
 /// Rows as an (n, K) float64 array in `out[name]`; nothing when empty.
 fn add_rows<'py, const K: usize>(

@@ -1,4 +1,4 @@
-//! Bindings for rig studies (issue 7): one Monte Carlo run — simulate,
+//! Bindings for rig studies: one Monte Carlo run — simulate,
 //! estimate, score, optionally bound — in a single call, so that a sweep of
 //! a thousand runs spends its time in Rust, not in Python or Dask; and the
 //! posterior Cramér–Rao bound of a flight simulated elsewhere.

@@ -176,17 +176,6 @@ impl BlockTransition {
     }
 }
 
-/// Makes `p` exactly symmetric: `(P + Pᵀ) / 2`.
-pub fn symmetrize(p: &mut ErrCov) {
-    for r in 0..ERR_DIM {
-        for c in (r + 1)..ERR_DIM {
-            let mean = 0.5 * (p[(r, c)] + p[(c, r)]);
-            p[(r, c)] = mean;
-            p[(c, r)] = mean;
-        }
-    }
-}
-
 /// The filter: nominal state and error-state covariance.
 #[derive(Clone, Debug)]
 pub struct Ekf {

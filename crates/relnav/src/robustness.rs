@@ -40,7 +40,7 @@ fn outage(stream: &str, duration: f64) -> Outage {
     }
 }
 
-/// Largest per-pair range bias of the bias scenarios, m (issue 6: ±0.3 m).
+/// Largest per-pair range bias of the bias scenarios, m (biases uniform in ±0.3 m).
 pub const MAX_PAIR_BIAS: f64 = 0.3;
 
 /// Per-pair range biases drawn uniformly in ±[`MAX_PAIR_BIAS`], the same for

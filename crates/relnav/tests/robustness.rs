@@ -1,4 +1,4 @@
-//! Robustness to what real flights throw at the estimator (issue 6), on
+//! Robustness to what real flights throw at the estimator, on
 //! simulated flights with injected faults: NLOS ranges, per-pair biases
 //! estimated online, a 5 s loss of all UWB, outages of the other sensors,
 //! late events, and a diverged estimate that must restart.

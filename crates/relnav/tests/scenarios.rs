@@ -18,7 +18,7 @@ const NEES_SPACING: f64 = 1.0;
 /// Fraction of instants whose run-averaged NEES must lie in the 95% band
 /// (a consistent filter puts 95% there; 90% leaves room for chance).
 const MIN_IN_BAND: f64 = 0.9;
-/// Tracking tolerance of the closed-loop flights, m (issue 3).
+/// Tracking tolerance of the closed-loop flights, m.
 const TRACKING_TOLERANCE: f64 = 0.3;
 
 fn closed_loop(name: &str) -> relnav::sim::Scenario {

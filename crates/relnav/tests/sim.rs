@@ -11,7 +11,7 @@ use relnav::sim::{
 };
 use std::collections::BTreeSet;
 
-/// Gravity magnitude of DESIGN.md's `g_w = [0, 0, −9.81]`, m/s².
+/// Gravity magnitude of `g_w = [0, 0, −9.81]`, m/s².
 const G: f64 = 9.81;
 /// Agreement expected between two evaluations of the same closed-form
 /// model, in the model's unit (rounding only).
@@ -243,7 +243,7 @@ fn switched_off_streams_are_empty() {
 #[test]
 fn uwb_schedule_is_the_papers_eight_pairs_per_cycle() {
     let log = simulate(&SimConfig::default(), 5);
-    // Offsets within a cycle (s) and the pairs of each step (DESIGN.md).
+    // Offsets within a cycle (s) and the pairs of each step (the paper's ranging schedule).
     let expected_steps: [(f64, [(usize, usize); 2]); 4] = [
         (0.000, [(0, 0), (2, 1)]),
         (0.025, [(0, 1), (2, 0)]),

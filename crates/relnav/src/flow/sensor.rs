@@ -10,7 +10,7 @@ use super::{CorrelationFlow, FlowConfig, FlowError, FlowSample, Frame};
 /// the paper's data use. Texture-less or blurred-out frames fall below it.
 pub const PSR_VALID: f64 = 40.0;
 
-/// Columns of a [`FlowRow`], in order (DESIGN.md, `relnav flow`).
+/// Columns of a [`FlowRow`], in order (`flow.csv` of the log format, docs/log-format.md).
 pub const FLOW_OUTPUT_COLUMNS: [&str; 7] = [
     "t", "shift_x", "shift_y", "psr", "flow_x", "flow_y", "quality",
 ];

@@ -17,7 +17,7 @@ pub mod tdoa;
 pub mod uwb_range;
 
 /// Height of the MAV above the ground, m: `p_tb_w.z` plus the height of the
-/// target frame's origin (DESIGN.md: the target's origin lies on the ground
+/// target frame's origin (the log format's convention: the target's origin lies on the ground
 /// unless the rig gives its height).
 pub fn height_above_ground(x: &crate::state::NominalState, target_height: f64) -> f64 {
     x.p_tb_w.z + target_height

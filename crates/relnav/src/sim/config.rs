@@ -29,7 +29,7 @@ pub const PAPER_UWB_STEP_SPACING: f64 = 0.025;
 /// Antenna geometry of the simulated rig, and the world facts the sensors
 /// depend on.
 ///
-/// Serializes with the keys of `rig.yaml` (DESIGN.md, "Log format").
+/// Serializes with the keys of `rig.yaml` (docs/log-format.md).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RigConfig {

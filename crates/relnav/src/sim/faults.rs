@@ -78,7 +78,7 @@ pub struct FaultConfig {
     pub late_bursts: Option<LateBursts>,
 }
 
-/// Default NLOS error bounds, m (issue 6: positive errors of 0.3–3 m).
+/// Default NLOS error bounds, m: positive errors of 0.3–3 m, the excess path of a blocked line of sight indoors.
 const DEFAULT_NLOS_ERROR: [f64; 2] = [0.3, 3.0];
 /// Key of the fault generator, distinct from every sensor stream's.
 const FAULT_STREAM: u64 = 0xFA17;

@@ -4,10 +4,10 @@
 //! Used to check the estimator against exact truth, and to design a rig
 //! (antenna placement, rates, noise) before building it.
 //! [`simulate`] turns a [`SimConfig`] and a seed into a [`SimLog`], whose
-//! rows have exactly the columns of DESIGN.md's log format; the front end
+//! rows have exactly the columns of the log format (docs/log-format.md); the front end
 //! writes them out as a log folder.
 //!
-//! Conventions are DESIGN.md's: `w` world z-up, `b` body x-forward y-left
+//! Conventions are the crate's: `w` world z-up, `b` body x-forward y-left
 //! z-up, `t` target; quaternions Hamilton, logged w-first; `g_w = [0, 0,
 //! −9.81]`; the accelerometer reads `f_b = R_wbᵀ (a_w − g_w)`.
 //!
@@ -80,7 +80,7 @@ pub const TRUTH_COLUMNS: [&str; 11] = [
 pub const IMU_BIAS_COLUMNS: [&str; 7] = ["t", "bg_x", "bg_y", "bg_z", "ba_x", "ba_y", "ba_z"];
 
 /// A simulated flight: one row vector per stream, each row in the column
-/// order of DESIGN.md's log format (the `*_COLUMNS` constants), times in s
+/// order of the log format (the `*_COLUMNS` constants), times in s
 /// from 0, rows in time order. A stream that is switched off is empty.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SimLog {

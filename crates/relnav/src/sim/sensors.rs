@@ -1,7 +1,7 @@
 //! Sensor synthesis: each stream as its measurement model applied to the
 //! true state, plus the configured errors.
 //!
-//! The models here are the ones the estimator inverts (DESIGN.md, paper
+//! The models here are the ones the estimator inverts (docs/models.md, paper
 //! equation numbers in each doc comment), written independently of it so
 //! that a simulated flight checks the estimator rather than repeating it.
 //! Every stream draws its noise from its own random generator, seeded from
@@ -103,7 +103,7 @@ pub(super) fn w_first(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
 }
 
-/// Specific force in the body frame, m/s² (DESIGN.md):
+/// Specific force in the body frame, m/s²:
 /// `f_b = R_wbᵀ (a_wb_w − g_w)`, `a_wb_w` the MAV's inertial acceleration.
 /// A MAV at rest reads `[0, 0, +9.81]`.
 pub fn specific_force_b(state: &TrueState) -> Vector3<f64> {

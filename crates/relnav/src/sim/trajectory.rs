@@ -17,7 +17,7 @@ use super::config::{PathShape, TrajectoryConfig};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::f64::consts::TAU;
 
-/// Gravity in the world frame `w` (z up), m/s² (DESIGN.md: `g_w`).
+/// Gravity in the world frame `w` (z up), m/s²: `g_w = [0, 0, −9.81]`.
 pub const GRAVITY_W: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
 
 /// Weight of the third harmonic that turns a circle into a rounded square.
