@@ -4,7 +4,6 @@ streams given as arrays (``relnav.run_batch``, ``relnav.Estimator``)."""
 
 from __future__ import annotations
 
-import importlib
 import json
 from collections.abc import Mapping
 from typing import Any
@@ -13,15 +12,9 @@ import numpy as np
 
 from relnav import config as _config
 from relnav.errors import RelnavError
+from relnav.native import core as _core
 
 __all__ = ["checked_config", "checked_streams", "estimator", "run_batch", "run_batch_smoothed"]
-
-
-def _core() -> Any:
-    import relnav
-
-    relnav._load_core()
-    return importlib.import_module("relnav._core")
 
 
 def checked_config(config: Any, *, has_imu: bool | None = None) -> dict[str, Any]:

@@ -13,12 +13,10 @@ status is 2. Results go to stdout.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from types import ModuleType
 from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
@@ -26,6 +24,7 @@ import numpy as np
 from relnav import config as _config
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate, format_table
+from relnav.native import core as _core
 
 if TYPE_CHECKING:
     from relnav.logio import Log
@@ -426,17 +425,6 @@ def _demo_flight() -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray]:
     flight = simulate(DEMO_SCENARIO, DEMO_SEED, closed_loop=True)
     print(f"setpoints: {flight.setpoints}")
     return flight.rig, flight.streams, flight.truth
-
-
-def _core() -> ModuleType:
-    """The native engine, or a RelnavError saying how to build it."""
-    import relnav
-
-    try:
-        relnav._load_core()
-    except ImportError as exc:
-        raise RelnavError(str(exc)) from None
-    return importlib.import_module("relnav._core")
 
 
 def _run_engine(log: Log, override: Path | None) -> tuple[np.ndarray, list[str], dict[str, Any]]:

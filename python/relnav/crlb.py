@@ -28,16 +28,15 @@ neither question: its bound is exact.
 
 from __future__ import annotations
 
-import importlib
 import json
 import math
 from collections.abc import Mapping, Sequence
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 
 from relnav.errors import RelnavError
+from relnav.native import core as _core
 
 __all__ = [
     "RATIO_TARGET",
@@ -53,16 +52,6 @@ RATIO_TARGET = 1.2
 """The largest RMSE / bound relnav accepts on any scenario and axis."""
 
 AXES = ("x", "y", "z")
-
-
-def _core() -> ModuleType:
-    import relnav
-
-    try:
-        relnav._load_core()
-    except ImportError as exc:
-        raise RelnavError(str(exc)) from None
-    return importlib.import_module("relnav._core")
 
 
 TARGET_PRIORS = ("known_path", "ground_vehicle")

@@ -259,15 +259,9 @@ def run_study(
 
 def _core() -> Any:
     """The native engine with its fault scenarios, or a RelnavError saying so."""
-    import importlib
+    from relnav.native import core as native_core
 
-    import relnav
-
-    try:
-        relnav._load_core()
-    except ImportError as exc:
-        raise RelnavError(str(exc)) from None
-    core = importlib.import_module("relnav._core")
+    core = native_core()
     if not hasattr(core, "run_fault_scenario"):
         raise RelnavError(
             "the installed engine has no fault scenarios; rebuild it (pip install -e .)"

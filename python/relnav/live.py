@@ -17,7 +17,6 @@ into a live instance.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import struct
@@ -31,21 +30,12 @@ import numpy as np
 
 from relnav import config as _config
 from relnav.errors import RelnavError
+from relnav.native import core as _core
 
 __all__ = ["encode_binary", "encode_json", "log_events", "register", "streams"]
 
 _MAGIC = b"RN"
 _VERSION = 1
-
-
-def _core() -> Any:
-    import relnav
-
-    try:
-        relnav._load_core()
-    except ImportError as exc:
-        raise RelnavError(str(exc)) from None
-    return importlib.import_module("relnav._core")
 
 
 def streams() -> dict[str, list[str]]:

@@ -63,6 +63,7 @@ from relnav.integrity import (
     start_anywhere,
 )
 from relnav.logio import Log, read_estimate, read_log, write_estimate
+from relnav.native import core as _core
 from relnav.replica import replica
 from relnav.safeio import save_figure, write_text
 
@@ -81,18 +82,6 @@ class LogResult:
     evals: dict[str, dict[str, Any]]
     estimates: dict[str, tuple[np.ndarray, list[str]]]
     calibration_note: str
-
-
-def _core() -> Any:
-    import relnav
-
-    try:
-        relnav._load_core()
-    except ImportError as exc:
-        raise RelnavError(str(exc)) from None
-    import relnav._core as core
-
-    return core
 
 
 def calibration_for(

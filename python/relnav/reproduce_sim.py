@@ -11,7 +11,6 @@ seeds), ``seeds`` and ``runs`` (each seed's own EVAL).
 from __future__ import annotations
 
 import functools
-import importlib
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -22,6 +21,7 @@ import numpy as np
 
 from relnav.evaluate import evaluate
 from relnav.integrity import WARMUP_S, WRONG_DISTANCE_M, format_start_anywhere, start_anywhere
+from relnav.native import core as _core
 from relnav.safeio import write_text
 from relnav.scenarios import SimulatedFlight, list_scenarios, simulate
 
@@ -59,13 +59,6 @@ _TITLES = {
     "II": "Table II — far responders, letter paths at 0.6 m",
     "III": "Table III — moving target (rows 1–3 driven, row 4 turning)",
 }
-
-
-def _core():
-    import relnav
-
-    relnav._load_core()
-    return importlib.import_module("relnav._core")
 
 
 def _run(flight: SimulatedFlight) -> tuple[np.ndarray, list[str]]:

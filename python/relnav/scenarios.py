@@ -14,19 +14,18 @@ Deterministic per seed.
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 
 from relnav.errors import RelnavError
 from relnav.logio import write_log
+from relnav.native import core as _core
 
 __all__ = [
     "SETTLE_S",
@@ -43,16 +42,6 @@ SETTLE_S = 5.0
 the same as ``relnav::sim::scenarios::SETTLE``."""
 
 _DEFAULT_DATA = Path("..") / "shared" / "data"
-
-
-def _core() -> ModuleType:
-    import relnav
-
-    try:
-        relnav._load_core()
-    except ImportError as exc:
-        raise RelnavError(str(exc)) from None
-    return importlib.import_module("relnav._core")
 
 
 def packaged_setpoints(name: str) -> Path | None:

@@ -17,7 +17,6 @@ measures it); speed is that of the whole-log run.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -28,6 +27,7 @@ import numpy as np
 from relnav import config as _config
 from relnav.errors import RelnavError
 from relnav.logio import CHUNK_BYTES, TRUTH_COLUMNS, CsvReader, check_log_folder
+from relnav.native import core as _core
 from relnav.plausibility import RangePlausibility, sensor_warnings
 from relnav.safeio import atomic_file, input_exists, log_inputs
 
@@ -48,16 +48,6 @@ def format_rows(rows: np.ndarray) -> bytes:
         )
     line = ",".join([f"%.{_TIME_DECIMALS}f"] + [f"%.{_VALUE_DIGITS}g"] * (rows.shape[1] - 1))
     return (((line + "\n") * len(rows)) % tuple(rows.ravel().tolist())).encode()
-
-
-def _core() -> Any:
-    import relnav
-
-    try:
-        relnav._load_core()
-    except ImportError as exc:
-        raise RelnavError(str(exc)) from None
-    return importlib.import_module("relnav._core")
 
 
 class StreamResult(dict):

@@ -138,24 +138,9 @@ impl BlockTransition {
     pub fn propagate_active(&self, p: &mut ErrCov, dim: usize) {
         let dim = dim.min(ERR_DIM);
         let blocks = &self.blocks[..self.len];
-        let mut deltas = [[[0.0f64; 3]; ERR_DIM]; Self::MAX_BLOCKS];
         // Rows: (F P)[r_k] = P[r_k] + B_k P[c_k], from P before the pass.
-        for (delta, &(_, col, ref b)) in deltas.iter_mut().zip(blocks) {
-            for (c, d) in delta.iter_mut().enumerate().take(dim) {
-                for (i, di) in d.iter_mut().enumerate() {
-                    *di = b[(i, 0)] * p[(col, c)]
-                        + b[(i, 1)] * p[(col + 1, c)]
-                        + b[(i, 2)] * p[(col + 2, c)];
-                }
-            }
-        }
-        for (delta, &(row, _, _)) in deltas.iter().zip(blocks) {
-            for (c, d) in delta.iter().enumerate().take(dim) {
-                for (i, di) in d.iter().enumerate() {
-                    p[(row + i, c)] += di;
-                }
-            }
-        }
+        self.apply_left(p, dim);
+        let mut deltas = [[[0.0f64; 3]; ERR_DIM]; Self::MAX_BLOCKS];
         // Columns: (F P Fᵀ)[:, r_k] = (F P)[:, r_k] + (F P)[:, c_k] B_kᵀ.
         for (delta, &(_, col, ref b)) in deltas.iter_mut().zip(blocks) {
             for (r, d) in delta.iter_mut().enumerate().take(dim) {
