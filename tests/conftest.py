@@ -36,3 +36,55 @@ def _run_relnav(
 @pytest.fixture
 def run_relnav():
     return _run_relnav
+
+
+BASELINES = Path(__file__).resolve().parent / "baselines.json"
+
+
+class Baselines:
+    """Stored regression baselines beside the requirement thresholds.
+
+    ``tests/baselines.json`` holds the figures this code measures (per-log
+    ratios to the onboard estimator and NEES, per-log RMSE on the UTIL
+    flights, per-scenario RMSE and NEES). A figure that moves by more than
+    ``factor`` either way fails its test, so that a change moving it updates
+    the file on purpose, and the diff shows what moved:
+
+        RELNAV_UPDATE_BASELINES=1 python -m pytest tests/...
+
+    writes the figures measured by the tests that ran instead of checking
+    them.
+    """
+
+    def __init__(self) -> None:
+        import json
+
+        self._json = json
+        self.data = json.loads(BASELINES.read_text())
+        self.factor = float(self.data["factor"])
+        self.update = os.environ.get("RELNAV_UPDATE_BASELINES") == "1"
+
+    def check(self, section: str, name: str, figure: str, value: float) -> None:
+        if self.update:
+            self.data.setdefault(section, {}).setdefault(name, {})[figure] = round(value, 4)
+            return
+        try:
+            stored = self.data[section][name][figure]
+        except KeyError:
+            pytest.fail(f"no baseline {section}.{name}.{figure} in {BASELINES.name}")
+        low, high = stored / self.factor, stored * self.factor
+        assert low <= value <= high, (
+            f"{section}.{name}.{figure} = {value:.4g} moved more than {self.factor}x from its "
+            f"baseline {stored:.4g}: if meant, update {BASELINES.name} (RELNAV_UPDATE_BASELINES=1)"
+        )
+
+    def save(self) -> None:
+        if self.update:
+            BASELINES.write_text(self._json.dumps(self.data, indent=2, sort_keys=True) + "\n")
+
+
+@pytest.fixture(scope="session")
+def baselines():
+    stored = Baselines()
+    yield stored
+    stored.save()

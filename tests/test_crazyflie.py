@@ -241,27 +241,10 @@ def test_flow_sign_and_scale_against_motion_capture(tmp_path: Path) -> None:
         assert 0.8 < scale < 1.1 and correlation > 0.45, (axis, scale, correlation)
 
 
-MEASURED_RMSE_3D = {
-    # (filter, smoother) 3D RMSE over the airborne window, m, as measured by
-    # `relnav reproduce --data ../shared/data/util` on this code: a stored
-    # baseline that a change moving either by more than 1.3x must update on
-    # purpose.
-    "0426-traj1": (0.303, 0.208),
-    "0426-traj3": (0.250, 0.157),
-    "0425-traj17": (0.188, 0.188),
-    "0425-traj19": (0.169, 0.172),
-    "0426-traj5": (0.295, 0.175),
-    "0425-traj2": (0.131, 0.082),
-    "0425-traj16": (0.167, 0.142),
-    "cfBolt-log00-root": (0.096, 0.056),
-}
-BASELINE_FACTOR = 1.3
-
-
 @needs_data
 @pytest.mark.parametrize("name", FLYING)
-def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str) -> None:
-    # Each figure within 1.3x of its stored baseline, and never worse than
+def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, baselines) -> None:
+    # Each figure within 1.3x of its stored baseline (tests/baselines.json), and never worse than
     # the dataset's ESKF for the smoother. Not diverged: the error stays
     # under a metre over the airborne window from one second after take-off
     # (on 0426-traj5 a start on the ground, from differences that are mostly
@@ -283,11 +266,10 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str) -> No
     a, b = entry["airborne_window"]
     columns = list(core.ESTIMATE_COLUMNS)
     eskf = entry["util_eskf_rmse_3d"]
-    baselines = dict(zip(("filter", "smoother"), MEASURED_RMSE_3D[name]))
     for key, rows in (("filter", filtered), ("smoother", smoothed)):
         rows = np.asarray(rows)
         result = evaluate(rows, columns, log.truth, [a - t0, b - t0])
-        assert result["rmse_3d"] < BASELINE_FACTOR * baselines[key], (key, result["rmse_3d"])
+        baselines.check("util", name, f"{key}_rmse_3d", result["rmse_3d"])
         if key == "smoother":
             assert result["rmse_3d"] < eskf, (key, result["rmse_3d"], eskf)
         in_air = (log.truth[:, 0] >= a + 1.0) & (log.truth[:, 0] <= b)

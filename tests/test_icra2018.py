@@ -72,10 +72,12 @@ def test_onboard_baseline_equals_the_manifest(reproduced, name):
 
 @needs_data
 @pytest.mark.parametrize("name", LOG_NAMES)
-def test_filter_and_smoother_beat_the_onboard_estimator(reproduced, name):
+def test_filter_and_smoother_beat_the_onboard_estimator(reproduced, name, baselines):
     document, _ = reproduced
     evals = document["logs"][name]
     onboard = evals["onboard"]["rmse_3d"]
+    for key in ("filter", "smoother"):
+        baselines.check("icra2018", name, f"{key}_ratio", evals[key]["rmse_3d"] / onboard)
     assert evals["filter"]["rmse_3d"] <= FILTER_RATIO * onboard, (
         evals["filter"]["rmse_3d"] / onboard
     )
@@ -87,9 +89,11 @@ def test_filter_and_smoother_beat_the_onboard_estimator(reproduced, name):
 
 @needs_data
 @pytest.mark.parametrize("name", LOG_NAMES)
-def test_the_covariance_is_close_to_honest_on_real_flights(reproduced, name):
+def test_the_covariance_is_close_to_honest_on_real_flights(reproduced, name, baselines):
     document, _ = reproduced
     evals = document["logs"][name]
+    for key in ("filter", "smoother"):
+        baselines.check("icra2018", name, f"{key}_nees", evals[key]["nees_mean"])
     assert 1.0 < evals["filter"]["nees_mean"] < FILTER_NEES, evals["filter"]["nees_mean"]
     assert 1.0 < evals["smoother"]["nees_mean"] < SMOOTHER_NEES, evals["smoother"]["nees_mean"]
 
