@@ -61,10 +61,10 @@ def test_eval_prints_the_table_and_writes_the_json(tmp_path: Path, run_relnav) -
 
 def test_run_writes_an_estimate_of_the_contracts_columns(tmp_path: Path, run_relnav) -> None:
     core = pytest.importorskip("relnav._core")
-    from relnav.cli import _demo_flight
+    from relnav.scenarios import demo_flight
 
-    rig, streams, truth = _demo_flight()
-    write_log(tmp_path / "log", rig, streams, truth)
+    flight = demo_flight()
+    write_log(tmp_path / "log", flight.rig, flight.streams, flight.truth)
     result = run_relnav("run", tmp_path / "log", "--out", tmp_path / "est.csv")
     assert result.returncode == 0, result.stderr
     assert "fused" in result.stdout and "uwb" in result.stdout

@@ -15,8 +15,8 @@ pytest.importorskip("PIL")
 core = pytest.importorskip("relnav._core")
 from PIL import Image
 
-from relnav.cli_flow import camera_from_rig, load_frame
 from relnav.errors import RelnavError
+from relnav.flow import camera_from_rig, load_frame
 
 # A 3 s flight of the paper's square, at full speed from the start, seen by
 # a 160 x 120 camera with the default 60 degree field of view.

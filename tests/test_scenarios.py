@@ -21,7 +21,7 @@ import relnav
 
 pytest.importorskip("relnav._core")
 
-from relnav.cli_flow import camera_from_rig
+from relnav.flow import camera_from_rig
 from relnav.logio import read_estimate, read_log
 from relnav.reproduce_sim import PAPER_TABLES, reproduce_scenarios
 from relnav.scenarios import list_scenarios, simulate

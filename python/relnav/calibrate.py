@@ -46,6 +46,7 @@ __all__ = [
     "HUBER_K",
     "Calibration",
     "calibrate_log",
+    "calibrate_logs",
     "check_one_rig",
     "fit_responders",
     "huber_location",
@@ -521,6 +522,44 @@ def merge_calibrations(calibrations: list[Calibration]) -> Calibration:
         float(np.mean(scales)) if scales else None,
         [f"pooled from {len(calibrations)} logs"],
     )
+
+
+def calibrate_logs(
+    logs: list[Log],
+    *,
+    window: tuple[float, float] | None = None,
+    fit_target_height: bool = False,
+    fit_flow_scale: bool = False,
+    fit_responder_positions: bool = False,
+) -> Calibration:
+    """Calibrate one rig from several of its logs (``relnav calibrate``).
+
+    Each log is fitted alone (:func:`calibrate_log`) and the fits are pooled
+    (:func:`merge_calibrations`); with ``fit_responder_positions`` the
+    offsets and responder positions are then fitted jointly over every log
+    (:func:`fit_responders`), keeping the pooled height and flow scale.
+
+    Raises:
+        RelnavError: the logs are not of one rig (:func:`check_one_rig`), or
+            any error of :func:`calibrate_log`.
+    """
+    check_one_rig(logs)
+    per_log = [
+        calibrate_log(
+            log,
+            window=window,
+            fit_target_height=fit_target_height,
+            fit_flow_scale=fit_flow_scale,
+        )
+        for log in logs
+    ]
+    calibration = per_log[0] if len(per_log) == 1 else merge_calibrations(per_log)
+    if fit_responder_positions:
+        joint = fit_responders(logs, [window] * len(logs))
+        joint.target_height, joint.flow_scale = calibration.target_height, calibration.flow_scale
+        joint.notes += calibration.notes[1:] if len(per_log) == 1 else calibration.notes
+        calibration = joint
+    return calibration
 
 
 def _plain(value: Any) -> Any:

@@ -19,17 +19,15 @@ error by the distance flown in that time.
 
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from relnav.errors import RelnavError
 
-__all__ = ["FORMATS", "register", "to_tum", "write_tum"]
+__all__ = ["FORMATS", "export", "to_tum", "write_tum"]
 
 FORMATS = ("tum",)
 """Formats ``relnav export`` writes."""
@@ -37,38 +35,36 @@ FORMATS = ("tum",)
 _TUM_COLUMNS = ("t", "px", "py", "pz", "qx", "qy", "qz", "qw")
 
 
-def register(commands: Any) -> None:
-    """Add ``export`` to the sub-command set ``commands``."""
-    export = commands.add_parser(
-        "export",
-        help="write an estimate or a truth as a TUM trajectory (for evo)",
-        description="Write an estimate file or a log's truth (a log folder, or a truth CSV) "
-        "as a TUM trajectory: 'timestamp tx ty tz qx qy qz qw' per line, p_tb_w and q_wb, "
-        "for evo_ape / evo_traj tum. With --at, the estimate is interpolated to the truth's "
-        "timestamps, as relnav eval compares them.",
-    )
-    export.add_argument(
-        "source", metavar="FILE", type=Path, help="estimate CSV, truth CSV or log folder"
-    )
-    export.add_argument("out", metavar="OUT", type=Path, help="trajectory file to write")
-    export.add_argument("--format", choices=FORMATS, required=True, help="trajectory format (tum)")
-    export.add_argument(
-        "--at",
-        metavar="TRUTH",
-        type=Path,
-        help="write the estimate at this truth's timestamps (log folder or truth CSV)",
-    )
-    export.set_defaults(handler=_cmd_export)
+def export(
+    source: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    fmt: str = "tum",
+    at: str | os.PathLike[str] | None = None,
+) -> int:
+    """Write the estimate or truth ``source`` (an estimate CSV, a truth CSV,
+    or a log folder: its truth.csv) as a trajectory file ``out``.
 
+    Args:
+        fmt: one of :data:`FORMATS`.
+        at: a truth (log folder or CSV) whose timestamps the trajectory is
+            interpolated to (:func:`to_tum`); None keeps its own rows.
 
-def _cmd_export(args: argparse.Namespace) -> int:
+    Returns:
+        The number of poses written.
+
+    Raises:
+        RelnavError: ``out`` is one of the inputs, an input is not a valid
+            estimate or truth, or no time of ``at`` lies in the estimate's span.
+    """
     from relnav.logio import TRUTH_COLUMNS, read_estimate, read_truth
 
-    source: Path = args.source
-    out: Path = args.out
+    if fmt not in FORMATS:
+        raise RelnavError(f"--format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
+    source, out = Path(source), Path(out)
     inputs = [source / "truth.csv" if source.is_dir() else source]
-    if args.at is not None:
-        inputs.append(args.at / "truth.csv" if args.at.is_dir() else args.at)
+    if at is not None:
+        at = Path(at)
+        inputs.append(at / "truth.csv" if at.is_dir() else at)
     for path in inputs:
         if path.exists() and out.exists() and os.path.samefile(path, out):
             raise RelnavError("the output is an input of the command; choose another name", out)
@@ -77,17 +73,16 @@ def _cmd_export(args: argparse.Namespace) -> int:
         values, columns = read_truth(source), list(TRUTH_COLUMNS)
     else:
         values, columns = read_estimate(source)
-    times = None if args.at is None else read_truth(args.at)[:, 0]
+    times = None if at is None else read_truth(at)[:, 0]
     rows = to_tum(values, columns, times)
     if len(rows) == 0:
         raise RelnavError(
-            f"no truth time of {args.at} lies inside the estimate's time span "
+            f"no truth time of {at} lies inside the estimate's time span "
             f"[{values[0, 0]:.6f}, {values[-1, 0]:.6f}] s",
             source,
         )
     write_tum(out, rows)
-    print(f"wrote {out} ({len(rows)} poses, TUM: t px py pz qx qy qz qw)")
-    return 0
+    return len(rows)
 
 
 def to_tum(values: np.ndarray, columns: list[str], times: np.ndarray | None = None) -> np.ndarray:

@@ -27,7 +27,6 @@ axis inside ±3σ of the estimate).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -44,13 +43,13 @@ from relnav.safeio import save_figure, write_text
 
 __all__ = [
     "CLEAN",
+    "DEFAULT_SEEDS",
     "FAULT_INTERVALS",
     "RECOVERY_BOUND_M",
     "RECOVERY_WITHIN_S",
     "SETTLE_S",
     "ScenarioResult",
     "format_table",
-    "register",
     "run_study",
 ]
 
@@ -93,6 +92,7 @@ RECOVERY_WITHIN_S = 2.0
 """... within this long after the ranges return, s."""
 
 DEFAULT_SEEDS = 3
+"""Seeds ``relnav faults`` flies unless told otherwise."""
 
 _COUNTS = ("late", "invalid", "gated")
 _DPI = 120
@@ -206,7 +206,7 @@ def run_study(
     """
     from tqdm import tqdm
 
-    core = _core()
+    core = _fault_engine()
     columns = list(core.ESTIMATE_COLUMNS)
     scenarios = list(core.fault_scenarios())
     names = [entry["name"] for entry in scenarios]
@@ -257,7 +257,7 @@ def run_study(
     return results, figures
 
 
-def _core() -> Any:
+def _fault_engine() -> Any:
     """The native engine with its fault scenarios, or a RelnavError saying so."""
     from relnav.native import core as native_core
 
@@ -569,42 +569,3 @@ def plot_fault(
         panel.legend(loc="upper right", fontsize=7)
     save_figure(figure, path, dpi=_DPI)
     return path
-
-
-# --------------------------------------------------------------------------
-# Command line
-# --------------------------------------------------------------------------
-
-
-def register(commands: Any) -> None:
-    """Add ``faults`` to the CLI's subparsers."""
-    faults = commands.add_parser(
-        "faults",
-        help="run the fault scenarios (NLOS, biases, outages, late data) and tabulate them",
-        description="Simulate every fault scenario of the robustness study (NLOS ranges, "
-        "a blocked responder, per-pair range biases, outages of UWB, flow and the "
-        "rangefinder, late events) over N seeds, run the estimator on each, and compare "
-        "with the clean flight of the same seed. Prints the table and writes "
-        "DIR/faults.md, DIR/faults.json and DIR/figures/<scenario>.png.",
-    )
-    faults.add_argument("--out", metavar="DIR", type=Path, required=True, help="output folder")
-    faults.add_argument(
-        "--seeds",
-        metavar="N",
-        type=int,
-        default=DEFAULT_SEEDS,
-        help=f"fly seeds 0..N-1 (default {DEFAULT_SEEDS})",
-    )
-    faults.set_defaults(handler=_cmd_faults)
-
-
-def _cmd_faults(args: argparse.Namespace) -> int:
-    if args.seeds < 1:
-        raise RelnavError(f"faults: --seeds must be >= 1, got {args.seeds}")
-    seeds = list(range(args.seeds))
-    results, figures = run_study(seeds, args.out)
-    print(format_table(results, seeds))
-    print()
-    print(f"wrote {args.out / 'faults.md'}, {args.out / 'faults.json'}")
-    print(f"figures: {', '.join(str(path) for path in figures)}")
-    return 0

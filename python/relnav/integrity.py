@@ -22,11 +22,14 @@ moment is judged.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from relnav.errors import RelnavError
 from relnav.evaluate import chi2_ppf
 from relnav.logio import ESTIMATE_PROTECTION_COLUMNS
 
@@ -38,6 +41,7 @@ __all__ = [
     "cut_streams",
     "format_start_anywhere",
     "integrity_rows",
+    "stanford_plot",
     "start_anywhere",
     "summarize",
 ]
@@ -110,6 +114,31 @@ def integrity_rows(
         out["hpl"] = interp[hpl]
         out["vpl"] = interp[vpl]
     return out
+
+
+def stanford_plot(
+    est: np.ndarray,
+    columns: Sequence[str],
+    truth: np.ndarray,
+    window: Sequence[float] | None,
+    path: str | os.PathLike[str],
+    title: str,
+) -> Path:
+    """Draw the Stanford plot (:func:`relnav.plots.plot_stanford`) of the
+    truth rows from ``window[0]`` to ``window[1]`` s after the first truth row
+    (None: every row inside the estimate's span).
+
+    Raises:
+        RelnavError: the estimate has no ``hpl``, ``vpl`` columns.
+    """
+    from relnav.plots import plot_stanford
+
+    if "hpl" not in columns or "vpl" not in columns:
+        raise RelnavError("the estimate has no hpl, vpl columns: no Stanford plot")
+    if window is not None:
+        since = truth[:, 0] - truth[0, 0]
+        truth = truth[(since >= window[0]) & (since <= window[1])]
+    return plot_stanford(integrity_rows(est, columns, truth), path, title)
 
 
 def summarize(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:

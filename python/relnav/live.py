@@ -1,4 +1,4 @@
-"""``relnav live``: the engine in real time (docs/live.md).
+"""The engine in real time (``relnav live``, docs/live.md).
 
 The live path is the Rust crate ``relnav-live`` (also a binary of its own,
 for a companion computer without Python); ``relnav live`` runs that same
@@ -16,7 +16,6 @@ into a live instance.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import struct
@@ -32,7 +31,16 @@ from relnav import config as _config
 from relnav.errors import RelnavError
 from relnav.native import core as _core
 
-__all__ = ["encode_binary", "encode_json", "log_events", "register", "streams"]
+__all__ = [
+    "encode_binary",
+    "encode_json",
+    "engine_config_json",
+    "live_help",
+    "log_events",
+    "run_live",
+    "streams",
+    "write_config",
+]
 
 _MAGIC = b"RN"
 _VERSION = 1
@@ -87,74 +95,30 @@ def log_events(log_streams: Mapping[str, np.ndarray]) -> Iterator[tuple[str, np.
         yield index_name[k], by_index[k][int(t_key[4])]
 
 
-def register(commands: Any) -> None:
-    """Add ``live`` to the sub-command set ``commands``."""
-    live = commands.add_parser(
-        "live",
-        help="run the estimator in real time: UDP/stdin in, CSV/UDP/MAVLink out",
-        description="Run the estimator on events as they arrive (UDP datagrams or stdin; "
-        "JSON or binary records, docs/live.md) and write the estimate at a set rate to CSV, "
-        "UDP and MAVLink (LANDING_TARGET for PX4 or ArduPilot, ODOMETRY). RIG is a rig.yaml "
-        "or a log folder; --config FILE merges engine settings over it. Every other option "
-        "is the relnav-live binary's own: `relnav live RIG --help` lists them.",
-        add_help=False,
-    )
-    live.add_argument("-h", "--help", action="store_true", help="show the options")
-    live.add_argument("rig", metavar="RIG", type=Path, nargs="?", help="rig.yaml, or a log folder")
-    live.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-    live.set_defaults(handler=_cmd_live, live_parser=live)
+def engine_config_json(rig: Path, override: Path | None = None) -> str:
+    """The engine configuration of a rig, as ``relnav run`` builds it, in
+    the JSON that ``relnav-live --config`` reads.
+
+    Args:
+        rig: a rig.yaml, or a log folder (its rig.yaml; the motion model then
+            follows its imu.csv, as in ``relnav run``; a bare rig file is
+            taken to have an IMU unless it says kinematic).
+        override: YAML of engine settings merged over the rig.
+
+    Raises:
+        RelnavError: no rig file, or a bad configuration (``FILE:LINE``).
+    """
+    rig = Path(rig)
+    path = rig / "rig.yaml" if rig.is_dir() else rig
+    if not path.is_file():
+        raise RelnavError("file not found (the rig: rig.yaml or a log folder)", path)
+    has_imu = (rig / "imu.csv").exists() if rig.is_dir() else True
+    engine_config = _config.engine_config(path, override, has_imu=has_imu)
+    return _config.to_json(engine_config)
 
 
-def _split(rest: list[str]) -> tuple[argparse.Namespace, list[str]]:
-    parser = argparse.ArgumentParser(add_help=False)
-    parser.add_argument("--config", type=Path)
-    parser.add_argument("--write-config", type=Path)
-    return parser.parse_known_args(rest)
-
-
-_HELP = """
-relnav live's own options (before or after the binary's):
-  RIG                   rig.yaml, or a log folder (its rig.yaml)
-  --config FILE         YAML of engine settings merged over the rig
-  --write-config FILE   write the engine configuration JSON for relnav-live --config
-
-The relnav-live options, which relnav live passes on:
-"""
-
-
-def _cmd_live(args: argparse.Namespace) -> int:
-    own, rest = _split(list(args.rest))
-    if args.help or args.rig is None or any(flag in ("-h", "--help") for flag in rest):
-        if args.rig is None and not args.help:
-            raise RelnavError("live: give the rig (rig.yaml or a log folder); see --help")
-        print(args.live_parser.format_usage().strip())
-        print(_HELP)
-        sys.stdout.flush()
-        return int(_core().live_main(["relnav live", "--help"]))
-    rig = args.rig / "rig.yaml" if args.rig.is_dir() else args.rig
-    if not rig.is_file():
-        raise RelnavError("file not found (the rig: rig.yaml or a log folder)", rig)
-    # From a log folder the motion model follows its imu.csv, as in `relnav
-    # run`; a bare rig file is taken to have an IMU unless it says kinematic.
-    has_imu = (args.rig / "imu.csv").exists() if args.rig.is_dir() else True
-    engine_config = _config.engine_config(rig, own.config, has_imu=has_imu)
-    text = _config.to_json(engine_config)
-    if own.write_config is not None:
-        _write_atomic(own.write_config, text + "\n")
-        print(f"wrote {own.write_config} (the engine configuration for relnav-live --config)")
-        if not rest:
-            return 0
-    descriptor, path = tempfile.mkstemp(prefix="relnav-live-", suffix=".json")
-    try:
-        with os.fdopen(descriptor, "w", encoding="utf-8") as stream:
-            stream.write(text)
-        sys.stdout.flush()
-        return int(_core().live_main(["relnav live", "--config", path, *rest]))
-    finally:
-        Path(path).unlink(missing_ok=True)
-
-
-def _write_atomic(path: Path, text: str) -> None:
+def write_config(path: Path, text: str) -> None:
+    """Write the configuration JSON ``text`` to ``path`` atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
     descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
     try:
@@ -164,3 +128,23 @@ def _write_atomic(path: Path, text: str) -> None:
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
+
+
+def live_help() -> int:
+    """Print the ``relnav-live`` binary's own options; its exit status."""
+    sys.stdout.flush()
+    return int(_core().live_main(["relnav live", "--help"]))
+
+
+def run_live(config_json: str, options: list[str]) -> int:
+    """Run ``relnav-live`` in this process on the engine configuration
+    ``config_json`` with the binary's ``options``, until its input ends or
+    it is interrupted; its exit status."""
+    descriptor, path = tempfile.mkstemp(prefix="relnav-live-", suffix=".json")
+    try:
+        with os.fdopen(descriptor, "w", encoding="utf-8") as stream:
+            stream.write(config_json)
+        sys.stdout.flush()
+        return int(_core().live_main(["relnav live", "--config", path, *options]))
+    finally:
+        Path(path).unlink(missing_ok=True)

@@ -60,7 +60,7 @@ def reproduce_util(
     from relnav.evaluate import evaluate
     from relnav.importers import crazyflie
     from relnav.logio import read_log, write_estimate
-    from relnav.reproduce import _core
+    from relnav.native import core as _core
 
     data, out = Path(data), Path(out)
     manifest_path = data / "MANIFEST.yaml"

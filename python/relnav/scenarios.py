@@ -28,18 +28,28 @@ from relnav.logio import write_log
 from relnav.native import core as _core
 
 __all__ = [
+    "DEMO_SCENARIO",
+    "DEMO_SEED",
     "SETTLE_S",
     "SimulatedFlight",
     "data_dir",
+    "demo_flight",
     "list_scenarios",
     "load_setpoints",
     "simulate",
     "write_flight",
+    "write_frames",
 ]
 
 SETTLE_S = 5.0
 """Seconds at the start that scoring skips (the estimator's convergence);
 the same as ``relnav::sim::scenarios::SETTLE``."""
+
+DEMO_SCENARIO = "static-square-0.9"
+"""The demo's flight: the paper's Fig. 5 (Table I, 0.9 m), closed loop."""
+
+DEMO_SEED = 1
+"""The demo's noise seed."""
 
 _DEFAULT_DATA = Path("..") / "shared" / "data"
 
@@ -237,3 +247,54 @@ def write_flight(
             extra_files(tmp)
 
     return write_log(folder, rig, flight.streams, flight.truth, extra=scenario_files)
+
+
+def demo_flight() -> SimulatedFlight:
+    """DEMO HOOK — the one place ``relnav demo`` meets the simulator.
+
+    Flies :data:`DEMO_SCENARIO` closed loop (the controller fed by relnav's
+    own estimate, docs/engine-api.md ``simulate_scenario``) with seed
+    :data:`DEMO_SEED` through :func:`simulate`, on the scenario's packaged
+    setpoint file. Change the demo's flight here, and only here.
+    """
+    return simulate(DEMO_SCENARIO, DEMO_SEED, closed_loop=True)
+
+
+def write_frames(
+    flight: SimulatedFlight,
+    folder: str | os.PathLike[str],
+    seed: int,
+    inputs: list[Path],
+) -> int:
+    """Render the camera frames of ``flight`` (simulated with a camera) into
+    ``folder`` as 16-bit PGM files with their ``frames.csv``, atomically: the
+    folder is replaced whole, and only if it holds nothing but earlier frames.
+
+    Returns:
+        The number of frames written.
+    """
+    from relnav.progress import busy, interruptible
+    from relnav.safeio import atomic_folder
+
+    folder = Path(folder)
+    core = _core()
+    names = {"frames.csv"}
+    replaceable = [
+        child.name
+        for child in (folder.iterdir() if folder.is_dir() else [])
+        if child.name in names or (child.name.startswith("frame_") and child.suffix == ".pgm")
+    ]
+    # nested: one `with` of two would need Python 3.10
+    with atomic_folder(folder, inputs=inputs, option="--frames", replaceable=replaceable) as tmp:  # noqa: SIM117
+        with busy("rendering frames"):
+            return int(
+                interruptible(
+                    core.write_flight_frames,
+                    np.ascontiguousarray(flight.truth),
+                    np.ascontiguousarray(flight.target_path),
+                    json.dumps(flight.camera or {}, default=str),
+                    float(flight.rig.get("target_height", 0.0)),
+                    seed,
+                    str(tmp),
+                )
+            )

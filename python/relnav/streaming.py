@@ -16,9 +16,8 @@ measures it); speed is that of the whole-log run.
 
 from __future__ import annotations
 
-import argparse
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +30,7 @@ from relnav.native import core as _core
 from relnav.plausibility import RangePlausibility, sensor_warnings
 from relnav.safeio import atomic_file, input_exists, log_inputs
 
-__all__ = ["StreamResult", "register", "stream_run"]
+__all__ = ["StreamResult", "format_rows", "merged_blocks", "stream_run"]
 
 _TIME_DECIMALS = 6
 _VALUE_DIGITS = 9
@@ -244,27 +243,3 @@ def _progress(total: int, wanted: bool | None) -> Any:
         disable=None if wanted is None else False,
         delay=2.0,
     )
-
-
-def register(commands: Any) -> None:
-    """Add ``--stream`` to ``relnav run`` (the default run streams already)."""
-    run = commands.choices.get("run")
-    if run is None:
-        return
-    run.add_argument(
-        "--stream",
-        action="store_true",
-        help="kept for scripts that pass it: every run reads the log in blocks in bounded memory",
-    )
-    run.set_defaults(handler=_streamable(run.get_default("handler")))
-
-
-def _streamable(
-    run_handler: Callable[[argparse.Namespace], int],
-) -> Callable[[argparse.Namespace], int]:
-    def handler(args: argparse.Namespace) -> int:
-        if getattr(args, "smooth", False) and getattr(args, "stream", False):
-            raise RelnavError("run: --stream and --smooth cannot be combined")
-        return run_handler(args)
-
-    return handler

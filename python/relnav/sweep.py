@@ -34,7 +34,6 @@ Output in ``--out DIR``: ``results.csv`` (or ``.parquet``), one row per run
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import math
@@ -44,10 +43,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from relnav.config import merge
 from relnav.errors import RelnavError
 from relnav.safeio import save_figure, write_text
 
-__all__ = ["PARAMETERS", "SweepSpec", "load_spec", "register", "run_sweep", "runs_of"]
+__all__ = ["PARAMETERS", "SweepSpec", "load_spec", "points_of", "run_sweep", "runs_of"]
 
 PAPER_UWB_CYCLE = 0.116
 """s, the paper's ranging cycle (``relnav::sim::PAPER_UWB_CYCLE``)."""
@@ -203,19 +203,9 @@ def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
     return SweepSpec(load_yaml(path).data, source=str(path))
 
 
-def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in extra.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _merge(dict(out[key]), value)
-        else:
-            out[key] = value
-    return out
-
-
 def simulation_of(spec: SweepSpec, values: Mapping[str, Any]) -> dict[str, Any]:
     """The ``SimConfig`` JSON object of one parameter point."""
-    sim = _merge({"duration": spec.duration}, spec.simulation)
+    sim = merge({"duration": spec.duration}, spec.simulation)
     half = values["antenna_square"] / 2
     spacing = values["responder_baseline"] / 2
     cycle = 8 / values["uwb_rate"]
@@ -239,7 +229,7 @@ def simulation_of(spec: SweepSpec, values: Mapping[str, Any]) -> dict[str, Any]:
         "noise": {"uwb_range": values["uwb_noise"]},
         "sensors": {"flow": values["flow"]},
     }
-    return _merge(sim, derived)
+    return merge(sim, derived)
 
 
 def points_of(spec: SweepSpec) -> list[dict[str, Any]]:
@@ -472,63 +462,7 @@ def plot_sweep(frame: Any, spec: SweepSpec, folder: Path) -> list[Path]:
     return paths
 
 
-# --------------------------------------------------------------------------
-# Command line
-# --------------------------------------------------------------------------
-
-
-def register(commands: Any) -> None:
-    """Add ``relnav sweep`` to the CLI's subcommands."""
-    parser = commands.add_parser(
-        "sweep",
-        help="Monte Carlo rig study on Dask: accuracy against rig parameters",
-        description="Run the simulate + estimate + score runs of a YAML spec (parameters to "
-        "vary, seeds) on Dask: a local cluster by default, an existing scheduler with "
-        "--scheduler. Writes results.csv, summary.csv and a figure per parameter.",
-    )
-    parser.add_argument("spec", metavar="SPEC", type=Path, help="YAML spec")
-    parser.add_argument("--out", metavar="DIR", type=Path, required=True, help="output folder")
-    parser.add_argument(
-        "--scheduler", metavar="ADDRESS", help="address of a running Dask scheduler"
-    )
-    parser.add_argument(
-        "--workers", type=int, help="local cluster worker processes (default: one per core)"
-    )
-    parser.add_argument(
-        "--format", dest="fmt", choices=("csv", "parquet"), default="csv", help="results table"
-    )
-    parser.add_argument("--no-figures", action="store_true", help="skip the figures")
-    parser.set_defaults(handler=_cmd_sweep)
-
-
 MAX_RUNS = 100_000
 """Most runs in one sweep (points x seeds)."""
 MAX_DURATION_S = 86_400.0
 """Longest simulated flight of a sweep, s (a day)."""
-MAX_WORKERS = 1024
-"""Most local worker processes."""
-
-
-def _cmd_sweep(args: argparse.Namespace) -> int:
-    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
-        raise RelnavError(f"sweep: --workers must be in [1, {MAX_WORKERS}], got {args.workers}")
-    spec = load_spec(args.spec)
-    n_runs = len(points_of(spec)) * len(spec.seeds)
-    where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} workers"
-    print(f"sweep {args.spec}: {n_runs} runs of {spec.duration:g} s on {where}")
-    frame = run_sweep(
-        spec,
-        args.out,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        fmt=args.fmt,
-        figures=not args.no_figures,
-    )
-    failed = int((frame["error"] != "").sum())
-    wall = frame.attrs["wall_seconds"]
-    print(
-        f"{n_runs} runs in {wall:.1f} s ({n_runs / wall:.1f} runs/s); "
-        f"{failed} failed; mean 3D RMSE {frame['rmse_3d'].mean():.4f} m"
-    )
-    print(f"wrote {Path(args.out) / ('results.' + args.fmt)}, summary.csv, figures/")
-    return 0

@@ -62,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from relnav.config import load_yaml, parse_yaml
+from relnav.config import load_yaml, merge, parse_yaml
 from relnav.errors import RelnavError
 from relnav.logio import MAX_RANGE_M, TRUTH_COLUMNS, write_estimate, write_log
 
@@ -656,18 +656,8 @@ def convert(
         "responders_t": [list(map(float, a)) for a in responders_t],
     }
     if settings:
-        rig = _merge(rig, settings)
+        rig = merge(rig, settings)
     return Icra2018Log(rig, streams, truth, onboard, t0, convention)
-
-
-def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in override.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 def load_config(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:

@@ -1,4 +1,5 @@
-"""``relnav simulate``: the paper's experiments as simulated logs.
+"""``relnav simulate``: the paper's experiments as simulated logs
+(:mod:`relnav.scenarios`).
 
 ``relnav simulate --list`` prints the scenarios; ``relnav simulate SCENARIO
 --out LOG [--seed N] [--open-loop] [--setpoints FILE|generated]
@@ -19,14 +20,11 @@ from typing import Any
 
 from relnav.errors import RelnavError
 
-__all__ = ["DEMO_SCENARIO", "register"]
-
-DEMO_SCENARIO = "static-square-0.9"
-"""The demo's flight: the paper's Fig. 5 (Table I, 0.9 m), closed loop."""
+__all__ = ["register", "run"]
 
 
-def register(commands: Any) -> None:
-    """Add ``simulate`` to the CLI's subparsers."""
+def register(commands: Any) -> argparse.ArgumentParser:
+    """Add ``simulate`` to the sub-command set ``commands``."""
     simulate = commands.add_parser(
         "simulate",
         help="simulate one of the paper's experiments, write it as a log",
@@ -73,7 +71,7 @@ def register(commands: Any) -> None:
         help="with --camera: also write the rendered frames (16-bit PGM) and their "
         "frames.csv into DIR, the input of `relnav flow DIR --rig LOG/rig.yaml`",
     )
-    simulate.set_defaults(handler=_cmd_simulate)
+    return simulate
 
 
 MAX_SEED = 2**64 - 1
@@ -82,8 +80,8 @@ MAX_DURATION_S = 86_400.0
 """The longest flight simulated, s (a day)."""
 
 
-def _cmd_simulate(args: argparse.Namespace) -> int:
-    from relnav.scenarios import list_scenarios, simulate, write_flight
+def run(args: argparse.Namespace) -> int:
+    from relnav.scenarios import list_scenarios, simulate, write_flight, write_frames
 
     if args.list:
         entries = list_scenarios()
@@ -140,7 +138,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         )
     folder = write_flight(flight, args.out)
     if args.frames is not None:
-        count = _write_frames(flight, args.frames, args.seed, inputs=[folder / "rig.yaml"])
+        count = write_frames(flight, args.frames, args.seed, inputs=[folder / "rig.yaml"])
         print(
             f"wrote {args.frames}: {count} frames and frames.csv "
             f"(next: relnav flow {args.frames} --rig {folder / 'rig.yaml'} --out flow.csv)"
@@ -154,39 +152,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         f"relnav eval est.csv --truth {folder} --window {lo:g} {hi:g}"
     )
     return 0
-
-
-def _write_frames(flight: Any, folder: Path, seed: int, inputs: list[Path]) -> int:
-    """Render the flight's camera frames into ``folder`` (atomically)."""
-    import importlib
-    import json
-
-    import numpy as np
-
-    from relnav.progress import busy, interruptible
-    from relnav.safeio import atomic_folder
-
-    core = importlib.import_module("relnav._core")
-    names = {"frames.csv"}
-    replaceable = [
-        child.name
-        for child in (folder.iterdir() if folder.is_dir() else [])
-        if child.name in names or (child.name.startswith("frame_") and child.suffix == ".pgm")
-    ]
-    # nested: one `with` of two would need Python 3.10
-    with atomic_folder(folder, inputs=inputs, option="--frames", replaceable=replaceable) as tmp:  # noqa: SIM117
-        with busy("rendering frames"):
-            return int(
-                interruptible(
-                    core.write_flight_frames,
-                    np.ascontiguousarray(flight.truth),
-                    np.ascontiguousarray(flight.target_path),
-                    json.dumps(flight.camera or {}, default=str),
-                    float(flight.rig.get("target_height", 0.0)),
-                    seed,
-                    str(tmp),
-                )
-            )
 
 
 def _camera(option: str | None) -> tuple[Any, str | None]:

@@ -1,4 +1,4 @@
-"""``relnav flow FRAMES --out FLOW.csv``: correlation flow from camera frames.
+"""Correlation flow from camera frames (``relnav flow FRAMES --out FLOW.csv``).
 
 FRAMES is a folder of PNG or JPEG images (greyscale or colour, 8 or 16 bit)
 with a ``frames.csv`` whose header starts ``t, file``: the time of each
@@ -30,7 +30,6 @@ vz_over_h`` follow.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -42,10 +41,12 @@ from typing import Any
 import numpy as np
 
 from relnav.errors import RelnavError
+from relnav.native import core as _core
 from relnav.safeio import atomic_file
 
 __all__ = [
     "CAMERA_KEYS",
+    "LOG_FLOW_COLUMNS",
     "FrameIndex",
     "camera_from_rig",
     "correlation_flow",
@@ -53,7 +54,6 @@ __all__ = [
     "log_flow_rows",
     "read_frames_index",
     "read_gyro",
-    "register",
     "write_flow",
 ]
 
@@ -63,132 +63,9 @@ CAMERA_KEYS = ("focal_px", "q_bc")
 FRAMES_INDEX = "frames.csv"
 _INDEX_COLUMNS = ("t", "file")
 _GYRO_COLUMNS = ("t", "gyro_x", "gyro_y", "gyro_z")
-_LOG_FLOW_COLUMNS = ("t", "flow_x", "flow_y", "quality")
+LOG_FLOW_COLUMNS = ("t", "flow_x", "flow_y", "quality")
+"""The columns of the log format's flow.csv (:func:`log_flow_rows`)."""
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm")
-
-
-def register(commands: Any) -> None:
-    """Add ``flow`` to the CLI's subparsers."""
-    flow = commands.add_parser(
-        "flow",
-        help="correlation flow from a folder of camera frames",
-        description="Match each frame of FRAMES (PNG/JPEG images listed with their "
-        "times in FRAMES/frames.csv, columns t, file) against the previous one "
-        "with a kernel cross-correlator, and write the image shift, its "
-        "peak-to-sidelobe ratio and the log format's flow (body velocity over "
-        "ground / height) to FLOW.csv, one row per frame after the first. "
-        "The focal length and camera mounting come from --focal or the "
-        "camera: keys of --rig.",
-    )
-    flow.add_argument("frames", metavar="FRAMES", type=Path, help="folder with frames.csv")
-    flow.add_argument("--out", metavar="FLOW.csv", type=Path, required=True, help="file to write")
-    flow.add_argument(
-        "--log-out",
-        metavar="FLOW.csv",
-        type=Path,
-        help="also write the log format's flow.csv (t, flow_x, flow_y, quality) "
-        "with the rows whose psr reaches 40",
-    )
-    flow.add_argument(
-        "--rig", metavar="RIG.yaml", type=Path, help="rig file whose camera: keys give the camera"
-    )
-    flow.add_argument(
-        "--focal", metavar="PX", type=float, help="focal length in pixels (overrides the rig's)"
-    )
-    flow.add_argument(
-        "--imu",
-        metavar="IMU.csv",
-        type=Path,
-        help="gyroscope (imu.csv of a log, same clock as frames.csv) to de-rotate the flow",
-    )
-    flow.add_argument(
-        "--crop",
-        metavar=("W", "H"),
-        type=int,
-        nargs=2,
-        help="size of the central crop matched, px (default 320 240, at most the image)",
-    )
-    flow.add_argument("--sigma", type=float, help="Gaussian kernel width (default 0.2)")
-    flow.add_argument(
-        "--lambda",
-        dest="lambda_",
-        metavar="LAMBDA",
-        type=float,
-        help="regularisation of the correlator (default 0.1)",
-    )
-    flow.add_argument(
-        "--label-sigma",
-        metavar="PX",
-        type=float,
-        help="width of the correlator's target peak, px (default 1; 0 = one pixel)",
-    )
-    flow.add_argument(
-        "--rotation-scale",
-        action="store_true",
-        help="also estimate rotation and scale (log-polar correlator)",
-    )
-    flow.add_argument(
-        "--no-window", action="store_true", help="no cosine window (the reference's behaviour)"
-    )
-    flow.add_argument(
-        "--no-subpixel",
-        action="store_true",
-        help="whole-pixel shifts only (the reference's behaviour)",
-    )
-    flow.set_defaults(handler=_cmd_flow)
-
-
-def _cmd_flow(args: argparse.Namespace) -> int:
-    camera = _camera(args)
-    options: dict[str, Any] = {}
-    if args.crop is not None:
-        options["crop"] = list(args.crop)
-    for key, value in (
-        ("sigma", args.sigma),
-        ("lambda", args.lambda_),
-        ("label_sigma", args.label_sigma),
-    ):
-        if value is not None:
-            options[key] = value
-    if args.rotation_scale:
-        options["rotation_scale"] = True
-    if args.no_window:
-        options["window"] = False
-    if args.no_subpixel:
-        options["subpixel"] = False
-
-    index = read_frames_index(args.frames)
-    inputs = [Path(args.frames) / "frames.csv", *index.files]
-    inputs += [path for path in (args.imu, args.rig) if path is not None]
-    from relnav.safeio import refuse_inputs
-
-    refuse_inputs(args.out, inputs)
-    if args.log_out is not None:
-        refuse_inputs(args.log_out, inputs, "--log-out")
-    gyro = None if args.imu is None else read_gyro(args.imu)
-    print(f"frames {args.frames}: {len(index.times)} frames over {index.span:.1f} s")
-    rows, columns, summary = correlation_flow(index, options, camera, gyro)
-    write_flow(args.out, rows, columns, inputs)
-    print(summary)
-    print(f"wrote {args.out} ({len(rows)} rows)")
-    if args.log_out is not None:
-        log_rows = log_flow_rows(rows, columns)
-        write_flow(args.log_out, log_rows, list(_LOG_FLOW_COLUMNS), inputs)
-        print(f"wrote {args.log_out} ({len(log_rows)} valid rows, the log format's flow.csv)")
-    return 0
-
-
-def _camera(args: argparse.Namespace) -> dict[str, Any]:
-    camera: dict[str, Any] = {} if args.rig is None else camera_from_rig(args.rig)
-    if args.focal is not None:
-        if not (math.isfinite(args.focal) and args.focal > 0):
-            raise RelnavError(f"flow: --focal must be > 0, got {args.focal:g}")
-        camera["focal_px"] = float(args.focal)
-    if "focal_px" not in camera:
-        raise RelnavError(
-            "flow: no focal length: give --focal PX, or --rig RIG.yaml with camera: focal_px"
-        )
-    return camera
 
 
 # --------------------------------------------------------------------------
@@ -450,8 +327,6 @@ def correlation_flow(
     """
     from tqdm import tqdm
 
-    from relnav.cli import _core
-
     core = _core()
     options_json = json.dumps({"flow": options, "camera": camera}, allow_nan=False)
     flow = None
@@ -508,9 +383,7 @@ def log_flow_rows(rows: np.ndarray, columns: list[str]) -> np.ndarray:
     """The log format's ``t, flow_x, flow_y, quality`` of the valid rows
     (psr >= 40, the paper's threshold; the others are left out, as a flow
     sensor reports nothing for them)."""
-    from relnav.cli import _core
-
-    picked = rows[:, [columns.index(name) for name in _LOG_FLOW_COLUMNS]]
+    picked = rows[:, [columns.index(name) for name in LOG_FLOW_COLUMNS]]
     return picked[rows[:, columns.index("psr")] >= _core().PSR_VALID]
 
 
