@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from relnav.importers import IMPORTERS
 
     if args.format == "crazyflie":
-        return _cmd_import_crazyflie(args)
+        return _import_crazyflie(args)
     if args.anchors is not None:
         raise RelnavError(f"--anchors is for crazyflie logs, not {args.format}")
     if args.format == "rosbag":
@@ -89,7 +89,7 @@ def _import_rosbag(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_import_crazyflie(args: argparse.Namespace) -> int:
+def _import_crazyflie(args: argparse.Namespace) -> int:
     from relnav.importers import crazyflie
 
     folder, streams, truth, entry = crazyflie.import_log(
