@@ -13,10 +13,13 @@
 
 use nalgebra::{Matrix4, SMatrix, UnitQuaternion, Vector3, Vector4};
 
-use crate::state::MAX_BIAS_PAIRS;
-
+use crate::config::{Config, MotionModel};
+use crate::filter::Ekf;
 use crate::math::yaw_rotation;
+use crate::models::magnetometer;
 use crate::models::uwb_range::PairGeometry;
+use crate::state::{idx, ErrCov, NominalState, MAX_BIAS_PAIRS};
+use crate::state_helper::{Layout, StateHelper};
 
 /// Most ranges one burst holds.
 pub const BURST_CAPACITY: usize = 64;
@@ -45,6 +48,8 @@ const UNKNOWN_VARIANCE: f64 = 1.0e4;
 pub struct BurstRange {
     /// The pair's geometry (lever arms, target attitude, offset).
     pub pair: PairGeometry,
+    /// The pair's index in the rig ([`crate::rig::Rig::pair`]).
+    pub pair_index: usize,
     /// Measured range, m.
     pub range: f64,
 }
@@ -264,9 +269,7 @@ pub fn multilaterate_all(
     }
     let mut distinct = 0usize;
     for (k, b) in burst.iter().enumerate() {
-        let seen = burst[..k]
-            .iter()
-            .any(|o| o.pair.a_i_b == b.pair.a_i_b && o.pair.a_j_t == b.pair.a_j_t);
+        let seen = burst[..k].iter().any(|o| o.pair_index == b.pair_index);
         if !seen {
             distinct += 1;
         }
@@ -404,6 +407,8 @@ fn refine(
 pub struct BurstTdoa {
     /// The measurement's geometry (lever arms, target attitude, offset).
     pub geometry: crate::models::tdoa::TdoaGeometry,
+    /// The indices of the two responders `(a, b)` in the rig.
+    pub responders: (usize, usize),
     /// Measured difference `‖p_a − r_b‖ − ‖p_a − r_a‖`, m.
     pub diff: f64,
 }
@@ -448,11 +453,7 @@ pub fn multilaterate_tdoa(
     let distinct = burst
         .iter()
         .enumerate()
-        .filter(|(k, b)| {
-            !burst[..*k].iter().any(|o| {
-                o.geometry.a_a_t == b.geometry.a_a_t && o.geometry.a_b_t == b.geometry.a_b_t
-            })
-        })
+        .filter(|(k, b)| !burst[..*k].iter().any(|o| o.responders == b.responders))
         .count();
     if distinct < 3 {
         return None;
@@ -572,4 +573,310 @@ pub fn multilaterate_tdoa(
         sum_sq,
         inliers,
     })
+}
+
+/// The multilateration burst spans at most this long, s.
+pub const INIT_WINDOW: f64 = 0.3;
+/// A start whose inlier range residual is larger than this is not accepted, m.
+const INIT_MAX_RMS: f64 = 0.25;
+/// A start must explain at least this fraction of its burst's ranges.
+const INIT_MIN_INLIERS: f64 = 0.6;
+/// The start's covariance is inflated by this factor for the motion during
+/// its burst.
+const START_COVARIANCE_INFLATION: f64 = 4.0;
+/// Position σ of a start is at least this, m (the MAV moves during the
+/// 0.3 s burst at a velocity not yet known).
+const START_POSITION_SIGMA_FLOOR: f64 = 0.1;
+/// Largest start position variance when range biases are estimated, m².
+const START_UNBOUNDED_VARIANCE: f64 = 25.0;
+/// Yaw σ of a start is at least this, rad.
+const START_YAW_SIGMA_FLOOR: f64 = 0.02;
+/// σ of the rangefinder-derived height used by the start, m.
+const INIT_HEIGHT_SIGMA: f64 = 0.05;
+/// Most time differences one TDoA start burst holds.
+pub const TDOA_BURST_CAPACITY: usize = 128;
+/// Distinct responder pairs a TDoA start needs.
+const TDOA_START_PAIRS: usize = 4;
+
+impl Start {
+    /// The start fits its burst well enough to begin from: an inlier RMS
+    /// residual of at most [`INIT_MAX_RMS`] and at least [`INIT_MIN_INLIERS`]
+    /// of the burst explained.
+    pub fn is_acceptable(&self) -> bool {
+        !(self.rms_residual > INIT_MAX_RMS || self.inlier_fraction < INIT_MIN_INLIERS)
+    }
+}
+
+/// The ranges collected for a start, `(t, range)` oldest first: those of
+/// the last [`INIT_WINDOW`], at most [`BURST_CAPACITY`] (the oldest is
+/// dropped when full). Fixed storage, no allocation.
+#[derive(Clone, Debug)]
+pub struct RangeBurst {
+    ranges: [(f64, BurstRange); BURST_CAPACITY],
+    len: usize,
+}
+
+impl Default for RangeBurst {
+    fn default() -> Self {
+        let empty = BurstRange {
+            pair: PairGeometry {
+                a_i_b: Vector3::zeros(),
+                a_j_t: Vector3::zeros(),
+                q_wt: UnitQuaternion::identity(),
+                offset: 0.0,
+                bias_slot: None,
+            },
+            pair_index: 0,
+            range: 0.0,
+        };
+        Self {
+            ranges: [(0.0, empty); BURST_CAPACITY],
+            len: 0,
+        }
+    }
+}
+
+impl RangeBurst {
+    /// Forgets every range.
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Adds a range measured at `t`, first dropping those older than
+    /// [`INIT_WINDOW`], and the oldest when the burst is full.
+    pub fn push(&mut self, t: f64, range: BurstRange) {
+        let keep_from = self.ranges[..self.len]
+            .iter()
+            .position(|(tb, _)| *tb >= t - INIT_WINDOW)
+            .unwrap_or(self.len);
+        let drop = if self.len - keep_from == BURST_CAPACITY {
+            keep_from + 1
+        } else {
+            keep_from
+        };
+        self.ranges.copy_within(drop..self.len, 0);
+        self.len -= drop;
+        self.ranges[self.len] = (t, range);
+        self.len += 1;
+    }
+
+    /// The burst can determine a start at `t` from a rig of `pairs` pairs:
+    /// it holds every pair (at most 8 needed), or at least 4 over most of
+    /// the window.
+    pub fn is_ready(&self, t: f64, pairs: usize) -> bool {
+        let Some((t0, _)) = self.ranges[..self.len].first() else {
+            return false;
+        };
+        let span = t - t0;
+        let mut seen = [false; MAX_BIAS_PAIRS * MAX_BIAS_PAIRS];
+        let mut distinct = 0;
+        for (_, b) in &self.ranges[..self.len] {
+            if b.pair_index < seen.len() && !seen[b.pair_index] {
+                seen[b.pair_index] = true;
+                distinct += 1;
+            }
+        }
+        distinct >= pairs.min(8) || (distinct >= pairs.min(4) && span >= 0.8 * INIT_WINDOW)
+    }
+
+    /// The ranges, oldest first.
+    pub fn ranges(&self) -> Vec<BurstRange> {
+        self.ranges[..self.len].iter().map(|(_, b)| *b).collect()
+    }
+}
+
+/// The time differences collected for a TDoA start, `(t, difference)`
+/// oldest first: those of the last [`INIT_WINDOW`], at most
+/// [`TDOA_BURST_CAPACITY`] (capacity reserved when made).
+#[derive(Clone, Debug)]
+pub struct TdoaBurst {
+    diffs: Vec<(f64, BurstTdoa)>,
+}
+
+impl Default for TdoaBurst {
+    fn default() -> Self {
+        Self {
+            diffs: Vec::with_capacity(TDOA_BURST_CAPACITY),
+        }
+    }
+}
+
+impl TdoaBurst {
+    /// Forgets every difference.
+    pub fn clear(&mut self) {
+        self.diffs.clear();
+    }
+
+    /// Adds a difference measured at `t`, first dropping those older than
+    /// [`INIT_WINDOW`], and the oldest when the burst is full.
+    pub fn push(&mut self, t: f64, diff: BurstTdoa) {
+        let keep_from = self
+            .diffs
+            .iter()
+            .position(|(tb, _)| *tb >= t - INIT_WINDOW)
+            .unwrap_or(self.diffs.len());
+        let mut drop = keep_from;
+        if self.diffs.len() - drop >= TDOA_BURST_CAPACITY {
+            drop += 1;
+        }
+        self.diffs.drain(..drop);
+        self.diffs.push((t, diff));
+    }
+
+    /// The burst can determine a start at `t`: it spans most of the window
+    /// and holds [`TDOA_START_PAIRS`] distinct responder pairs.
+    pub fn is_ready(&self, t: f64) -> bool {
+        let Some((t0, _)) = self.diffs.first() else {
+            return false;
+        };
+        if t - t0 < 0.8 * INIT_WINDOW {
+            return false;
+        }
+        let mut pairs: Vec<(usize, usize)> = Vec::new();
+        for (_, b) in &self.diffs {
+            if !pairs.contains(&b.responders) {
+                pairs.push(b.responders);
+            }
+        }
+        pairs.len() >= TDOA_START_PAIRS
+    }
+
+    /// The differences, oldest first.
+    pub fn diffs(&self) -> Vec<BurstTdoa> {
+        self.diffs.iter().map(|(_, b)| *b).collect()
+    }
+}
+
+/// The attitude to start from, and whether its yaw is known: roll and pitch
+/// from gravity in the specific force `f_b` of the last IMU sample, the
+/// heading from a magnetometer reading `mag_b` (of the world field `m_w`)
+/// when there is one (the inertial model; the kinematic model's AHRS
+/// heading `ahrs` may be far off, so its yaw stays free).
+pub fn reference_attitude(
+    motion_model: MotionModel,
+    ahrs: Option<UnitQuaternion<f64>>,
+    f_b: Option<Vector3<f64>>,
+    mag_b: Option<Vector3<f64>>,
+    m_w: &Vector3<f64>,
+) -> (UnitQuaternion<f64>, bool) {
+    match (motion_model, ahrs, f_b) {
+        (MotionModel::Kinematic, Some(q), _) => (q, false),
+        (_, _, Some(f_b)) if f_b.norm() > 1.0 => {
+            let roll = f_b.y.atan2(f_b.z);
+            let pitch = (-f_b.x).atan2((f_b.y * f_b.y + f_b.z * f_b.z).sqrt());
+            let level = UnitQuaternion::from_euler_angles(roll, pitch, 0.0);
+            match mag_b.and_then(|mag_b| magnetometer::heading(&level, &mag_b, m_w)) {
+                Some(yaw) => (yaw_rotation(yaw) * level, true),
+                None => (level, false),
+            }
+        }
+        (_, Some(q), _) => (q, false),
+        _ => (UnitQuaternion::identity(), false),
+    }
+}
+
+/// The height prior of a start at `t` from the latest rangefinder reading
+/// `(t, range)` of a MAV at attitude `q_ref`, over a target whose origin is
+/// `target_height` above the ground: `None` when the reading is older than
+/// [`INIT_WINDOW`] or the MAV is tilted beyond 60°.
+pub fn height_prior(
+    t: f64,
+    rangefinder: Option<(f64, f64)>,
+    q_ref: &UnitQuaternion<f64>,
+    target_height: f64,
+) -> Option<HeightPrior> {
+    rangefinder.and_then(|(t_rf, l)| {
+        let cos_tilt = q_ref.to_rotation_matrix().matrix()[(2, 2)];
+        (t - t_rf < INIT_WINDOW && cos_tilt > 0.5).then_some(HeightPrior {
+            z: l * cos_tilt - target_height,
+            sigma: INIT_HEIGHT_SIGMA,
+        })
+    })
+}
+
+/// The filter a start begins from: position and yaw from the burst's
+/// solution `start` (its covariance inflated for the motion during the
+/// burst, kept between a floor and the configured start's σ), roll and
+/// pitch from `q_ref`, the rest from the configured start
+/// (`config.initial`), the blocks of `layout` switched on. With learned
+/// range biases the start's error is correlated with them. Slow states
+/// (IMU biases, barometer offset, pair slots) of a `carried` filter are
+/// kept. The optional blocks switched on later are not set here.
+pub fn start_filter(
+    config: &Config,
+    layout: &Layout,
+    start: &Start,
+    q_ref: &UnitQuaternion<f64>,
+    carried: Option<&Ekf>,
+) -> Ekf {
+    let x = NominalState {
+        q_wb: yaw_rotation(start.yaw) * q_ref,
+        p_tb_w: start.p_tb_w,
+        ..NominalState::default()
+    };
+    let s = &config.initial;
+    let mut p = ErrCov::zeros();
+    let set = |p: &mut ErrCov, i: usize, sigma: f64| StateHelper::set_variance(p, i, sigma * sigma);
+    set(&mut p, idx::ATT, s.attitude_sigma);
+    set(&mut p, idx::ATT + 1, s.attitude_sigma);
+    // Position and yaw as certain as the burst made them (inflated for the
+    // motion during the burst), never more uncertain than the configured
+    // start.
+    let mut inflated = start.covariance * START_COVARIANCE_INFLATION;
+    let (mut position_cap, mut yaw_cap) = (s.position_sigma.powi(2), s.yaw_sigma.powi(2));
+    let mut bias_coupling = None;
+    let markov_var = layout.range_markov.map_or(0.0, |(sigma, _)| sigma * sigma);
+    let slot_var = if layout.range_bias {
+        s.range_bias_sigma.powi(2) + markov_var
+    } else {
+        markov_var
+    };
+    if layout.range_bias {
+        // Unknown per-pair biases moved the start by A Δ: its error is
+        // −A Δ, correlated with the bias states (Cov = −A Σ_Δ), and its
+        // variance grows by A Σ_Δ Aᵀ.
+        let a = start.bias_sensitivity;
+        inflated += a * a.transpose() * slot_var;
+        bias_coupling = Some(-a * slot_var);
+        position_cap = START_UNBOUNDED_VARIANCE;
+        yaw_cap = core::f64::consts::PI.powi(2);
+    }
+    // The joint (p, yaw) block: its diagonal clamped, its off-diagonals
+    // only where the bias coupling is modelled.
+    let mut joint = inflated;
+    for k in 0..3 {
+        let floor = START_POSITION_SIGMA_FLOOR.powi(2);
+        joint[(k, k)] = inflated[(k, k)].clamp(floor, position_cap.max(floor));
+    }
+    let yaw_floor = START_YAW_SIGMA_FLOOR.powi(2);
+    joint[(3, 3)] = inflated[(3, 3)].clamp(yaw_floor, yaw_cap.max(yaw_floor));
+    for (k, &i) in StateHelper::START_STATES.iter().enumerate() {
+        StateHelper::set_variance(&mut p, i, joint[(k, k)]);
+    }
+    for k in 0..3 {
+        set(&mut p, idx::VEL + k, s.velocity_sigma);
+        if layout.inertial {
+            set(&mut p, idx::GYRO_BIAS + k, s.gyro_bias_sigma);
+            set(&mut p, idx::ACCEL_BIAS + k, s.accel_bias_sigma);
+        }
+        if layout.target_velocity {
+            set(&mut p, idx::TARGET_VEL + k, s.target_velocity_sigma);
+        }
+    }
+    if layout.uses_pair_slots() {
+        for i in layout.pair_slots() {
+            StateHelper::set_variance(&mut p, i, slot_var);
+        }
+    }
+    if let Some(coupling) = bias_coupling {
+        let states = StateHelper::START_STATES;
+        StateHelper::set_cross_with_slots(&mut p, &states, layout.pair_slots(), &coupling);
+        StateHelper::set_joint(&mut p, &states, &joint);
+    }
+    let mut ekf = Ekf::new(x, p);
+    if let Some(previous) = carried {
+        // Biases learned before a restart stay learned.
+        StateHelper::carry_slow_states(&mut ekf, previous);
+    }
+    ekf
 }

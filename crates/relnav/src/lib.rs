@@ -20,6 +20,8 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+extern crate alloc;
+
 pub mod batch;
 pub mod config;
 pub mod crlb;
@@ -38,6 +40,7 @@ pub mod robustness;
 pub mod sim;
 pub mod smoother;
 pub mod state;
+pub mod state_helper;
 pub mod synthetic;
 
 pub use config::{Config, ConfigError};

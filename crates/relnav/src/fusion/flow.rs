@@ -1,0 +1,53 @@
+//! The optical-flow aid source: a reading below the quality threshold is
+//! skipped; otherwise it is fused with [`optical_flow`]'s full model (flow
+//! against the predicted flow) or its augmented form (a velocity), each
+//! skipping where the model does not hold (too low, too tilted).
+
+use nalgebra::SMatrix;
+
+use super::Engine;
+use crate::config::FlowModel;
+use crate::event::Sensor;
+use crate::filter::Outcome;
+use crate::models::optical_flow::{self, FlowParams};
+
+/// Flow beyond this is not a camera's, 1/s.
+const MAX_FLOW: f64 = 1000.0;
+
+impl Engine {
+    /// The optical-flow aid.
+    pub(super) fn fuse_flow(&mut self, t: f64, flow_b: [f64; 2], quality: f64) -> Outcome {
+        if !flow_b.iter().all(|c| c.is_finite() && c.abs() <= MAX_FLOW) || !quality.is_finite() {
+            return Outcome::Invalid;
+        }
+        if quality < self.config.filter.flow_min_quality {
+            return Outcome::Skipped;
+        }
+        if !self.initialized {
+            return Outcome::Skipped;
+        }
+        self.predict_to(t);
+        let params = FlowParams {
+            target_height: self.config.target_height,
+            scale: self.config.flow_scale,
+            min_height: self.config.filter.flow_min_height,
+        };
+        let sigma = self.config.noise.flow;
+        let ekf = &mut self.primary.ekf;
+        match self.config.filter.flow_model {
+            FlowModel::Full => match optical_flow::innovation(&ekf.x, &params, flow_b) {
+                Some((nu, h)) => {
+                    let r = SMatrix::<f64, 2, 2>::identity() * (sigma * sigma);
+                    ekf.update(&nu, &h, &r, self.gates.get(Sensor::Flow, 2))
+                }
+                None => Outcome::Skipped,
+            },
+            FlowModel::Augmented => {
+                match optical_flow::augmented_velocity(&ekf.x, &params, flow_b, sigma) {
+                    Some((nu, h, r)) => ekf.update(&nu, &h, &r, self.gates.get(Sensor::Flow, 3)),
+                    None => Outcome::Skipped,
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,95 @@
+//! The UWB time-difference (TDoA) aid source: before the start its
+//! differences feed the TDoA start's burst; after it each is fused with
+//! [`tdoa`]'s model, the per-responder offsets switched on at the first
+//! difference and held until the MAV has moved, as the range biases are.
+
+use nalgebra::SMatrix;
+
+use super::{Engine, MAX_RANGE};
+use crate::event::Sensor;
+use crate::filter::Outcome;
+use crate::init::BurstTdoa;
+use crate::models::tdoa::{self, TdoaGeometry};
+use crate::state_helper::StateHelper;
+
+impl Engine {
+    /// The TDoA aid: the same responder twice, an unknown antenna or an
+    /// impossible difference is invalid; before the start the difference
+    /// joins the start's burst (skipped); after it the difference is fused
+    /// (robust loss, χ² gate).
+    pub(super) fn fuse_tdoa(
+        &mut self,
+        t: f64,
+        requester: usize,
+        responders: (usize, usize),
+        diff: f64,
+    ) -> Outcome {
+        let (responder_a, responder_b) = responders;
+        if responder_a == responder_b || !diff.is_finite() || diff.abs() > MAX_RANGE {
+            return Outcome::Invalid;
+        }
+        let Some(geometry) = self.tdoa_geometry(t, requester, responder_a, responder_b) else {
+            return Outcome::Invalid;
+        };
+        if !self.initialized {
+            let burst_diff = BurstTdoa {
+                geometry,
+                responders,
+                diff,
+            };
+            self.tdoa_burst.push(t, burst_diff);
+            self.try_tdoa_start(t);
+            return Outcome::Skipped;
+        }
+        self.predict_to(t);
+        let layout = self.layout();
+        if geometry.bias_slots.is_some() && !self.primary.blocks.tdoa_offsets && !layout.range_bias
+        {
+            // The offsets become states with their prior at the first
+            // difference; they are held (consider states) until the MAV has
+            // moved, as the range biases are.
+            let sigma = self.config.initial.range_bias_sigma;
+            let h = &mut self.primary;
+            StateHelper::switch_on_tdoa_offsets(&mut h.ekf, &layout, &mut h.blocks, sigma * sigma);
+            if h.bias_hold_from.is_none() && !h.carried_offsets {
+                h.bias_hold_from = Some(h.ekf.x.p_tb_w);
+            }
+        }
+        let outcome = match tdoa::innovation(&self.primary.ekf.x, &geometry, diff) {
+            Some((nu, h)) => {
+                let sigma = self.config.noise.tdoa;
+                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let gate = self.gates.get(Sensor::Tdoa, 1);
+                let f = &self.config.filter;
+                let loss = super::robust_loss(f.tdoa_robust, f.tdoa_robust_threshold);
+                let held = self.held_biases();
+                self.primary
+                    .ekf
+                    .update_considering(&nu, &h, &r, gate, loss, held)
+            }
+            None => Outcome::Invalid,
+        };
+        self.count_for_restart(outcome);
+        outcome
+    }
+
+    fn tdoa_geometry(
+        &self,
+        t: f64,
+        requester: usize,
+        responder_a: usize,
+        responder_b: usize,
+    ) -> Option<TdoaGeometry> {
+        let pair_a = self.rig.pair(requester, responder_a)?;
+        let pair_b = self.rig.pair(requester, responder_b)?;
+        let layout = self.layout();
+        Some(TdoaGeometry {
+            a_i_b: self.rig.requesters_b[requester],
+            a_a_t: self.rig.responders_t[responder_a],
+            a_b_t: self.rig.responders_t[responder_b],
+            q_wt: self.target_attitude(t),
+            offset: self.rig.range_offset(pair_b) - self.rig.range_offset(pair_a),
+            bias_slots: (layout.tdoa_offsets || layout.range_bias).then_some((pair_a, pair_b)),
+        })
+    }
+}

@@ -1,0 +1,221 @@
+//! Every change to the structure of the error-state covariance: the start's
+//! blocks with their cross terms, the blocks switched on later (barometer
+//! offset, yaw offset of the attitude source, per-responder TDoA offsets),
+//! variances carried over a restart, and the monitor's inflation.
+//!
+//! The layout itself is fixed ([`crate::state::idx`]); what changes is which
+//! optional blocks take part. The blocks the configuration decides are in
+//! [`Layout`], those switched on while the filter runs in [`Blocks`], and
+//! [`StateHelper::active_dim`] turns both into the filter's
+//! [`Ekf::active_dim`]. The fusion code never writes covariance entries by
+//! index itself; it asks [`StateHelper`].
+
+use core::ops::Range;
+
+use nalgebra::{Matrix4, SMatrix};
+
+use crate::config::{Config, MotionModel};
+use crate::filter::Ekf;
+use crate::rig::Rig;
+use crate::state::{idx, ErrCov, ERR_DIM, MAX_BIAS_PAIRS};
+
+/// The optional error-state blocks the configuration decides, for the whole
+/// run: derived from the [`Config`] and the [`Rig`] when needed, never stored.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Layout {
+    /// The inertial motion model: the IMU biases are states.
+    pub inertial: bool,
+    /// The target's velocity over ground is a state.
+    pub target_velocity: bool,
+    /// The per-pair range biases are learned (`filter.estimate_range_bias`).
+    pub range_bias: bool,
+    /// Time-correlated range errors `(σ, τ)` per pair, when modelled
+    /// (`noise.uwb_range_correlated` > 0).
+    pub range_markov: Option<(f64, f64)>,
+    /// The per-responder TDoA offsets may become states (asked for, and the
+    /// rig's pairs fit the slots).
+    pub tdoa_offsets: bool,
+    /// Antenna pairs of the rig, one slot each.
+    pub pairs: usize,
+}
+
+impl Layout {
+    /// The layout a configuration asks for.
+    pub fn of(config: &Config, rig: &Rig) -> Self {
+        let n = &config.noise;
+        let f = &config.filter;
+        Self {
+            inertial: config.motion_model == MotionModel::Inertial,
+            target_velocity: f.estimate_target_velocity,
+            range_bias: f.estimate_range_bias,
+            range_markov: (n.uwb_range_correlated > 0.0)
+                .then_some((n.uwb_range_correlated, n.uwb_range_correlation_time)),
+            tdoa_offsets: f.estimate_tdoa_offsets && rig.pair_count() <= MAX_BIAS_PAIRS,
+            pairs: rig.pair_count(),
+        }
+    }
+
+    /// The per-pair slots hold something from the start: learned biases,
+    /// or the time-correlated range errors.
+    pub fn uses_pair_slots(&self) -> bool {
+        self.range_bias || self.range_markov.is_some()
+    }
+
+    /// The time-correlated range errors `(σ, τ)` when the pair slots hold
+    /// them as Gauss–Markov consider states (modelled, but the biases are
+    /// not learned); `None` otherwise.
+    pub fn range_markov_considered(&self) -> Option<(f64, f64)> {
+        self.range_markov.filter(|_| !self.range_bias)
+    }
+
+    /// The error states of the pair slots.
+    pub fn pair_slots(&self) -> Range<usize> {
+        idx::RANGE_BIAS..idx::RANGE_BIAS + self.pairs
+    }
+}
+
+/// The optional blocks switched on while a filter runs (each hypothesis of
+/// the bank has its own).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Blocks {
+    /// The barometer offset has its prior (since the first reading).
+    pub baro_offset: bool,
+    /// The attitude source's yaw offset is a state (since its first message
+    /// after a start, or from the start with an AHRS and the kinematic model).
+    pub yaw_offset: bool,
+    /// The pair slots hold the per-responder TDoA offsets (since the first
+    /// time difference after the start).
+    pub tdoa_offsets: bool,
+}
+
+/// The covariance-structure operations (a namespace, after OpenVINS's
+/// `StateHelper`).
+pub struct StateHelper;
+
+impl StateHelper {
+    /// One past the last error state in use: the optional blocks sit at the
+    /// end of the layout, so everything beyond is zero and can be skipped.
+    pub fn active_dim(layout: &Layout, blocks: &Blocks) -> usize {
+        if layout.uses_pair_slots() || blocks.tdoa_offsets {
+            idx::RANGE_BIAS + layout.pairs
+        } else if blocks.yaw_offset {
+            idx::YAW_OFFSET + 1
+        } else if layout.target_velocity {
+            idx::TARGET_VEL + 3
+        } else {
+            idx::BARO_OFFSET + 1
+        }
+    }
+
+    /// Error state `i` gets variance `variance`, uncorrelated with the rest
+    /// (the covariance is built from zero).
+    pub fn set_variance(p: &mut ErrCov, i: usize, variance: f64) {
+        p[(i, i)] = variance;
+    }
+
+    /// Error states `states` (in order) get the joint covariance `joint`
+    /// (its diagonal as given, or clamped by the caller beforehand).
+    pub fn set_joint(p: &mut ErrCov, states: &[usize; 4], joint: &Matrix4<f64>) {
+        for (r, &i) in states.iter().enumerate() {
+            for (c, &j) in states.iter().enumerate() {
+                p[(i, j)] = joint[(r, c)];
+            }
+        }
+    }
+
+    /// The cross covariance of error states `states` (rows) with the pair
+    /// slots `slots` (columns, in order), both halves.
+    pub fn set_cross_with_slots(
+        p: &mut ErrCov,
+        states: &[usize; 4],
+        slots: Range<usize>,
+        cross: &SMatrix<f64, 4, MAX_BIAS_PAIRS>,
+    ) {
+        for (r, &i) in states.iter().enumerate() {
+            for (k, j) in slots.clone().enumerate() {
+                p[(i, j)] = cross[(r, k)];
+                p[(j, i)] = cross[(r, k)];
+            }
+        }
+    }
+
+    /// The slowly changing states (IMU biases, barometer offset, pair slots)
+    /// keep their values and variances from `previous` over a restart; their
+    /// cross terms with the new start are dropped.
+    pub fn carry_slow_states(ekf: &mut Ekf, previous: &Ekf) {
+        ekf.x.b_g = previous.x.b_g;
+        ekf.x.b_a = previous.x.b_a;
+        ekf.x.b0 = previous.x.b0;
+        ekf.x.range_bias = previous.x.range_bias;
+        let slow = [
+            idx::GYRO_BIAS..idx::BARO_OFFSET + 1,
+            idx::RANGE_BIAS..ERR_DIM,
+        ];
+        for range in slow {
+            for k in range {
+                ekf.p[(k, k)] = previous.p[(k, k)];
+            }
+        }
+    }
+
+    /// Switches the barometer offset on at the first reading `altitude` with
+    /// noise variance `r`: `b0 = altitude − p_z`, so its error is the
+    /// reading's minus the height's, `Var = P_zz + r`, `Cov[b0, p_z] = −P_zz`.
+    /// The offset lies in the base block, so the active dimension stays.
+    pub fn switch_on_baro_offset(ekf: &mut Ekf, blocks: &mut Blocks, altitude: f64, r: f64) {
+        blocks.baro_offset = true;
+        ekf.x.b0 = altitude - ekf.x.p_tb_w.z;
+        let p_zz = ekf.p[(idx::POS + 2, idx::POS + 2)];
+        ekf.p[(idx::BARO_OFFSET, idx::BARO_OFFSET)] = p_zz + r;
+        ekf.p[(idx::BARO_OFFSET, idx::POS + 2)] = -p_zz;
+        ekf.p[(idx::POS + 2, idx::BARO_OFFSET)] = -p_zz;
+    }
+
+    /// Switches the attitude source's yaw offset on at `offset` (rad) with
+    /// variance `variance`, uncorrelated with the rest.
+    pub fn switch_on_yaw_offset(
+        ekf: &mut Ekf,
+        layout: &Layout,
+        blocks: &mut Blocks,
+        offset: f64,
+        variance: f64,
+    ) {
+        ekf.x.yaw_offset = offset;
+        ekf.p[(idx::YAW_OFFSET, idx::YAW_OFFSET)] = variance;
+        blocks.yaw_offset = true;
+        ekf.active_dim = Self::active_dim(layout, blocks);
+    }
+
+    /// Switches the pair slots on as TDoA offsets: every slot without a
+    /// variance yet (one carried over a restart keeps its own) gets
+    /// `variance`.
+    pub fn switch_on_tdoa_offsets(
+        ekf: &mut Ekf,
+        layout: &Layout,
+        blocks: &mut Blocks,
+        variance: f64,
+    ) {
+        blocks.tdoa_offsets = true;
+        for i in layout.pair_slots() {
+            if ekf.p[(i, i)] == 0.0 {
+                ekf.p[(i, i)] = variance;
+            }
+        }
+        ekf.active_dim = Self::active_dim(layout, blocks);
+    }
+
+    /// Scales the covariance of the active states by `factor` (the fault
+    /// monitor's answer to innovations larger than their covariance says).
+    pub fn inflate(ekf: &mut Ekf, factor: f64) {
+        let dim = ekf.active_dim;
+        for r in 0..dim {
+            for c in 0..dim {
+                ekf.p[(r, c)] *= factor;
+            }
+        }
+    }
+
+    /// The error states the start's position and yaw occupy, in the order
+    /// of [`crate::init::Start::covariance`].
+    pub const START_STATES: [usize; 4] = [idx::POS, idx::POS + 1, idx::POS + 2, idx::ATT + 2];
+}
