@@ -280,7 +280,7 @@ def test_an_icra2018_manifest_loads_or_is_a_relnav_error(content: bytes) -> None
 # --------------------------------------------------------------------------
 
 # The engine starts from multilateration with position and yaw no less
-# uncertain than floors of its own (fusion.rs START_*_SIGMA_FLOOR); a
+# uncertain than floors of its own (init.rs START_*_SIGMA_FLOOR); a
 # configured start sigma below them once panicked (test below). Every value
 # the check passes is drawn now; this map can pin keys to a lower bound.
 START_FLOORS: dict = {}

@@ -880,3 +880,75 @@ pub fn start_filter(
     }
     ekf
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn range(pair_index: usize) -> BurstRange {
+        BurstRange {
+            pair: PairGeometry {
+                a_i_b: Vector3::zeros(),
+                a_j_t: Vector3::zeros(),
+                q_wt: UnitQuaternion::identity(),
+                offset: 0.0,
+                bias_slot: None,
+            },
+            pair_index,
+            range: 3.0,
+        }
+    }
+
+    #[test]
+    fn a_range_burst_counts_pairs_by_index_and_slides_its_window() {
+        let mut burst = RangeBurst::default();
+        // Four pairs whose antennas coincide: they are still four pairs.
+        for (k, pair) in [0, 1, 2].into_iter().enumerate() {
+            burst.push(0.01 * k as f64, range(pair));
+        }
+        assert!(
+            !burst.is_ready(0.02, 4),
+            "three of four pairs, early in the window"
+        );
+        burst.push(0.03, range(3));
+        assert!(burst.is_ready(0.03, 4));
+        // A range past the window drops the older ones.
+        burst.push(0.03 + INIT_WINDOW + 0.001, range(0));
+        assert_eq!(burst.ranges().len(), 1);
+        assert!(!burst.is_ready(0.03 + INIT_WINDOW + 0.001, 4));
+        // Full: the oldest goes.
+        burst.clear();
+        for k in 0..BURST_CAPACITY + 3 {
+            burst.push(1e-4 * k as f64, range(k % 2));
+        }
+        assert_eq!(burst.ranges().len(), BURST_CAPACITY);
+        assert_eq!(burst.ranges()[0].pair_index, 1);
+    }
+
+    #[test]
+    fn a_tdoa_burst_needs_distinct_responder_pairs_over_most_of_the_window() {
+        let mut burst = TdoaBurst::default();
+        let diff = |responders| BurstTdoa {
+            geometry: crate::models::tdoa::TdoaGeometry {
+                a_i_b: Vector3::zeros(),
+                a_a_t: Vector3::zeros(),
+                a_b_t: Vector3::zeros(),
+                q_wt: UnitQuaternion::identity(),
+                offset: 0.0,
+                bias_slots: None,
+            },
+            responders,
+            diff: 0.1,
+        };
+        for (k, pair) in [(0, 1), (1, 2), (2, 3), (0, 1)].into_iter().enumerate() {
+            burst.push(0.06 * k as f64, diff(pair));
+        }
+        assert!(!burst.is_ready(0.27), "three distinct pairs");
+        burst.push(0.27, diff((3, 0)));
+        assert!(burst.is_ready(0.27));
+        assert!(
+            !burst.is_ready(0.2),
+            "a burst spanning less than 0.8 of the window"
+        );
+    }
+}

@@ -219,3 +219,77 @@ impl StateHelper {
     /// of [`crate::init::Start::covariance`].
     pub const START_STATES: [usize; 4] = [idx::POS, idx::POS + 1, idx::POS + 2, idx::ATT + 2];
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::state::NominalState;
+
+    fn layout(pairs: usize) -> Layout {
+        Layout {
+            inertial: true,
+            target_velocity: false,
+            range_bias: false,
+            range_markov: None,
+            tdoa_offsets: true,
+            pairs,
+        }
+    }
+
+    #[test]
+    fn blocks_switched_on_set_their_covariance_and_the_active_dimension() {
+        let layout = layout(4);
+        let mut blocks = Blocks::default();
+        let mut ekf = Ekf::new(NominalState::default(), ErrCov::identity() * 0.04);
+        ekf.x.p_tb_w.z = 1.5;
+        ekf.active_dim = StateHelper::active_dim(&layout, &blocks);
+        assert_eq!(ekf.active_dim, idx::BARO_OFFSET + 1);
+        // b0 = altitude − p_z: its error is the reading's minus the height's.
+        StateHelper::switch_on_baro_offset(&mut ekf, &mut blocks, 11.5, 0.01);
+        assert_eq!(ekf.x.b0, 10.0);
+        let (z, b) = (idx::POS + 2, idx::BARO_OFFSET);
+        assert_eq!(
+            [ekf.p[(b, b)], ekf.p[(b, z)], ekf.p[(z, b)]],
+            [0.05, -0.04, -0.04]
+        );
+        assert_eq!(ekf.active_dim, idx::BARO_OFFSET + 1);
+        StateHelper::switch_on_yaw_offset(&mut ekf, &layout, &mut blocks, 0.3, 0.02);
+        assert_eq!(ekf.x.yaw_offset, 0.3);
+        assert_eq!(ekf.p[(idx::YAW_OFFSET, idx::YAW_OFFSET)], 0.02);
+        assert_eq!(ekf.active_dim, idx::YAW_OFFSET + 1);
+        // A slot carried over a restart keeps its variance.
+        ekf.p[(idx::RANGE_BIAS, idx::RANGE_BIAS)] = 0.0;
+        ekf.p[(idx::RANGE_BIAS + 1, idx::RANGE_BIAS + 1)] = 0.001;
+        StateHelper::switch_on_tdoa_offsets(&mut ekf, &layout, &mut blocks, 0.09);
+        assert_eq!(ekf.p[(idx::RANGE_BIAS, idx::RANGE_BIAS)], 0.09);
+        assert_eq!(ekf.p[(idx::RANGE_BIAS + 1, idx::RANGE_BIAS + 1)], 0.001);
+        assert_eq!(ekf.active_dim, idx::RANGE_BIAS + 4);
+        assert!(blocks.baro_offset && blocks.yaw_offset && blocks.tdoa_offsets);
+    }
+
+    #[test]
+    fn the_start_block_and_its_cross_terms_are_symmetric() {
+        let mut p = ErrCov::zeros();
+        let joint = Matrix4::new(
+            1.0, 0.1, 0.2, 0.3, 0.1, 2.0, 0.4, 0.5, 0.2, 0.4, 3.0, 0.6, 0.3, 0.5, 0.6, 4.0,
+        );
+        let mut cross = SMatrix::<f64, 4, MAX_BIAS_PAIRS>::zeros();
+        for r in 0..4 {
+            for k in 0..2 {
+                cross[(r, k)] = -0.01 * (r + 1) as f64 * (k + 1) as f64;
+            }
+        }
+        let states = StateHelper::START_STATES;
+        StateHelper::set_joint(&mut p, &states, &joint);
+        StateHelper::set_cross_with_slots(&mut p, &states, layout(2).pair_slots(), &cross);
+        assert_eq!(p, p.transpose());
+        assert_eq!(p[(idx::ATT + 2, idx::ATT + 2)], 4.0);
+        assert_eq!(p[(idx::POS, idx::ATT + 2)], 0.3);
+        assert_eq!(p[(idx::POS + 2, idx::RANGE_BIAS + 1)], -0.06);
+        assert_eq!(
+            p[(idx::RANGE_BIAS + 2, idx::POS)],
+            0.0,
+            "only the rig's slots"
+        );
+    }
+}

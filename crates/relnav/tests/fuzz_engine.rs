@@ -91,7 +91,7 @@ proptest! {
 
     /// Sporadic junk: at most one bad event per `JUNK_SPACING` good ones,
     /// anywhere in that slot. (Junk denser than half of the last arrivals
-    /// can legitimately move the reorder window's front: see fusion.rs.)
+    /// can legitimately move the reorder window's front: see fusion/reorder.rs.)
     #[test]
     fn junk_mixed_into_a_good_flight_is_survived(
         junk in proptest::collection::vec((0usize..150, 0usize..JUNK_SPACING, any_event()), 0..150),

@@ -12,6 +12,8 @@
 use alloc::vec;
 use alloc::vec::Vec;
 
+#[cfg(test)]
+use crate::event::Sensor;
 use crate::event::{Event, Measurement};
 
 /// The window's front is the median time of this many latest arrivals.
@@ -104,7 +106,7 @@ impl ReorderBuffer {
 
 /// The reorder window: the buffer, its front and the time fused so far.
 #[derive(Clone, Debug)]
-pub struct ReorderWindow {
+pub(crate) struct ReorderWindow {
     /// The held events.
     pub buffer: ReorderBuffer,
     recent_times: [f64; RECENT_TIMES],
@@ -203,5 +205,47 @@ mod tests {
         assert_eq!(ring.insert(baro(0.5, 7.0)).unwrap_err().t, 0.5);
         assert_eq!(ring.len(), 2);
         assert_eq!(ring.front().unwrap().t, 1.0);
+    }
+
+    #[test]
+    fn a_full_window_fuses_its_oldest_event_early_and_loses_none() {
+        let mut config = crate::config::Config::with_antennas(
+            vec![[0.0, 0.0, 0.0]],
+            vec![[2.0, 0.0, 0.0], [0.0, 2.0, 0.0]],
+        );
+        config.filter.lag = 0.05;
+        let capacity = capacity_for_lag(config.filter.lag);
+        assert_eq!(capacity, 164);
+        let mut engine = crate::fusion::Engine::new(config).unwrap();
+        let skipped = |e: &crate::fusion::Engine| e.counters().get(Sensor::Baro).skipped;
+        // Barometer readings before the start (each is skipped when it is
+        // taken out of the window), all inside the lag of the newest: the
+        // window holds them until it is full.
+        let dt = 1.0e-5;
+        let n = capacity + 40;
+        for k in 0..capacity {
+            engine.push(baro(k as f64 * dt, 0.0));
+        }
+        assert_eq!(skipped(&engine), 0, "nothing has left the lag window");
+        for k in capacity..n {
+            engine.push(baro(k as f64 * dt, 0.0));
+        }
+        // Each arrival beyond the capacity took the oldest out first.
+        assert_eq!(skipped(&engine), 40);
+        // An event older than the last one taken out is late (and makes no
+        // room); one inside the window takes the oldest out and is sorted in.
+        engine.push(baro(38.5 * dt, 0.0));
+        assert_eq!(engine.counters().get(Sensor::Baro).late, 1);
+        assert_eq!(skipped(&engine), 40);
+        engine.push(baro(100.5 * dt, 0.0));
+        assert_eq!(engine.counters().get(Sensor::Baro).late, 1);
+        assert_eq!(skipped(&engine), 41);
+        engine.flush();
+        let counters = engine.counters().get(Sensor::Baro);
+        assert_eq!(
+            counters.skipped + counters.late,
+            n as u64 + 2,
+            "every event counted once"
+        );
     }
 }
