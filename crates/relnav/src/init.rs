@@ -12,6 +12,8 @@
 //! weights so a few outliers in the burst do not decide the start.
 
 use nalgebra::{Matrix4, SMatrix, UnitQuaternion, Vector3, Vector4};
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::config::{Config, MotionModel};
 use crate::filter::Ekf;

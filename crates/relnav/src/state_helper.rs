@@ -107,6 +107,11 @@ impl StateHelper {
         }
     }
 
+    /// Sets the filter's active dimension to [`StateHelper::active_dim`].
+    pub fn update_active_dim(ekf: &mut Ekf, layout: &Layout, blocks: &Blocks) {
+        ekf.active_dim = Self::active_dim(layout, blocks);
+    }
+
     /// Error state `i` gets variance `variance`, uncorrelated with the rest
     /// (the covariance is built from zero).
     pub fn set_variance(p: &mut ErrCov, i: usize, variance: f64) {
@@ -183,7 +188,7 @@ impl StateHelper {
         ekf.x.yaw_offset = offset;
         ekf.p[(idx::YAW_OFFSET, idx::YAW_OFFSET)] = variance;
         blocks.yaw_offset = true;
-        ekf.active_dim = Self::active_dim(layout, blocks);
+        Self::update_active_dim(ekf, layout, blocks);
     }
 
     /// Switches the pair slots on as TDoA offsets: every slot without a
@@ -201,7 +206,7 @@ impl StateHelper {
                 ekf.p[(i, i)] = variance;
             }
         }
-        ekf.active_dim = Self::active_dim(layout, blocks);
+        Self::update_active_dim(ekf, layout, blocks);
     }
 
     /// Scales the covariance of the active states by `factor` (the fault
@@ -242,7 +247,7 @@ mod tests {
         let mut blocks = Blocks::default();
         let mut ekf = Ekf::new(NominalState::default(), ErrCov::identity() * 0.04);
         ekf.x.p_tb_w.z = 1.5;
-        ekf.active_dim = StateHelper::active_dim(&layout, &blocks);
+        StateHelper::update_active_dim(&mut ekf, &layout, &blocks);
         assert_eq!(ekf.active_dim, idx::BARO_OFFSET + 1);
         // b0 = altitude − p_z: its error is the reading's minus the height's.
         StateHelper::switch_on_baro_offset(&mut ekf, &mut blocks, 11.5, 0.01);

@@ -126,7 +126,7 @@ impl Engine {
         if !h.carried_offsets {
             h.blocks.tdoa_offsets = false;
         }
-        h.ekf.active_dim = StateHelper::active_dim(&layout, &h.blocks);
+        StateHelper::update_active_dim(&mut h.ekf, &layout, &h.blocks);
         h.t_state = t;
         h.uwb_gated_history = 0;
         h.weak_since = None;
