@@ -60,8 +60,14 @@ impl ReorderBuffer {
         self.len == self.slots.len()
     }
 
+    /// The storage index of the k-th held event (`k` ≤ capacity).
     fn slot(&self, k: usize) -> usize {
-        (self.head + k) % self.slots.len()
+        let i = self.head + k;
+        if i >= self.slots.len() {
+            i - self.slots.len()
+        } else {
+            i
+        }
     }
 
     /// The oldest event held.
