@@ -602,8 +602,8 @@ const TDOA_START_PAIRS: usize = 4;
 
 impl Start {
     /// The start fits its burst well enough to begin from: an inlier RMS
-    /// residual of at most [`INIT_MAX_RMS`] and at least [`INIT_MIN_INLIERS`]
-    /// of the burst explained.
+    /// residual of at most 0.25 m and at least 60% of the burst explained
+    /// (`INIT_MAX_RMS`, `INIT_MIN_INLIERS`).
     pub fn is_acceptable(&self) -> bool {
         !(self.rms_residual > INIT_MAX_RMS || self.inlier_fraction < INIT_MIN_INLIERS)
     }
@@ -726,7 +726,7 @@ impl TdoaBurst {
     }
 
     /// The burst can determine a start at `t`: it spans most of the window
-    /// and holds [`TDOA_START_PAIRS`] distinct responder pairs.
+    /// and holds 4 distinct responder pairs (`TDOA_START_PAIRS`).
     pub fn is_ready(&self, t: f64) -> bool {
         let Some((t0, _)) = self.diffs.first() else {
             return false;

@@ -13,12 +13,12 @@
 //!
 //! One file per aid source decides when its sensor's measurements are
 //! fused, skipped or start something, and calls the model's maths in
-//! [`crate::models`]: [`range`], [`tdoa`], [`flow`], [`rangefinder`],
-//! [`baro`], [`mag`], [`attitude`] (the AHRS and the target's attitude) and
-//! [`predict`] (the IMU and the motion models). The start lives in
-//! [`crate::init`] (the engine's side in [`start`]), the hypothesis bank of
-//! an ambiguous start in [`bank`], the integrity monitor in [`monitor`].
-//! Every change to the covariance's structure goes through
+//! [`crate::models`]: `range.rs`, `tdoa.rs`, `flow.rs`, `rangefinder.rs`,
+//! `baro.rs`, `mag.rs`, `attitude.rs` (the AHRS and the target's attitude)
+//! and `predict.rs` (the IMU and the motion models). The start lives in
+//! [`crate::init`] (the engine's side in `start.rs`), the hypothesis bank
+//! of an ambiguous start in `bank.rs`, the integrity monitor in
+//! `monitor.rs`. Every change to the covariance's structure goes through
 //! [`crate::state_helper`].
 //!
 //! The engine allocates only when it is built: its reorder buffer has a
