@@ -18,14 +18,14 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use relnav::event::{Event, Sensor};
-use relnav::sim::{simulate, SimConfig};
-use relnav::synthetic;
 use relnav_live::mavout::{Autopilot, MavlinkSettings, TimeBase};
 use relnav_live::protocol::encode_binary;
 use relnav_live::{run, Input, Options};
+use relnav_sim::synthetic;
+use relnav_sim::{simulate, SimConfig};
 
 /// The flight's records as `(sensor, row)` in the order a batch run fuses them.
-fn records(log: &relnav::sim::SimLog) -> Vec<(Sensor, Vec<f64>)> {
+fn records(log: &relnav_sim::SimLog) -> Vec<(Sensor, Vec<f64>)> {
     let mut out: Vec<(Sensor, Vec<f64>)> = Vec::new();
     out.extend(log.uwb.iter().map(|r| (Sensor::Uwb, r.to_vec())));
     out.extend(log.imu.iter().map(|r| (Sensor::Imu, r.to_vec())));

@@ -9,12 +9,12 @@ use crate::json::{parse, parse_sim};
 use pyo3::types::PyDict;
 use serde::Deserialize;
 
-use relnav::flow::{
+use relnav_flow::{
     CameraMount, FlowConfig, FlowSensor, Frame, GyroTrack, FLOW_OUTPUT_COLUMNS, PSR_VALID,
     ROTATION_SCALE_COLUMNS,
 };
-use relnav::sim::camera::{render_frames, simulate_with_camera, CameraConfig, CameraRenderer};
-use relnav::sim::{HarmonicTrajectory, SimConfig, Trajectory, TrueState};
+use relnav_sim::camera::{render_frames, simulate_with_camera, CameraConfig, CameraRenderer};
+use relnav_sim::{HarmonicTrajectory, SimConfig, Trajectory, TrueState};
 
 /// The options of [`CorrelationFlow`]: the correlator's settings and the
 /// camera's focal length and mounting (`rig.yaml`'s `camera:` keys).
@@ -136,7 +136,7 @@ fn parse_simulation(sim_json: &str, camera_json: &str) -> PyResult<(SimConfig, C
     Ok((parse_sim(sim_json)?, parse_camera(camera_json)?))
 }
 
-/// A checked `relnav::sim::camera::CameraConfig` from its JSON (every key
+/// A checked `relnav_sim::camera::CameraConfig` from its JSON (every key
 /// optional, `{}` for the defaults). Errors read `camera: KEY: problem`.
 pub(crate) fn parse_camera(camera_json: &str) -> PyResult<CameraConfig> {
     let camera: CameraConfig = parse("camera", camera_json)?;
@@ -148,7 +148,7 @@ pub(crate) fn parse_camera(camera_json: &str) -> PyResult<CameraConfig> {
 }
 
 /// Renders the simulated downward camera (`camera_json`: JSON of
-/// `relnav::sim::camera::CameraConfig`, every key optional) along the flight
+/// `relnav_sim::camera::CameraConfig`, every key optional) along the flight
 /// `sim_json` describes (as `simulate_flight`), noise from `seed`. Returns
 /// (t (n,), frames (n, height, width) float32 in [0, 1]). Memory grows with
 /// the flight: 60 s at 320 x 240 and 30 Hz is 550 MB.
@@ -185,7 +185,7 @@ fn simulate_flight_camera<'py>(
     let (sim, camera) = parse_simulation(sim_json, camera_json)?;
     let log = py.allow_threads(|| simulate_with_camera(&sim, &camera, seed));
     let out = crate::log_streams(py, &log)?;
-    let config = relnav::synthetic::estimator_config(&sim);
+    let config = relnav_sim::synthetic::estimator_config(&sim);
     let config_json = serde_json::to_string(&config).expect("a config serialises");
     Ok((out, config_json))
 }

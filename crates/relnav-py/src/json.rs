@@ -5,8 +5,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::PyResult;
 use serde::de::DeserializeOwned;
 
-use relnav::sim::SimConfig;
 use relnav::Config;
+use relnav_sim::SimConfig;
 
 /// `what: key: problem` for a JSON document that does not fit `T`.
 pub(crate) fn parse<T: DeserializeOwned>(what: &str, json: &str) -> PyResult<T> {

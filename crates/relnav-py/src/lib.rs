@@ -257,7 +257,7 @@ impl Estimator {
 }
 
 /// Simulates a flight: `sim_json` is a simulation configuration (JSON of
-/// `relnav::sim::SimConfig`, every key optional, `{}` for the paper's
+/// `relnav_sim::SimConfig`, every key optional, `{}` for the paper's
 /// default). Returns (streams, estimator configuration JSON): streams maps
 /// each log stream and "truth" to a float64 array in the log format's columns;
 /// the configuration is the rig with noise matched to the simulation.
@@ -268,9 +268,9 @@ fn simulate_flight<'py>(
     seed: u64,
 ) -> PyResult<(Bound<'py, PyDict>, String)> {
     let sim = parse_sim(sim_json)?;
-    let log = py.allow_threads(|| relnav::sim::simulate(&sim, seed));
+    let log = py.allow_threads(|| relnav_sim::simulate(&sim, seed));
     let out = log_streams(py, &log)?;
-    let config = relnav::synthetic::estimator_config(&sim);
+    let config = relnav_sim::synthetic::estimator_config(&sim);
     let config_json = serde_json::to_string(&config).expect("a config serialises");
     Ok((out, config_json))
 }
@@ -299,7 +299,7 @@ fn add_rows<'py, const K: usize>(
 /// format's columns (`simulate_flight` and friends return this).
 pub(crate) fn log_streams<'py>(
     py: Python<'py>,
-    log: &relnav::sim::SimLog,
+    log: &relnav_sim::SimLog,
 ) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new_bound(py);
     add_rows(py, &out, "uwb", &log.uwb)?;
@@ -313,12 +313,12 @@ pub(crate) fn log_streams<'py>(
     Ok(out)
 }
 
-/// Flies scenario `name` of `relnav::sim::scenarios` with noise from
+/// Flies scenario `name` of `relnav_sim::scenarios` with noise from
 /// `seed`: closed loop on relnav's estimate unless `closed_loop` is false.
 /// `setpoints` are the rows (x, y, z in w, m, at 20 Hz) of the scenario's
 /// setpoint file; None flies the generated equivalent. `duration` (s) cuts
 /// the flight short. `camera_json` (JSON of
-/// `relnav::sim::camera::CameraConfig`, every key optional): the flow stream
+/// `relnav_sim::camera::CameraConfig`, every key optional): the flow stream
 /// comes from that camera's rendered frames through the correlation flow
 /// instead of the ideal flow sensor. Returns the streams plus "truth",
 /// "reference" (t, the setpoint p_ref_tb_w) and "target_path" (t, p_wt_w,
@@ -336,7 +336,7 @@ fn simulate_scenario<'py>(
     duration: Option<f64>,
     camera_json: Option<&str>,
 ) -> PyResult<(Bound<'py, PyDict>, String)> {
-    use relnav::sim::{fly, scenario, FeedbackSource};
+    use relnav_sim::{fly, scenario, FeedbackSource};
     let points: Option<Vec<[f64; 3]>> = match &setpoints {
         None => None,
         Some(array) => {
@@ -383,7 +383,7 @@ fn simulate_scenario<'py>(
     struct RigWithCamera<'a> {
         #[serde(flatten)]
         config: &'a Config,
-        camera: relnav::flow::CameraMount,
+        camera: relnav_flow::CameraMount,
     }
     let config_json = match &camera {
         None => serde_json::to_string(&built.estimator),
@@ -400,7 +400,7 @@ fn simulate_scenario<'py>(
 /// ("I", "II", "III"), "row", "setpoint_file" (or None) and "description".
 #[pyfunction]
 fn list_scenarios<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-    relnav::sim::SCENARIOS
+    relnav_sim::SCENARIOS
         .iter()
         .map(|info| {
             let d = PyDict::new_bound(py);
@@ -414,11 +414,11 @@ fn list_scenarios<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         .collect()
 }
 
-/// The fault scenarios of the robustness study (relnav::robustness):
+/// The fault scenarios of the robustness study (relnav_sim::robustness):
 /// a list of {"name", "description"}.
 #[pyfunction]
 fn fault_scenarios<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-    relnav::robustness::scenarios()
+    relnav_sim::robustness::scenarios()
         .iter()
         .map(|s| {
             let d = PyDict::new_bound(py);
@@ -443,11 +443,11 @@ type FaultRun<'py> = (
 
 #[pyfunction]
 fn run_fault_scenario<'py>(py: Python<'py>, name: &str, seed: u64) -> PyResult<FaultRun<'py>> {
-    let scenario = relnav::robustness::scenarios()
+    let scenario = relnav_sim::robustness::scenarios()
         .into_iter()
         .find(|s| s.name == name)
         .ok_or_else(|| {
-            let known: Vec<&str> = relnav::robustness::scenarios()
+            let known: Vec<&str> = relnav_sim::robustness::scenarios()
                 .iter()
                 .map(|s| s.name)
                 .collect();
@@ -457,7 +457,7 @@ fn run_fault_scenario<'py>(py: Python<'py>, name: &str, seed: u64) -> PyResult<F
             ))
         })?;
     let (log, result, restarts) =
-        py.allow_threads(|| relnav::robustness::run_with_restarts(&scenario, seed));
+        py.allow_threads(|| relnav_sim::robustness::run_with_restarts(&scenario, seed));
     let rows = rows_array(py, &result.rows)?;
     let flat: Vec<f64> = log.truth.iter().flatten().copied().collect();
     let truth = PyArray1::from_vec_bound(py, flat).reshape([log.truth.len(), 11])?;

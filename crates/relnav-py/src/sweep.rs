@@ -11,12 +11,12 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use relnav::crlb::{
+use relnav::{batch, metrics, Config};
+use relnav_sim::crlb::{
     position_variance, window_bound, BoundModel, ConstantVelocityTarget, SampledTrajectory,
     TargetPrior,
 };
-use relnav::sim::{simulate_trajectory, HarmonicTrajectory, SimConfig, Trajectory};
-use relnav::{batch, metrics, synthetic, Config};
+use relnav_sim::{simulate_trajectory, synthetic, HarmonicTrajectory, SimConfig, Trajectory};
 
 /// Random walk of the target-velocity state when the target drives at
 /// constant velocity, m/s/√s: small (it does not accelerate), not zero.
@@ -38,12 +38,12 @@ fn run_config(sim: &SimConfig, config_json: Option<&str>, moving: bool) -> PyRes
 }
 
 /// One Monte Carlo run of a rig study: simulates the open-loop flight of
-/// `sim_json` (a `relnav::sim::SimConfig`, every key optional) with noise
+/// `sim_json` (a `relnav_sim::SimConfig`, every key optional) with noise
 /// `seed` around a target driving along w's x at `target_speed` (m/s; 0 a
 /// static target), runs the estimator (`config_json`, or the configuration
 /// matched to the simulation), and scores `p_tb_w` from `settle` s to the
 /// end. With `bound`, also the posterior Cramér–Rao bound of the same
-/// flight (`relnav::crlb`) over the same window.
+/// flight (`relnav_sim::crlb`) over the same window.
 ///
 /// Returns a dict: `rmse`, `sd` ([x, y, z], m), `rmse_3d` (m), `nees_mean`,
 /// `n` (truth rows scored), `events`, `gated` (measurements rejected by the
@@ -139,14 +139,14 @@ fn rows_of<const K: usize>(
         .collect())
 }
 
-/// The posterior Cramér–Rao bound of a simulated flight (`relnav::crlb`):
+/// The posterior Cramér–Rao bound of a simulated flight (`relnav_sim::crlb`):
 /// `config_json` its estimator configuration (the simulation's noise),
 /// `streams` its log streams (only the times and antenna pairs are used),
 /// `truth` its (n, 11) truth rows, `target_path` the (m, 5) rows `t, p_wt_w,
 /// yaw` of a moving target (None: static, the bound then has no target
 /// acceleration noise; given: a ground vehicle whose horizontal
 /// acceleration is white noise of the configured `noise.target_accel`,
-/// `relnav::crlb::TargetPrior::GroundVehicle`). Returns (times (n,), position variance (n, 3), m²)
+/// `relnav_sim::crlb::TargetPrior::GroundVehicle`). Returns (times (n,), position variance (n, 3), m²)
 /// at the truth rows.
 #[pyfunction]
 #[pyo3(signature = (config_json, streams, truth, target_path=None, target_prior="known_path"))]

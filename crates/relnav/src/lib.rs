@@ -22,23 +22,17 @@
 
 pub mod batch;
 pub mod config;
-pub mod crlb;
 pub mod event;
 pub mod filter;
-pub mod flow;
 pub mod fusion;
 pub mod gating;
 pub mod init;
 pub mod math;
 pub mod metrics;
 pub mod models;
-pub mod ranging;
 pub mod rig;
-pub mod robustness;
-pub mod sim;
 pub mod smoother;
 pub mod state;
-pub mod synthetic;
 
 pub use config::{Config, ConfigError};
 pub use event::{Event, Measurement, Sensor};
