@@ -1,7 +1,10 @@
 //! Whole-log runs: every stream's events in time order through one engine,
 //! estimate rows on a regular grid ([`Grid`]).
 
+use alloc::vec::Vec;
 use nalgebra::Matrix3;
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::config::{Config, ConfigError};
 use crate::event::Event;
@@ -139,7 +142,7 @@ impl Grid {
 
     /// The rows emitted so far, leaving the grid empty of them.
     pub fn take(&mut self) -> Vec<EstimateRow> {
-        std::mem::take(&mut self.rows)
+        core::mem::take(&mut self.rows)
     }
 
     /// Number of rows waiting to be taken.
@@ -193,7 +196,7 @@ pub fn run(config: Config, mut events: Vec<Event>) -> Result<BatchResult, Config
     events.sort_by(|a, b| {
         a.order_key()
             .partial_cmp(&b.order_key())
-            .unwrap_or(std::cmp::Ordering::Equal)
+            .unwrap_or(core::cmp::Ordering::Equal)
     });
     let mut observer = |t: f64, ekf: &Ekf| grid.observe(t, ekf);
     for event in events {

@@ -1,6 +1,8 @@
 //! Time-stamped sensor events, the engine's only input.
 
 use nalgebra::Vector3;
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 /// The sensor streams of the log format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]

@@ -9,6 +9,8 @@
 //! taken as identity (its effect is second order in the correction).
 
 use nalgebra::{Matrix3, SMatrix, SVector};
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::state::{ErrCov, ErrJac, ErrVec, NominalState, ERR_DIM};
 
@@ -236,7 +238,7 @@ impl Ekf {
         r: &SMatrix<f64, M, M>,
         gate: f64,
         loss: RobustLoss,
-        consider: std::ops::Range<usize>,
+        consider: core::ops::Range<usize>,
     ) -> Outcome {
         if !innovation.iter().all(|v| v.is_finite()) || !h.iter().all(|v| v.is_finite()) {
             return Outcome::Invalid;
@@ -265,7 +267,7 @@ impl Ekf {
         let l = chol.l_dirty();
         let log_det: f64 = (0..M).map(|i| 2.0 * l[(i, i)].ln()).sum();
         self.log_likelihood -=
-            0.5 * (nis.min(gate) + log_det + M as f64 * (std::f64::consts::TAU).ln());
+            0.5 * (nis.min(gate) + log_det + M as f64 * (core::f64::consts::TAU).ln());
         if nis > gate {
             return Outcome::Gated(nis);
         }

@@ -14,7 +14,10 @@
 //! The engine allocates only when it is built: its buffer has a fixed capacity
 //! set from the lag, growing (rarely) only if a burst overfills it.
 
-use std::collections::VecDeque;
+use alloc::collections::VecDeque;
+use alloc::vec::Vec;
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
@@ -711,15 +714,15 @@ impl Engine {
 
     /// Exchanges the primary hypothesis (the engine's own fields) with `h`.
     fn swap_hypothesis(&mut self, h: &mut Hypothesis) {
-        std::mem::swap(&mut self.ekf, &mut h.ekf);
-        std::mem::swap(&mut self.t_state, &mut h.t_state);
-        std::mem::swap(&mut self.baro_started, &mut h.baro_started);
-        std::mem::swap(&mut self.yaw_offset_active, &mut h.yaw_offset_active);
-        std::mem::swap(&mut self.tdoa_offsets_active, &mut h.tdoa_offsets_active);
-        std::mem::swap(&mut self.carried_offsets, &mut h.carried_offsets);
-        std::mem::swap(&mut self.bias_hold_from, &mut h.bias_hold_from);
-        std::mem::swap(&mut self.uwb_gated_history, &mut h.uwb_gated_history);
-        std::mem::swap(&mut self.primary_weak_since, &mut h.weak_since);
+        core::mem::swap(&mut self.ekf, &mut h.ekf);
+        core::mem::swap(&mut self.t_state, &mut h.t_state);
+        core::mem::swap(&mut self.baro_started, &mut h.baro_started);
+        core::mem::swap(&mut self.yaw_offset_active, &mut h.yaw_offset_active);
+        core::mem::swap(&mut self.tdoa_offsets_active, &mut h.tdoa_offsets_active);
+        core::mem::swap(&mut self.carried_offsets, &mut h.carried_offsets);
+        core::mem::swap(&mut self.bias_hold_from, &mut h.bias_hold_from);
+        core::mem::swap(&mut self.uwb_gated_history, &mut h.uwb_gated_history);
+        core::mem::swap(&mut self.primary_weak_since, &mut h.weak_since);
     }
 
     /// Fuses `event` into every alternative of the bank with the primary's
@@ -736,11 +739,11 @@ impl Engine {
             self.latest_mag,
             self.latest_attitude,
         );
-        let mut bank = std::mem::take(&mut self.bank);
+        let mut bank = core::mem::take(&mut self.bank);
         self.running_alternative = true;
         // The smoother's record is the primary's: the alternatives'
         // predictions must not multiply into its transition or prior.
-        let record_priors = std::mem::replace(&mut self.record_priors, false);
+        let record_priors = core::mem::replace(&mut self.record_priors, false);
         for h in bank.iter_mut() {
             self.swap_hypothesis(h);
             self.alternative_failed = false;
@@ -860,7 +863,7 @@ impl Engine {
             .iter()
             .map(|h| h.ekf.log_likelihood)
             .fold(self.ekf.log_likelihood, f64::max);
-        let members = std::iter::once(&self.ekf).chain(self.bank.iter().map(|h| &h.ekf));
+        let members = core::iter::once(&self.ekf).chain(self.bank.iter().map(|h| &h.ekf));
         let mut weights = [0.0f64; MAX_STARTS + 1];
         let mut deltas = [crate::state::ErrVec::zeros(); MAX_STARTS + 1];
         let mut total = 0.0;
@@ -1570,7 +1573,7 @@ impl Engine {
 
     /// The bias slots held as consider states (the MAV has not yet moved
     /// [`BIAS_LEARNING_TRAVEL`] from its start), or an empty range.
-    fn held_biases(&mut self) -> std::ops::Range<usize> {
+    fn held_biases(&mut self) -> core::ops::Range<usize> {
         match self.bias_hold_from {
             // Correlated range errors are never learned: a consider state
             // keeps their uncertainty in every update.
@@ -1702,7 +1705,7 @@ impl Engine {
             inflated += a * a.transpose() * slot_var;
             bias_coupling = Some(-a * slot_var);
             position_cap = START_UNBOUNDED_VARIANCE;
-            yaw_cap = std::f64::consts::PI.powi(2);
+            yaw_cap = core::f64::consts::PI.powi(2);
         }
         for k in 0..3 {
             let floor = START_POSITION_SIGMA_FLOOR.powi(2);

@@ -11,7 +11,10 @@
 //! grid of starts around the responders, keeping the best, with Huber
 //! weights so a few outliers in the burst do not decide the start.
 
+use alloc::vec::Vec;
 use nalgebra::{Matrix4, SMatrix, UnitQuaternion, Vector3, Vector4};
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::state::MAX_BIAS_PAIRS;
 
@@ -137,7 +140,9 @@ fn robust_cost(
 }
 
 fn wrap_angle(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+    use core::f64::consts::{PI, TAU};
+    // `Euclid` is `f64::rem_euclid` with std, its formula without.
+    num_traits::Euclid::rem_euclid(&(a + PI), &TAU) - PI
 }
 
 /// What else is known at the start besides the ranges.
@@ -285,7 +290,7 @@ pub fn multilaterate_all(
     let mut minima: Vec<(f64, Vector3<f64>, f64)> =
         Vec::with_capacity(START_AZIMUTHS * START_ELEVATIONS.len() * START_YAWS);
     for ia in 0..START_AZIMUTHS {
-        let azimuth = std::f64::consts::TAU * ia as f64 / START_AZIMUTHS as f64;
+        let azimuth = core::f64::consts::TAU * ia as f64 / START_AZIMUTHS as f64;
         for &elevation in &START_ELEVATIONS {
             for iy in 0..START_YAWS {
                 let mut p = centre_w
@@ -297,7 +302,7 @@ pub fn multilaterate_all(
                 if let Some(h) = height {
                     p.z = h.z;
                 }
-                let yaw = std::f64::consts::TAU * iy as f64 / START_YAWS as f64;
+                let yaw = core::f64::consts::TAU * iy as f64 / START_YAWS as f64;
                 let (p, yaw) = gauss_newton(burst, q_ref, priors, p, yaw, huber_weight, 1e-6);
                 let cost = robust_cost(burst, q_ref, &p, yaw, priors);
                 if cost.is_finite() && p.iter().all(|c| c.is_finite()) {
@@ -386,7 +391,7 @@ fn refine(
     let covariance = inverse.unwrap_or_else(|| Matrix4::identity() * UNKNOWN_VARIANCE);
     let bias_sensitivity =
         inverse.map_or_else(SMatrix::zeros, |inv| inv * bias_gradient / (sigma * sigma));
-    let yaw = (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let yaw = wrap_angle(yaw);
     Start {
         p_tb_w: p,
         yaw,

@@ -17,8 +17,18 @@
 //! within its lag window, sorts them, and fuses each at its own timestamp
 //! through the error-state EKF of [`filter`] with the measurement models of
 //! [`models`].
+//!
+//! `no_std`: with its default `std` feature off, the crate needs only
+//! `core` and `alloc` (float maths from libm), for a flight computer's
+//! firmware. Its code uses `core::`/`alloc::` paths throughout; a module
+//! calling float methods imports `num_traits::Float` when `std` is off.
+//! The one difference is where the χ² gate thresholds come from
+//! ([`gating::chi2_threshold`]).
+#![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
+
+extern crate alloc;
 
 pub mod batch;
 pub mod config;

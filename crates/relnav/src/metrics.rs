@@ -3,6 +3,8 @@
 //! error = truth − estimate, RMSE and SD per axis; and the position NEES.
 
 use nalgebra::{Matrix3, Vector3};
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::fusion::EstimateRow;
 

@@ -1,5 +1,7 @@
 //! Antenna geometry and per-pair constants, checked once from the configuration.
 
+use alloc::vec;
+use alloc::vec::Vec;
 use nalgebra::Vector3;
 
 use crate::config::Config;

@@ -38,7 +38,10 @@
 //! steps/s needs ≈ 40 MB. This is an offline tool; the engine itself stays
 //! allocation-free.
 
+use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector};
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::config::{Config, ConfigError};
 use crate::event::{Event, Sensor};
@@ -351,15 +354,15 @@ pub enum SmootherError {
     Config(ConfigError),
 }
 
-impl std::fmt::Display for SmootherError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+impl core::fmt::Display for SmootherError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::Config(e) => write!(f, "{e}"),
         }
     }
 }
 
-impl std::error::Error for SmootherError {}
+impl core::error::Error for SmootherError {}
 
 /// Runs `events` (any order; sorted here) through the filter, then the RTS
 /// backward pass; both estimates are sampled at `config.filter.output_rate`
@@ -376,7 +379,7 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
     events.sort_by(|a, b| {
         a.order_key()
             .partial_cmp(&b.order_key())
-            .unwrap_or(std::cmp::Ordering::Equal)
+            .unwrap_or(core::cmp::Ordering::Equal)
     });
     let mut recorder = Recorder::with_capacity(events.len() / 4)
         .with_markov_time(engine.range_markov_considered().map(|(_, tau)| tau));

@@ -9,6 +9,8 @@
 //! `σ_a² [[dt³/3, dt²/2], [dt²/2, dt]]`.
 
 use nalgebra::Matrix3;
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::filter::{BlockTransition, Ekf};
 use crate::models::imu::RandomWalks;

@@ -9,6 +9,8 @@
 //! `ψ = atan2(m_w,y, m_w,x) − atan2(m_l,y, m_l,x)`.
 
 use nalgebra::{SVector, UnitQuaternion, Vector3};
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::math::skew;
 use crate::state::{idx, ErrJac, NominalState};
@@ -72,8 +74,8 @@ mod tests {
             let q_wb = yaw_rotation(yaw) * level;
             let mag_b = q_wb.inverse() * m_w * 50.0;
             let psi = heading(&level, &mag_b, &m_w).unwrap();
-            let error = (psi - yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI;
+            let error = (psi - yaw + core::f64::consts::PI).rem_euclid(core::f64::consts::TAU)
+                - core::f64::consts::PI;
             assert!(error.abs() < 1e-12, "yaw {yaw}: heading {psi}");
         }
         let vertical = Vector3::new(0.0, 0.01, -1.0);

@@ -9,6 +9,8 @@
 //! a non-positive height.
 
 use nalgebra::{SVector, Vector3};
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::models::height_above_ground;
 use crate::state::{idx, ErrJac, NominalState};
