@@ -4,7 +4,7 @@
 The log is the paper's default flight (every sensor) of ``--duration``
 seconds with noise ``--seed``: Python gets it from
 ``relnav._core.simulate_flight``, the Rust example
-``crates/relnav/examples/batch_throughput.rs`` simulates it itself (the
+``crates/relnav-sim/examples/batch_throughput.rs`` simulates it itself (the
 simulation is deterministic per seed, so the two logs are identical; the
 event and row counts printed by both confirm it). Both time the best of
 ``--repeats`` runs. Python's time includes everything a caller pays: the

@@ -2,7 +2,7 @@
 ``relnav simulate``, the scenario front end, and the simulation part of
 ``relnav reproduce`` (relnav.reproduce_sim). Flights are cut short here;
 the full flights' accuracy, tracking and consistency are pinned by the cargo
-tests (crates/relnav/tests/scenarios.rs).
+tests (crates/relnav-sim/tests/scenarios.rs).
 
 The setpoint-file tests read ``RELNAV_DATA`` (default ``../shared/data``)
 and are skipped when it is missing; every scenario also flies without it.

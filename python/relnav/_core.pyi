@@ -63,7 +63,7 @@ def simulate_flight(sim_json: str, seed: int) -> tuple[dict[str, npt.NDArray[np.
     """A synthetic flight with known truth: (the streams plus "truth" — t,
     px, py, pz, vx, vy, vz, qw, qx, qy, qz — and the estimator configuration
     JSON for the simulated rig, noise matched to the simulation). sim_json
-    is relnav::sim::SimConfig as JSON, every key optional."""
+    is relnav_sim::SimConfig as JSON, every key optional."""
 
 def simulate_scenario(
     name: str,
@@ -73,10 +73,10 @@ def simulate_scenario(
     duration: float | None = None,
     camera_json: str | None = None,
 ) -> tuple[dict[str, npt.NDArray[np.float64]], str]:
-    """Fly scenario ``name`` of the paper's experiments (relnav::sim::scenarios),
+    """Fly scenario ``name`` of the paper's experiments (relnav_sim::scenarios),
     closed loop on relnav's estimate unless ``closed_loop`` is False;
     ``setpoints`` (n, 3) are the rows of its setpoint file (None: the generated
-    equivalent); ``camera_json`` (JSON of relnav::sim::camera::CameraConfig)
+    equivalent); ``camera_json`` (JSON of relnav_sim::camera::CameraConfig)
     replaces the ideal flow sensor by the correlation flow of that camera's
     rendered frames. Returns the streams plus "truth", "reference" (t, p_ref_tb_w)
     and "target_path" (t, p_wt_w, yaw), and the estimator configuration JSON.
@@ -128,7 +128,7 @@ def render_camera_frames(
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float32]]:
     """The simulated downward camera's frames along the flight sim_json
     describes: (t (n,), frames (n, height, width) in [0, 1]). camera_json is
-    relnav::sim::camera::CameraConfig as JSON, every key optional."""
+    relnav_sim::camera::CameraConfig as JSON, every key optional."""
 
 def simulate_flight_camera(
     sim_json: str, camera_json: str, seed: int

@@ -1,7 +1,7 @@
 """How close to the limit: the posterior Cramér–Rao lower bound (PCRLB) of
 the simulated scenarios, next to relnav's RMSE over seeds.
 
-The bound is computed in Rust (``relnav::crlb``, docs/benchmarks.md):
+The bound is computed in Rust (``relnav_sim::crlb``, docs/benchmarks.md):
 Tichavský et al.'s recursion for nonlinear filtering along the trajectory
 actually flown, with the engine's measurement and motion models, their
 Jacobians at the true states, and the simulation's own noise. No unbiased

@@ -1,9 +1,9 @@
 """``relnav faults``: the robustness study — every fault scenario
-of the engine (``relnav::robustness``), over several seeds, scored against
+of the engine (``relnav_sim::robustness``), over several seeds, scored against
 the clean flight with the same seed.
 
 Each scenario is a simulated 120 s flight with one kind of trouble injected
-by the engine's simulator (``crates/relnav/src/sim/faults.rs``): NLOS
+by the engine's simulator (``crates/relnav-sim/src/faults.rs``): NLOS
 ranges, a blocked responder, per-pair range biases (ignored or estimated
 online), outages of UWB, flow or the rangefinder, bursts of late events.
 The engine runs it (``relnav._core.run_fault_scenario``) and this module
@@ -65,10 +65,10 @@ acts on the σ at every moment, so NEES must be in band throughout."""
 
 SETTLE_S = 5.0
 """Scores start here, s after take-off: the start-up transient is not a fault
-(the engine's tests use the same, ``crates/relnav/tests/robustness.rs``)."""
+(the engine's tests use the same, ``crates/relnav-sim/tests/robustness.rs``)."""
 
 FAULT_START_S = 30.0
-"""Start of the outages and the blockage, s (``relnav::robustness::FAULT_START``)."""
+"""Start of the outages and the blockage, s (``relnav_sim::robustness::FAULT_START``)."""
 
 FAULT_INTERVALS: dict[str, tuple[float, float]] = {
     "blocked-responder": (FAULT_START_S, FAULT_START_S + 5.0),
@@ -76,7 +76,7 @@ FAULT_INTERVALS: dict[str, tuple[float, float]] = {
     "flow-outage-10s": (FAULT_START_S, FAULT_START_S + 10.0),
     "rangefinder-outage-10s": (FAULT_START_S, FAULT_START_S + 10.0),
 }
-"""Scenario -> (start, end) of its fault, s, as ``crates/relnav/src/robustness.rs``
+"""Scenario -> (start, end) of its fault, s, as ``crates/relnav-sim/src/robustness.rs``
 injects it; the other scenarios' faults last the whole flight (NLOS, biases)
 or recur (late bursts every 2 s)."""
 

@@ -5,7 +5,7 @@ model instead of the real errors.
 Each range becomes ``‖p + R_wb a_i − R_wt a_j‖ + o_ij + n + g_ij`` with the
 truth's pose, the rig's calibration (``responders_t``, ``range_offsets``),
 white noise ``n`` ~ N(0, σ_w²) and, per pair, the first-order Gauss–Markov
-error ``g_ij`` of the simulator (``relnav::sim::sensors``: stationary σ_c,
+error ``g_ij`` of the simulator (``relnav_sim::sensors``: stationary σ_c,
 ``g ← φ g + σ_c √(1 − φ²) ν``, ``φ = e^(−Δt/τ)``). Every other stream is
 the recorded one (these logs have no raw IMU to simulate from, and their
 attitude, flow and rangefinder errors are what they are), so the replica

@@ -1,7 +1,7 @@
 """The paper's experiments as simulation scenarios (``relnav simulate``).
 
 Each scenario (``relnav simulate --list``) flies the quadrotor of
-``relnav::sim`` closed loop on relnav's own estimate, as in the paper's
+``relnav_sim`` closed loop on relnav's own estimate, as in the paper's
 feedback-controlled flights, or open loop on truth (``--open-loop``).
 Scenarios of Tables I and II fly the paper's setpoint files, which ship in
 the package (``relnav/data/setpoints``), so a scenario flies the same path
@@ -39,7 +39,7 @@ __all__ = [
 
 SETTLE_S = 5.0
 """Seconds at the start that scoring skips (the estimator's convergence);
-the same as ``relnav::sim::scenarios::SETTLE``."""
+the same as ``relnav_sim::scenarios::SETTLE``."""
 
 _DEFAULT_DATA = Path("..") / "shared" / "data"
 
@@ -139,7 +139,7 @@ def simulate(
             ``"generated"`` flies the generated equivalent.
         duration: cut the flight short, s.
         camera: settings of a simulated downward camera (the keys of
-            ``relnav::sim::camera::CameraConfig``, docs/flow.md; ``{}`` for
+            ``relnav_sim::camera::CameraConfig``, docs/flow.md; ``{}`` for
             the defaults): the flow stream is then the correlation flow of
             its rendered frames, not the ideal flow sensor.
 

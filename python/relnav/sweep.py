@@ -15,7 +15,7 @@ Spec (every key but ``parameters`` optional)::
                            # parameter alone, the others at their baseline
     bound: false           # also the posterior Cramér–Rao bound of each run
     settle: 5              # s at the start not scored
-    simulation: {}         # relnav::sim::SimConfig keys for every run
+    simulation: {}         # relnav_sim::SimConfig keys for every run
     baseline: {}           # one_at_a_time: values of the parameters held
     parameters:
       antenna_square: [0.3, 0.55, 0.8]   # m, side of the MAV's antenna square
@@ -50,9 +50,9 @@ from relnav.safeio import save_figure, write_text
 __all__ = ["PARAMETERS", "SweepSpec", "load_spec", "register", "run_sweep", "runs_of"]
 
 PAPER_UWB_CYCLE = 0.116
-"""s, the paper's ranging cycle (``relnav::sim::PAPER_UWB_CYCLE``)."""
+"""s, the paper's ranging cycle (``relnav_sim::PAPER_UWB_CYCLE``)."""
 PAPER_UWB_STEP = 0.025
-"""s, between the four steps of a cycle (``relnav::sim::PAPER_UWB_STEP_SPACING``)."""
+"""s, between the four steps of a cycle (``relnav_sim::PAPER_UWB_STEP_SPACING``)."""
 RESPONDER_HEIGHT = 1.75
 """m, height of the responders on the target (the simulation's default)."""
 

@@ -6,7 +6,7 @@
 //! them, then sorted and run by `batch::run` exactly as `run_batch` does.
 //! Prints one JSON line: events, estimate rows, best seconds of `REPEATS`.
 //!
-//! `cargo run --release -p relnav --example batch_throughput -- [SECONDS] [SEED] [REPEATS]`
+//! `cargo run --release -p relnav-sim --example batch_throughput -- [SECONDS] [SEED] [REPEATS]`
 use std::time::Instant;
 
 use relnav::batch;

@@ -1,5 +1,5 @@
 //! Simulates the default flight, runs the estimator, prints its scores.
-//! `cargo run --release -p relnav --example sim_flight -- [SEED]`
+//! `cargo run --release -p relnav-sim --example sim_flight -- [SEED]`
 use relnav::{batch, metrics};
 use relnav_sim::synthetic;
 use relnav_sim::{simulate, SimConfig};

@@ -1,6 +1,6 @@
 //! Events per second of the engine on the paper's sensor mix over a long
 //! simulated flight, for profiling and for the README's one-hour figure.
-//! `cargo run --release -p relnav --example throughput -- [SECONDS]`
+//! `cargo run --release -p relnav-sim --example throughput -- [SECONDS]`
 use std::time::Instant;
 
 use relnav::fusion::Engine;

@@ -580,7 +580,7 @@ fn a_flight_with_rendered_frames_is_as_accurate_as_with_ideal_flow() {
 
 /// The full-size run, about a minute: the default 60 s flight with the
 /// default 320 × 240 camera.
-/// `cargo test --release -p relnav --test flow -- --ignored --nocapture`
+/// `cargo test --release -p relnav-sim --test flow -- --ignored --nocapture`
 #[test]
 #[ignore = "a minute of rendering; run with --ignored"]
 fn full_size_flight_with_rendered_frames() {

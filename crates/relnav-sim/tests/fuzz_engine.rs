@@ -4,7 +4,7 @@
 //! and its estimate stays finite.
 //!
 //! The suite runs a short campaign; a longer one:
-//! `PROPTEST_CASES=5000 cargo test --release -p relnav --test fuzz_engine`
+//! `PROPTEST_CASES=5000 cargo test --release -p relnav-sim --test fuzz_engine`
 
 use nalgebra::Vector3;
 use proptest::prelude::*;
