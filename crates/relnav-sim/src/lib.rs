@@ -7,7 +7,7 @@
 //! rows have exactly the columns of the log format (docs/log-format.md); the front end
 //! writes them out as a log folder.
 //!
-//! Conventions are the crate's: `w` world z-up, `b` body x-forward y-left
+//! Conventions are the estimator's (`relnav`): `w` world z-up, `b` body x-forward y-left
 //! z-up, `t` target; quaternions Hamilton, logged w-first; `g_w = [0, 0,
 //! −9.81]`; the accelerometer reads `f_b = R_wbᵀ (a_w − g_w)`.
 //!
@@ -21,22 +21,25 @@
 //! assert_eq!(log, simulate(&config, 7)); // deterministic per seed
 //! ```
 //!
-//! Layers, lowest first; each module uses only modules of lower layers (and
-//! the estimator crates `relnav` and `relnav_flow`):
+//! Layers, lowest first. In this order each module uses only modules
+//! before it (and the crates `relnav` and `relnav_flow`), so the simulator
+//! has no cycles:
 //!
 //! 1. motion and radio: [`ranging`] (two-way ranging, eq. (6)),
-//!    `trajectory` (the true motion), [`target`], [`quadrotor`],
-//!    [`controller`];
+//!    `trajectory` (the true motion and its configuration), [`target`],
+//!    [`quadrotor`], [`controller`];
 //! 2. the flight's description: `config` ([`SimConfig`]);
-//! 3. sensors: `sensors` (each stream as a function of the true state);
+//! 3. sensors: `sensors` (each stream a function of the true state);
 //! 4. the log: `simulate` ([`SimLog`], [`simulate`]);
-//! 5. the camera and the streaming sensor suite: [`camera`] (rendered
+//! 5. the camera, then the streaming sensor suite: [`camera`] (rendered
 //!    images through the correlation flow), [`streaming`];
-//! 6. from a log to the estimator: [`faults`] (injected faults on events),
-//!    [`synthetic`] (a log's events and the matching engine configuration);
-//! 7. experiments: [`flight`] (closed loop: controller flying on the
-//!    estimate), [`crlb`] (the Cramér-Rao bound), [`scenarios`] (the named
-//!    test flights), [`robustness`] (fault scenarios scored).
+//! 6. from a log to the estimator: [`faults`] (faults injected into
+//!    events), [`synthetic`] (a log's events and the matching engine
+//!    configuration);
+//! 7. experiments: [`flight`] (closed loop, the controller flying on the
+//!    estimate), [`crlb`] (the Cramér–Rao bound), [`scenarios`] (the named
+//!    flights of the paper's experiments), [`robustness`] (the fault
+//!    scenarios, run and scored).
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
