@@ -35,7 +35,7 @@ def main() -> None:
 
     rust = json.loads(
         subprocess.run(
-            ["cargo", "run", "--release", "-q", "-p", "relnav", "--example", "batch_throughput",
+            ["cargo", "run", "--release", "-q", "-p", "relnav-sim", "--example", "batch_throughput",
              "--", f"{args.duration:g}", str(args.seed), str(args.repeats)],
             check=True, capture_output=True, text=True,
         ).stdout.strip().splitlines()[-1]
