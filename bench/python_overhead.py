@@ -4,7 +4,7 @@
 The log is the paper's default flight (every sensor) of ``--duration``
 seconds with noise ``--seed``: Python gets it from
 ``relnav._core.simulate_flight``, the Rust example
-``crates/relnav/examples/batch_throughput.rs`` simulates it itself (the
+``crates/relnav-sim/examples/batch_throughput.rs`` simulates it itself (the
 simulation is deterministic per seed, so the two logs are identical; the
 event and row counts printed by both confirm it). Both time the best of
 ``--repeats`` runs. Python's time includes everything a caller pays: the
@@ -35,7 +35,7 @@ def main() -> None:
 
     rust = json.loads(
         subprocess.run(
-            ["cargo", "run", "--release", "-q", "-p", "relnav", "--example", "batch_throughput",
+            ["cargo", "run", "--release", "-q", "-p", "relnav-sim", "--example", "batch_throughput",
              "--", f"{args.duration:g}", str(args.seed), str(args.repeats)],
             check=True, capture_output=True, text=True,
         ).stdout.strip().splitlines()[-1]

@@ -17,6 +17,14 @@
 //! within its lag window, sorts them, and fuses each at its own timestamp
 //! through the error-state EKF of [`filter`] with the measurement models of
 //! [`models`].
+//!
+//! `no_std`: with its default `std` feature off, the crate needs only
+//! `core` and `alloc` (float maths from libm), for a flight computer's
+//! firmware. Its code uses `core::`/`alloc::` paths throughout; a module
+//! calling float methods imports `num_traits::Float` when `std` is off.
+//! The one difference is where the χ² gate thresholds come from
+//! ([`gating::chi2_threshold`]).
+#![cfg_attr(not(feature = "std"), no_std)]
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
@@ -24,24 +32,18 @@ extern crate alloc;
 
 pub mod batch;
 pub mod config;
-pub mod crlb;
 pub mod event;
 pub mod filter;
-pub mod flow;
 pub mod fusion;
 pub mod gating;
 pub mod init;
 pub mod math;
 pub mod metrics;
 pub mod models;
-pub mod ranging;
 pub mod rig;
-pub mod robustness;
-pub mod sim;
 pub mod smoother;
 pub mod state;
 pub mod state_helper;
-pub mod synthetic;
 
 pub use config::{Config, ConfigError};
 pub use event::{Event, Measurement, Sensor};

@@ -7,6 +7,8 @@ use crate::config::FlowModel;
 use crate::event::Sensor;
 use crate::gating::chi2_threshold;
 use crate::state_helper::StateHelper;
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 /// Span of one window of the fault monitor, s.
 pub const MONITOR_WINDOW: f64 = 2.0;
