@@ -286,39 +286,30 @@ def test_an_icra2018_manifest_loads_or_is_a_relnav_error(content: bytes) -> None
 START_FLOORS: dict = {}
 
 
-def _leaf_strategy(at: tuple[str, ...], spec: object) -> st.SearchStrategy | None:
-    kind = type(spec).__name__
-    if kind == "_Bool":
+def _leaf_strategy(key: dict) -> st.SearchStrategy | None:
+    """Values of one schema key (relnav.config.schema()) the check passes."""
+    at = tuple(key["key"].split("."))
+    if key["type"] == "bool":
         return st.booleans()
-    if kind == "_Choice":
-        return st.sampled_from(spec.options)
-    if kind != "_Number":
+    if key["type"] == "choice":
+        return st.sampled_from(key["choices"])
+    if key["type"] == "count":
+        return st.integers(int(key["min"]), int(key["max"]))
+    if key["type"] != "number":
         return None  # antenna lists and matrices: the log's rig keeps its own
-    low = START_FLOORS.get(at, spec.low if spec.low is not None else -1e9)
-    high = spec.high if spec.high is not None else 1e9
+    low_open = key["min_exclusive"] and at not in START_FLOORS
+    low = START_FLOORS.get(at, key["min"] if key["min"] is not None else -1e9)
+    high = key["max"] if key["max"] is not None else 1e9
     extremes = [value for value in (low, high, 1e-300, 1e-9, 1e300) if low <= value <= high]
-    if spec.low_open and low in extremes and at not in START_FLOORS:
+    if low_open and low in extremes:
         extremes.remove(low)
-    return st.one_of(
-        st.sampled_from(extremes),
-        st.floats(low, high, exclude_min=spec.low_open and at not in START_FLOORS),
-    )
-
-
-def _leaves(schema: dict, at: tuple[str, ...] = ()) -> list[tuple[tuple[str, ...], object]]:
-    out = []
-    for key, spec in schema.items():
-        if isinstance(spec, dict):
-            out.extend(_leaves(spec, (*at, key)))
-        else:
-            out.append(((*at, key), spec))
-    return out
+    return st.one_of(st.sampled_from(extremes), st.floats(low, high, exclude_min=low_open))
 
 
 LEAVES = [
-    (at, strategy)
-    for at, spec in _leaves(_config.ENGINE_KEYS)
-    if (strategy := _leaf_strategy(at, spec)) is not None
+    (tuple(key["key"].split(".")), strategy)
+    for key in _config.schema()
+    if (strategy := _leaf_strategy(key)) is not None
 ]
 
 

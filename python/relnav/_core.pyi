@@ -166,3 +166,14 @@ def flight_position_bound(
 
 def live_main(args: list[str]) -> int:
     """Run the relnav-live command line (program name first); returns the exit status."""
+
+def config_schema() -> str:
+    """The configuration schema (crates/relnav/src/config.rs) as a JSON list:
+    one object per key with ``key``, ``section``, ``name``, ``type``,
+    ``default`` (null when required), ``required``, ``unit``, ``min``,
+    ``min_exclusive``, ``max``, ``choices`` and ``description``."""
+
+def check_config(config_json: str) -> tuple[str, str] | None:
+    """The engine's one check of a configuration (serde and
+    ``Config::validate``): None when it is accepted, else ``(key path,
+    problem)``, e.g. ``("noise.uwb_range", "must be > 0, got -1")``."""

@@ -8,13 +8,14 @@ of docs/engine-api.md. This module builds it:
    file the user has to fix;
 2. deep-merge the override onto the rig (mappings merge key by key, anything
    else — numbers, lists, strings — is replaced whole);
-3. check that only the engine's keys appear and that each value has the
-   documented type (numbers are finite numbers, antenna lists are lists of
-   3-vectors in metres, choices are one of their options);
+3. check it with the engine's own check (``relnav._core.check_config``:
+   the schema of crates/relnav/src/config.rs, exported as :func:`schema`),
+   which names the first offending key path; the path is located in the
+   file, and line, the value came from;
 4. choose ``motion_model: kinematic`` when the key is absent and the log has
    no ``imu.csv`` (with no raw IMU the engine cannot run its strapdown
    prediction);
-5. serialise to JSON with every number as a float.
+5. serialise to JSON.
 
 Frames and units are those of the log format (docs/log-format.md): ``requesters_b`` in the MAV body
 frame (x forward, y left, z up), ``responders_t`` in the target frame,
@@ -23,6 +24,7 @@ frame (x forward, y left, z up), ``responders_t`` in the target frame,
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -36,13 +38,13 @@ import yaml
 from relnav.errors import RelnavError
 
 __all__ = [
-    "ENGINE_KEYS",
     "YamlFile",
     "engine_config",
     "load_rig",
     "load_yaml",
     "merge",
     "parse_yaml",
+    "schema",
     "to_json",
     "validate",
 ]
@@ -56,16 +58,8 @@ Location = tuple[str, Optional[int]]
 
 
 # --------------------------------------------------------------------------
-# What a value may be. Each spec turns a YAML value into the engine's value
-# or raises _Invalid with the problem (the caller adds file, line and key).
+# The schema: defined once, in the engine (crates/relnav/src/config.rs)
 # --------------------------------------------------------------------------
-
-
-class _Invalid(Exception):
-    def __init__(self, problem: str, at: KeyPath = ()) -> None:
-        super().__init__(problem)
-        self.problem = problem
-        self.at = at  # key path below the value being checked
 
 
 def _describe(value: Any) -> str:
@@ -82,230 +76,49 @@ def _describe(value: Any) -> str:
     return repr(value)
 
 
-def _as_number(value: Any) -> float:
-    # bool is an int in Python; YAML's true/yes must not pass as 1.
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _Invalid(f"expected a number, got {_describe(value)}")
-    try:
-        number = float(value)
-    except OverflowError:  # an integer beyond the float range
-        raise _Invalid("expected a finite number, got an integer beyond the float range") from None
-    if not math.isfinite(number):
-        raise _Invalid(f"expected a finite number, got {value!r}")
-    return number
+@functools.lru_cache(maxsize=1)
+def schema() -> tuple[dict[str, Any], ...]:
+    """The engine's configuration keys, in the order of the documentation.
+
+    One dict per key (``relnav._core.config_schema()``): ``key`` (dotted
+    path), ``section``, ``name``, ``type`` (``number``, ``count``, ``bool``,
+    ``choice``, ``vector3``, ``antennas``, ``pair_matrix``), ``default``
+    (None for a required key), ``required``, ``unit``, ``min``,
+    ``min_exclusive``, ``max``, ``choices`` and a one-line ``description``.
+    """
+    from relnav.native import core
+
+    return tuple(json.loads(core().config_schema()))
 
 
-@dataclass(frozen=True)
-class _Number:
-    low: float | None = None
-    low_open: bool = False  # True: value must be > low, else >= low
-    high: float | None = None
-    unit: str = ""
-
-    def check(self, value: Any) -> float:
-        number = _as_number(value)
-        if self.low is not None:
-            too_low = number <= self.low if self.low_open else number < self.low
-            if too_low:
-                op = ">" if self.low_open else ">="
-                raise _Invalid(f"must be {op} {self.low:g}, got {number:g}")
-        if self.high is not None and number > self.high:
-            raise _Invalid(f"must be <= {self.high:g}, got {number:g}")
-        return number
+_PATH_STEP = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
 
 
-@dataclass(frozen=True)
-class _Count:
-    """A whole number in [low, high]."""
-
-    low: int
-    high: int
-
-    def check(self, value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise _Invalid(f"expected a whole number, got {_describe(value)}")
-        if not self.low <= value <= self.high:
-            raise _Invalid(f"must be in [{self.low}, {self.high}], got {value}")
-        return value
+def _key_path(text: str) -> KeyPath:
+    """``"responders_t[0][2]"`` -> ``("responders_t", 0, 2)``."""
+    if text in ("", "(top level)"):
+        return ()
+    return tuple(name if name else int(index) for name, index in _PATH_STEP.findall(text))
 
 
-@dataclass(frozen=True)
-class _Bool:
-    def check(self, value: Any) -> bool:
-        if not isinstance(value, bool):
-            raise _Invalid(f"expected true or false, got {_describe(value)}")
-        return value
-
-
-@dataclass(frozen=True)
-class _Choice:
-    options: tuple[str, ...]
-
-    def check(self, value: Any) -> str:
-        if value not in self.options:
-            wanted = " or ".join(self.options)
-            raise _Invalid(f"expected {wanted}, got {_describe(value)}")
-        return value
-
-
-def _vector3(value: Any) -> list[float]:
-    if not isinstance(value, list) or len(value) != 3:
-        raise _Invalid(f"expected a 3-vector [x, y, z], got {_describe(value)}")
-    out = []
-    for index, item in enumerate(value):
-        try:
-            out.append(_as_number(item))
-        except _Invalid as exc:
-            raise _Invalid(exc.problem, (index,)) from None
-    return out
-
-
-@dataclass(frozen=True)
-class _Vector3:
-    nonzero: bool = False
-
-    def check(self, value: Any) -> list[float]:
-        vector = _vector3(value)
-        if self.nonzero and not any(vector):
-            raise _Invalid("must not be the zero vector")
-        return vector
-
-
-DUPLICATE_ANTENNA_M = 1e-3
-"""Two antennas of one list closer than this, m, are the same antenna listed twice."""
-
-
-@dataclass(frozen=True)
-class _Vector3List:
-    def check(self, value: Any) -> list[list[float]]:
-        if not isinstance(value, list) or not value:
-            raise _Invalid(
-                f"expected a non-empty list of [x, y, z] in metres, got {_describe(value)}"
-            )
-        if len(value) > 256:
-            raise _Invalid(f"expected at most 256 antennas, got {len(value)}")
-        out = []
-        for index, item in enumerate(value):
-            try:
-                out.append(_vector3(item))
-            except _Invalid as exc:
-                raise _Invalid(exc.problem, (index, *exc.at)) from None
-            for other, earlier in enumerate(out[:-1]):
-                if math.dist(earlier, out[-1]) < DUPLICATE_ANTENNA_M:
-                    raise _Invalid(
-                        f"the same antenna as [{other}] ([{', '.join(f'{c:g}' for c in earlier)}]): "
-                        "an antenna "
-                        "listed twice makes every range of one of them look wrong",
-                        (index,),
-                    )
-        return out
-
-
-@dataclass(frozen=True)
-class _Matrix:
-    """A list of rows of numbers; the shape is checked against the rig later."""
-
-    def check(self, value: Any) -> list[list[float]]:
-        if not isinstance(value, list):
-            raise _Invalid(f"expected a list of rows of numbers, got {_describe(value)}")
-        rows = []
-        for i, row in enumerate(value):
-            if not isinstance(row, list):
-                raise _Invalid(f"expected a row of numbers, got {_describe(row)}", (i,))
-            numbers = []
-            for j, item in enumerate(row):
-                try:
-                    numbers.append(_as_number(item))
-                except _Invalid as exc:
-                    raise _Invalid(exc.problem, (i, j)) from None
-            rows.append(numbers)
-        return rows
-
-
-# Ranges as the engine checks them (crates/relnav/src/config.rs), so that a
-# bad value is reported here, at its file and line, before the engine sees it.
-_NONNEG = _Number(low=0.0)
-_POSITIVE = _Number(low=0.0, low_open=True)
-_PROBABILITY = _Number(low=0.0, low_open=True, high=1.0)
-
-# The engine's keys, exactly as docs/engine-api.md lists them. A nested dict
-# is a mapping of sub-keys; every other value is a spec.
-ENGINE_KEYS: dict[str, Any] = {
-    "requesters_b": _Vector3List(),
-    "responders_t": _Vector3List(),
-    "target_height": _Number(),
-    "mag_field_w": _Vector3(nonzero=True),
-    "range_offsets": _Matrix(),
-    "flow_scale": _POSITIVE,
-    "motion_model": _Choice(("inertial", "kinematic")),
-    "noise": {
-        name: _POSITIVE
-        for name in (
-            "uwb_range",
-            "flow",
-            "rangefinder",
-            "baro",
-            "mag",
-            "attitude_roll_pitch",
-            "attitude_yaw",
-            "gyro",
-            "accel",
-            "gyro_bias_rw",
-            "accel_bias_rw",
-            "target_accel",
-            "kinematic_accel",
-            "kinematic_attitude",
-            "baro_offset_rw",
-            "range_bias_rw",
-            "yaw_offset_rw",
-            "target_velocity_rw",
-            "tdoa",
-        )
-    }
-    | {
-        "uwb_range_correlated": _NONNEG,
-        "uwb_range_correlation_time": _POSITIVE,
-    },
-    "filter": {
-        "lag": _NONNEG,
-        "output_rate": _Number(low=0.0, low_open=True, high=1000.0, unit="Hz"),
-        "gate": {
-            name: _PROBABILITY
-            for name in ("uwb", "flow", "rangefinder", "baro", "mag", "attitude", "tdoa")
-        },
-        "estimate_range_bias": _Bool(),
-        "estimate_target_velocity": _Bool(),
-        "flow_model": _Choice(("full", "augmented")),
-        "flow_min_quality": _Number(),
-        "flow_min_height": _Number(),
-        "rangefinder_max_tilt": _POSITIVE,
-        "rangefinder_max_range": _POSITIVE,
-        "target_extrapolate": _Bool(),
-        "robust": _Choice(("none", "huber", "geman_mcclure", "cauchy")),
-        "robust_threshold": _POSITIVE,
-        "restart_after": _Count(0, 64),
-        "tdoa_robust": _Choice(("none", "huber", "geman_mcclure", "cauchy")),
-        "tdoa_robust_threshold": _POSITIVE,
-        "estimate_tdoa_offsets": _Bool(),
-    },
-    "initial": {
-        # the last four are the engine's (config.rs), not yet in engine-api.md
-        name: _POSITIVE
-        for name in (
-            "position_sigma",
-            "velocity_sigma",
-            "attitude_sigma",
-            "yaw_sigma",
-            "gyro_bias_sigma",
-            "accel_bias_sigma",
-            "range_bias_sigma",
-            "target_velocity_sigma",
-        )
-    },
-}
-"""Schema of the engine configuration (docs/engine-api.md)."""
-
-_REQUIRED = ("requesters_b", "responders_t")
+def _non_finite(value: Any, at: KeyPath) -> tuple[KeyPath, str] | None:
+    """The first number JSON cannot carry (NaN, infinity, an integer beyond
+    the float range), which the engine therefore never gets to see."""
+    if isinstance(value, Mapping):
+        items: Any = value.items()
+    elif isinstance(value, list):
+        items = enumerate(value)
+    elif isinstance(value, float) and not math.isfinite(value):
+        return at, f"expected a finite number, got {value!r}"
+    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > 2**1023:
+        return at, "expected a finite number, got an integer beyond the float range"
+    else:
+        return None
+    for key, item in items:
+        found = _non_finite(item, (*at, key))
+        if found:
+            return found
+    return None
 
 
 # --------------------------------------------------------------------------
@@ -582,9 +395,12 @@ def validate(
     sources: Mapping[KeyPath, Location] | None = None,
     *,
     default_path: str = "<config>",
-    require_antennas: bool = True,
 ) -> dict[str, Any]:
-    """Check an engine configuration and return it with numbers as floats.
+    """Check an engine configuration with the engine's own check.
+
+    The engine (serde and ``Config::validate``, from the schema in
+    crates/relnav/src/config.rs) names the first offending key path; this
+    function only locates that path in the files it came from.
 
     Args:
         config: the (merged) configuration.
@@ -592,8 +408,10 @@ def validate(
             from it are reported at their nearest located parent, else at
             ``default_path``.
         default_path: the file named when nothing better is known.
-        require_antennas: whether ``requesters_b`` and ``responders_t`` must
-            be present (they must, in the configuration the engine gets).
+
+    Returns:
+        The configuration without the front end's own keys (``camera``),
+        numbers as floats.
 
     Raises:
         RelnavError: ``FILE:LINE: key: problem`` for an unknown key, a value
@@ -601,9 +419,6 @@ def validate(
             or a ``range_offsets`` whose shape is not requesters x responders.
     """
     sources = sources or {}
-    # Keys of the rig file that belong to the front end, not the engine:
-    # checked where they are used (camera: relnav flow, docs/flow.md).
-    config = {key: value for key, value in config.items() if key not in FRONT_END_KEYS}
 
     def fail(at: KeyPath, problem: str) -> RelnavError:
         for depth in range(len(at), 0, -1):
@@ -614,44 +429,42 @@ def validate(
             path, line = default_path, None
         return RelnavError(f"{_key_name(at)}: {problem}", path, line)
 
-    def check(schema: dict[str, Any], value: Any, at: KeyPath) -> dict[str, Any]:
-        if not isinstance(value, Mapping):
-            raise fail(at, f"expected a mapping of keys, got {_describe(value)}")
-        out: dict[str, Any] = {}
-        for key, item in value.items():
-            here = (*at, key)
-            if key not in schema:
-                known = ", ".join(schema)
-                raise fail(here, f"unknown key (known here: {known})")
-            spec = schema[key]
-            if isinstance(spec, dict):
-                out[key] = check(spec, item, here)
-            else:
-                try:
-                    out[key] = spec.check(item)
-                except _Invalid as exc:
-                    raise fail((*here, *exc.at), exc.problem) from None
-        return out
+    if not isinstance(config, Mapping):
+        raise fail((), f"expected a mapping of keys, got {_describe(config)}")
+    # Keys of the rig file that belong to the front end, not the engine:
+    # checked where they are used (camera: relnav flow, docs/flow.md).
+    checked = {key: value for key, value in config.items() if key not in FRONT_END_KEYS}
+    found = _non_finite(checked, ())
+    if found:
+        raise fail(*found)
+    from relnav.native import core
 
-    checked = check(ENGINE_KEYS, config, ())
-    if require_antennas:
-        for key in _REQUIRED:
-            if key not in checked:
-                raise fail((key,), "missing (a list of [x, y, z] antenna positions, m)")
-    # An empty list means "all zero", as when the key is absent (the engine's rule).
-    if checked.get("range_offsets") and all(key in checked for key in _REQUIRED):
-        rows = checked["range_offsets"]
-        n_req, n_resp = len(checked["requesters_b"]), len(checked["responders_t"])
-        if len(rows) != n_req or any(len(row) != n_resp for row in rows):
-            shape = f"{len(rows)} rows of " + "/".join(
-                sorted({str(len(row)) for row in rows}) or ["0"]
-            )
-            raise fail(
-                ("range_offsets",),
-                f"expected {n_req} rows (requesters_b) of {n_resp} numbers "
-                f"(responders_t), got {shape}",
-            )
-    return checked
+    problem = core().check_config(to_json(checked))
+    if problem is not None:
+        key, text = problem
+        raise fail(_key_path(key), text)
+    return _as_floats(checked)
+
+
+def _as_floats(config: Mapping[str, Any], section: str = "") -> dict[str, Any]:
+    """``config`` with every value of a number-valued key (by the schema's
+    types) as a float, so the JSON written carries ``1.0`` for YAML's ``1``."""
+    kinds = {key["key"]: key["type"] for key in schema()}
+    out: dict[str, Any] = {}
+    for name, value in config.items():
+        path = f"{section}.{name}" if section else name
+        kind = kinds.get(path)
+        if isinstance(value, Mapping):
+            out[name] = _as_floats(value, path)
+        elif kind == "number":
+            out[name] = float(value)
+        elif kind == "vector3":
+            out[name] = [float(c) for c in value]
+        elif kind in ("antennas", "pair_matrix"):
+            out[name] = [[float(c) for c in row] for row in value]
+        else:
+            out[name] = value
+    return out
 
 
 # --------------------------------------------------------------------------
@@ -666,7 +479,7 @@ _EMPTY_OVERRIDE = (
 
 
 def load_rig(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read and check a log's ``rig.yaml``; numbers come back as floats.
+    """Read and check a log's ``rig.yaml``.
 
     Raises:
         RelnavError: see :func:`load_yaml` and :func:`validate`.

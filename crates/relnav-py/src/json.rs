@@ -31,11 +31,8 @@ pub(crate) fn parse<T: DeserializeOwned>(what: &str, json: &str) -> PyResult<T> 
 
 /// The estimator's configuration, parsed and validated (`config: ...`).
 pub(crate) fn parse_config(config_json: &str) -> PyResult<Config> {
-    let config: Config = parse("config", config_json)?;
-    config
-        .validate()
-        .map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
-    Ok(config)
+    crate::schema::check(config_json)
+        .map_err(|(key, problem)| PyValueError::new_err(format!("config: {key}: {problem}")))
 }
 
 /// A simulation configuration, parsed and validated (`simulation: ...`).

@@ -8,6 +8,7 @@ mod csv;
 mod flow;
 mod json;
 mod live; // relnav live: the relnav-live crate's command line
+mod schema; // the configuration schema and its one check
 mod sweep; // Monte Carlo runs and the Cramér–Rao bound
 
 use std::collections::HashMap;
@@ -490,5 +491,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     flow::register(m)?;
     sweep::register(m)?;
     live::register(m)?;
+    schema::register(m)?;
     Ok(())
 }

@@ -40,6 +40,19 @@ pub enum MotionModel {
     Kinematic,
 }
 
+impl MotionModel {
+    /// The configuration's spellings, in declaration order.
+    pub const NAMES: &'static [&'static str] = &["inertial", "kinematic"];
+
+    /// This model's spelling in the configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Inertial => "inertial",
+            Self::Kinematic => "kinematic",
+        }
+    }
+}
+
 /// How optical flow is fused.
 #[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
@@ -50,6 +63,19 @@ pub enum FlowModel {
     /// The paper's Algorithm 1 lines 12–14: flow turned into a 3D velocity
     /// with the estimate's own vertical component, fused as a velocity.
     Augmented,
+}
+
+impl FlowModel {
+    /// The configuration's spellings, in declaration order.
+    pub const NAMES: &'static [&'static str] = &["full", "augmented"];
+
+    /// This model's spelling in the configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Full => "full",
+            Self::Augmented => "augmented",
+        }
+    }
 }
 
 /// The robust loss of the UWB update.
@@ -67,6 +93,21 @@ pub enum RobustKind {
     /// redescending more gently than Geman–McClure; the loss of a noise
     /// whose tails are heavy at every scale.
     Cauchy,
+}
+
+impl RobustKind {
+    /// The configuration's spellings, in declaration order.
+    pub const NAMES: &'static [&'static str] = &["none", "huber", "geman_mcclure", "cauchy"];
+
+    /// This loss's spelling in the configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Huber => "huber",
+            Self::GemanMcclure => "geman_mcclure",
+            Self::Cauchy => "cauchy",
+        }
+    }
 }
 
 /// The whole configuration.
@@ -341,23 +382,693 @@ fn error(key: &str, problem: impl Into<String>) -> ConfigError {
     }
 }
 
-fn check_positive(key: &str, value: f64) -> Result<(), ConfigError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(error(
-            key,
-            format!("must be a positive number, got {value}"),
-        ))
+// ---------------------------------------------------------------------------
+// The schema: every key once, with what it holds, its unit and its meaning.
+// Defaults are the `Default` impls above, read through each key's getter;
+// the front end's checks, the docs' key tables and the error messages all
+// come from this table.
+// ---------------------------------------------------------------------------
+
+/// The numbers a [`Kind::Number`] key accepts (always finite).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    /// Lower bound, if any.
+    pub min: Option<f64>,
+    /// Whether the lower bound itself is excluded (`> min` rather than `>= min`).
+    pub min_exclusive: bool,
+    /// Upper bound (inclusive), if any.
+    pub max: Option<f64>,
+}
+
+/// Any finite number.
+pub const ANY: Bounds = Bounds {
+    min: None,
+    min_exclusive: false,
+    max: None,
+};
+/// A number > 0.
+pub const POSITIVE: Bounds = Bounds {
+    min: Some(0.0),
+    min_exclusive: true,
+    max: None,
+};
+/// A number >= 0.
+pub const NON_NEGATIVE: Bounds = Bounds {
+    min: Some(0.0),
+    min_exclusive: false,
+    max: None,
+};
+/// A probability in (0, 1].
+pub const PROBABILITY: Bounds = Bounds {
+    min: Some(0.0),
+    min_exclusive: true,
+    max: Some(1.0),
+};
+
+/// Most antennas in one list.
+pub const MAX_ANTENNAS: usize = 256;
+/// Two antennas of one list closer than this, m, are the same antenna
+/// listed twice.
+pub const DUPLICATE_ANTENNA_M: f64 = 1e-3;
+/// The ranges `filter.restart_after` counts over.
+pub const RESTART_WINDOW: u32 = 64;
+
+/// What a key holds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Kind {
+    /// A finite number within bounds.
+    Number(Bounds),
+    /// A whole number in `[0, max]`.
+    Count {
+        /// Largest value.
+        max: u32,
+    },
+    /// `true` or `false`.
+    Bool,
+    /// One of these words.
+    Choice(&'static [&'static str]),
+    /// A non-zero 3-vector `[x, y, z]`.
+    Vector3,
+    /// A non-empty list of distinct 3-vectors (antenna positions).
+    Antennas,
+    /// One row per requester of one number per responder; empty = all zero.
+    PairMatrix,
+}
+
+impl Kind {
+    /// The schema's name of the type (`number`, `count`, ...).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Kind::Number(_) => "number",
+            Kind::Count { .. } => "count",
+            Kind::Bool => "bool",
+            Kind::Choice(_) => "choice",
+            Kind::Vector3 => "vector3",
+            Kind::Antennas => "antennas",
+            Kind::PairMatrix => "pair_matrix",
+        }
+    }
+
+    /// What a value of this kind looks like, for "expected ..., got ...".
+    pub fn expected(&self) -> String {
+        match self {
+            Kind::Number(_) => "a number".to_string(),
+            Kind::Count { .. } => "a whole number".to_string(),
+            Kind::Bool => "true or false".to_string(),
+            Kind::Choice(options) => options.join(" or "),
+            Kind::Vector3 => "a 3-vector [x, y, z]".to_string(),
+            Kind::Antennas => "a non-empty list of [x, y, z] in metres".to_string(),
+            Kind::PairMatrix => "a list of rows of numbers".to_string(),
+        }
     }
 }
 
-fn check_probability(key: &str, value: f64) -> Result<(), ConfigError> {
-    if value > 0.0 && value <= 1.0 {
-        Ok(())
-    } else {
-        Err(error(key, format!("must be in (0, 1], got {value}")))
+/// A key's value in a configuration.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    /// [`Kind::Number`].
+    Number(f64),
+    /// [`Kind::Count`].
+    Count(u32),
+    /// [`Kind::Bool`].
+    Bool(bool),
+    /// [`Kind::Choice`].
+    Choice(&'static str),
+    /// [`Kind::Vector3`].
+    Vector3([f64; 3]),
+    /// [`Kind::Antennas`].
+    Antennas(Vec<[f64; 3]>),
+    /// [`Kind::PairMatrix`].
+    PairMatrix(Vec<Vec<f64>>),
+}
+
+/// One key of the configuration.
+#[derive(Clone, Copy, Debug)]
+pub struct Key {
+    /// Dotted path, e.g. `noise.uwb_range`.
+    pub path: &'static str,
+    /// What it holds and the values it accepts.
+    pub kind: Kind,
+    /// Unit (empty when it has none).
+    pub unit: &'static str,
+    /// Whether the key must be given (it has no default).
+    pub required: bool,
+    /// One line on what it means.
+    pub description: &'static str,
+    /// Reads the key's value.
+    pub get: fn(&Config) -> Value,
+}
+
+impl Key {
+    /// The mapping the key sits in (`""` at the top level, else e.g.
+    /// `filter.gate`).
+    pub fn section(&self) -> &'static str {
+        self.path
+            .rsplit_once('.')
+            .map_or("", |(section, _)| section)
     }
+
+    /// The key's name within its section.
+    pub fn name(&self) -> &'static str {
+        self.path
+            .rsplit_once('.')
+            .map_or(self.path, |(_, name)| name)
+    }
+
+    /// The value the key takes when absent (the `Default` impls').
+    pub fn default_value(&self) -> Value {
+        (self.get)(&Config::with_antennas(Vec::new(), Vec::new()))
+    }
+
+    /// Checks this key's value in `config` against its kind.
+    pub fn check(&self, config: &Config) -> Result<(), ConfigError> {
+        let path = self.path;
+        match ((self.get)(config), self.kind) {
+            (Value::Number(value), Kind::Number(bounds)) => check_number(path, value, bounds),
+            (Value::Count(value), Kind::Count { max }) if value > max => {
+                Err(error(path, format!("must be in [0, {max}], got {value}")))
+            }
+            (Value::Vector3(v), Kind::Vector3) => {
+                if !v.iter().all(|c| c.is_finite()) {
+                    Err(error(path, "expected a finite number in every component"))
+                } else if nalgebra::Vector3::from(v).norm() < 1e-9 {
+                    Err(error(path, "must not be the zero vector"))
+                } else {
+                    Ok(())
+                }
+            }
+            (Value::Antennas(list), Kind::Antennas) => check_antennas(path, &list),
+            (Value::PairMatrix(rows), Kind::PairMatrix) => {
+                for (i, row) in rows.iter().enumerate() {
+                    for (j, value) in row.iter().enumerate() {
+                        check_number(&format!("{path}[{i}][{j}]"), *value, ANY)?;
+                    }
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// `%g`-like: a number as a person writes it (`-1`, `1.5`, `1e-5`).
+fn show(value: f64) -> String {
+    let magnitude = value.abs();
+    if value != 0.0 && value.is_finite() && !(1e-4..1e16).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
+}
+
+fn check_number(key: &str, value: f64, bounds: Bounds) -> Result<(), ConfigError> {
+    if !value.is_finite() {
+        return Err(error(key, format!("expected a finite number, got {value}")));
+    }
+    if let Some(min) = bounds.min {
+        let (low, op) = if bounds.min_exclusive {
+            (value <= min, ">")
+        } else {
+            (value < min, ">=")
+        };
+        if low {
+            return Err(error(
+                key,
+                format!("must be {op} {}, got {}", show(min), show(value)),
+            ));
+        }
+    }
+    if let Some(max) = bounds.max {
+        if value > max {
+            return Err(error(
+                key,
+                format!("must be <= {}, got {}", show(max), show(value)),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn check_antennas(key: &str, list: &[[f64; 3]]) -> Result<(), ConfigError> {
+    if list.is_empty() {
+        return Err(error(
+            key,
+            format!("expected {}, got a list of 0", Kind::Antennas.expected()),
+        ));
+    }
+    if list.len() > MAX_ANTENNAS {
+        return Err(error(
+            key,
+            format!(
+                "expected at most {MAX_ANTENNAS} antennas, got {}",
+                list.len()
+            ),
+        ));
+    }
+    for (k, a) in list.iter().enumerate() {
+        for (c, value) in a.iter().enumerate() {
+            check_number(&format!("{key}[{k}][{c}]"), *value, ANY)?;
+        }
+        let here = nalgebra::Vector3::from(*a);
+        if let Some((other, earlier)) = list[..k]
+            .iter()
+            .enumerate()
+            .find(|(_, b)| (nalgebra::Vector3::from(**b) - here).norm() < DUPLICATE_ANTENNA_M)
+        {
+            let shown: Vec<String> = earlier.iter().map(|c| show(*c)).collect();
+            return Err(error(
+                &format!("{key}[{k}]"),
+                format!(
+                    "the same antenna as [{other}] ([{}]): an antenna listed twice makes \
+                     every range of one of them look wrong",
+                    shown.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+macro_rules! number {
+    ($first:ident $(. $rest:ident)*, $bounds:expr, $unit:expr, $description:expr) => {
+        Key {
+            path: concat!(stringify!($first) $(, ".", stringify!($rest))*),
+            kind: Kind::Number($bounds),
+            unit: $unit,
+            required: false,
+            description: $description,
+            get: |c| Value::Number(c.$first $(.$rest)*),
+        }
+    };
+}
+
+macro_rules! flag {
+    ($first:ident $(. $rest:ident)*, $description:expr) => {
+        Key {
+            path: concat!(stringify!($first) $(, ".", stringify!($rest))*),
+            kind: Kind::Bool,
+            unit: "",
+            required: false,
+            description: $description,
+            get: |c| Value::Bool(c.$first $(.$rest)*),
+        }
+    };
+}
+
+macro_rules! choice {
+    ($first:ident $(. $rest:ident)*, $choices:ty, $description:expr) => {
+        Key {
+            path: concat!(stringify!($first) $(, ".", stringify!($rest))*),
+            kind: Kind::Choice(<$choices>::NAMES),
+            unit: "",
+            required: false,
+            description: $description,
+            get: |c| Value::Choice(c.$first $(.$rest)*.name()),
+        }
+    };
+}
+
+/// Every key of the configuration, in the order of the documentation.
+pub static SCHEMA: &[Key] = &[
+    Key {
+        path: "requesters_b",
+        kind: Kind::Antennas,
+        unit: "m",
+        required: true,
+        description: "MAV (requester) antennas `[x, y, z]` in the body frame b",
+        get: |c| Value::Antennas(c.requesters_b.clone()),
+    },
+    Key {
+        path: "responders_t",
+        kind: Kind::Antennas,
+        unit: "m",
+        required: true,
+        description: "target (responder) antennas `[x, y, z]` in the target frame t",
+        get: |c| Value::Antennas(c.responders_t.clone()),
+    },
+    number!(
+        target_height,
+        ANY,
+        "m",
+        "height of the target frame's origin above the ground"
+    ),
+    Key {
+        path: "mag_field_w",
+        kind: Kind::Vector3,
+        unit: "",
+        required: false,
+        description: "direction of the Earth's magnetic field in the world frame, normalised by the engine",
+        get: |c| Value::Vector3(c.mag_field_w),
+    },
+    Key {
+        path: "range_offsets",
+        kind: Kind::PairMatrix,
+        unit: "m",
+        required: false,
+        description: "known range offset per pair, `[requester][responder]`, `measured = true + offset`; `[]` means all zero",
+        get: |c| Value::PairMatrix(c.range_offsets.clone()),
+    },
+    number!(
+        flow_scale,
+        POSITIVE,
+        "",
+        "scale of the flow sensor: `measured flow = flow_scale × model flow`"
+    ),
+    choice!(
+        motion_model,
+        MotionModel,
+        "strapdown IMU prediction, or constant velocity with an external attitude for logs without `imu.csv` (the front end picks `kinematic` when a log has no `imu.csv` and the key is absent)"
+    ),
+    number!(
+        noise.uwb_range,
+        POSITIVE,
+        "m",
+        "UWB range, 1σ of its white part"
+    ),
+    number!(
+        noise.uwb_range_correlated,
+        NON_NEGATIVE,
+        "m",
+        "UWB range, 1σ of its time-correlated part per antenna pair (multipath, antenna pattern), held as Gauss–Markov consider states; at most 8 pairs; 0 = none"
+    ),
+    number!(
+        noise.uwb_range_correlation_time,
+        POSITIVE,
+        "s",
+        "correlation time of `noise.uwb_range_correlated`"
+    ),
+    number!(noise.flow, POSITIVE, "1/s", "optical flow"),
+    number!(noise.rangefinder, POSITIVE, "m", "rangefinder"),
+    number!(noise.baro, POSITIVE, "m", "barometer"),
+    number!(
+        noise.mag,
+        POSITIVE,
+        "",
+        "magnetometer, in components of the unit field vector"
+    ),
+    number!(
+        noise.attitude_roll_pitch,
+        POSITIVE,
+        "rad",
+        "external attitude, roll and pitch"
+    ),
+    number!(noise.attitude_yaw, POSITIVE, "rad", "external attitude, yaw"),
+    number!(noise.gyro, POSITIVE, "rad/s/√Hz", "gyro white noise"),
+    number!(
+        noise.accel,
+        POSITIVE,
+        "m/s²/√Hz",
+        "accelerometer white noise"
+    ),
+    number!(
+        noise.gyro_bias_rw,
+        POSITIVE,
+        "rad/s²/√Hz",
+        "gyro bias random walk"
+    ),
+    number!(
+        noise.accel_bias_rw,
+        POSITIVE,
+        "m/s³/√Hz",
+        "accelerometer bias random walk"
+    ),
+    number!(
+        noise.target_accel,
+        POSITIVE,
+        "m/s²/√Hz",
+        "target acceleration, as process noise on the relative velocity"
+    ),
+    number!(
+        noise.kinematic_accel,
+        POSITIVE,
+        "m/s²/√Hz",
+        "white acceleration of the kinematic model"
+    ),
+    number!(
+        noise.kinematic_attitude,
+        POSITIVE,
+        "rad/√s",
+        "attitude random walk of the kinematic model"
+    ),
+    number!(
+        noise.baro_offset_rw,
+        POSITIVE,
+        "m/√s",
+        "barometer offset random walk"
+    ),
+    number!(
+        noise.range_bias_rw,
+        POSITIVE,
+        "m/√s",
+        "range bias random walk"
+    ),
+    number!(
+        noise.yaw_offset_rw,
+        POSITIVE,
+        "rad/√s",
+        "yaw offset random walk"
+    ),
+    number!(
+        noise.target_velocity_rw,
+        POSITIVE,
+        "m/s/√s",
+        "target velocity random walk"
+    ),
+    number!(
+        noise.tdoa,
+        POSITIVE,
+        "m",
+        "UWB time difference, 1σ of its core widened for its correlation in time; the robust loss takes the tails"
+    ),
+    number!(
+        filter.lag,
+        NON_NEGATIVE,
+        "s",
+        "reorder window: events up to this much older than the newest are still fused in time order, older ones are counted late"
+    ),
+    number!(
+        filter.output_rate,
+        Bounds {
+            min: Some(0.0),
+            min_exclusive: true,
+            max: Some(MAX_OUTPUT_RATE),
+        },
+        "Hz",
+        "estimate rows per second, one every `1 / output_rate` from the first estimate"
+    ),
+    number!(
+        filter.gate.uwb,
+        PROBABILITY,
+        "",
+        "χ² gate probability of the UWB range; 1 disables the gate"
+    ),
+    number!(
+        filter.gate.flow,
+        PROBABILITY,
+        "",
+        "χ² gate probability of optical flow"
+    ),
+    number!(
+        filter.gate.rangefinder,
+        PROBABILITY,
+        "",
+        "χ² gate probability of the rangefinder"
+    ),
+    number!(
+        filter.gate.baro,
+        PROBABILITY,
+        "",
+        "χ² gate probability of the barometer"
+    ),
+    number!(
+        filter.gate.mag,
+        PROBABILITY,
+        "",
+        "χ² gate probability of the magnetometer"
+    ),
+    number!(
+        filter.gate.attitude,
+        PROBABILITY,
+        "",
+        "χ² gate probability of the external attitude"
+    ),
+    number!(
+        filter.gate.tdoa,
+        PROBABILITY,
+        "",
+        "χ² gate probability of the UWB time difference"
+    ),
+    flag!(
+        filter.estimate_range_bias,
+        "estimate one range bias per antenna pair online (the paper's Δ), at most 8 pairs"
+    ),
+    flag!(
+        filter.estimate_target_velocity,
+        "estimate the target's velocity `v_wt_w`"
+    ),
+    choice!(
+        filter.flow_model,
+        FlowModel,
+        "the flow model (8) with its Jacobian, or the paper's Algorithm 1 shortcut (flow as a velocity)"
+    ),
+    number!(
+        filter.flow_min_quality,
+        ANY,
+        "",
+        "flow rows with a quality below this are invalid"
+    ),
+    number!(
+        filter.flow_min_height,
+        ANY,
+        "m",
+        "flow is skipped below this height above ground"
+    ),
+    number!(
+        filter.rangefinder_max_tilt,
+        POSITIVE,
+        "rad",
+        "the rangefinder is skipped past this tilt"
+    ),
+    number!(
+        filter.rangefinder_max_range,
+        POSITIVE,
+        "m",
+        "rangefinder readings above this are invalid"
+    ),
+    flag!(
+        filter.target_extrapolate,
+        "extrapolate the target's attitude from its last two messages"
+    ),
+    choice!(
+        filter.robust,
+        RobustKind,
+        "robust loss of the UWB update, iteratively reweighted"
+    ),
+    number!(
+        filter.robust_threshold,
+        POSITIVE,
+        "σ",
+        "threshold (Huber) or scale (Geman–McClure, Cauchy) of the robust loss, in innovation standard deviations"
+    ),
+    Key {
+        path: "filter.restart_after",
+        kind: Kind::Count {
+            max: RESTART_WINDOW,
+        },
+        unit: "",
+        required: false,
+        description: "restart from multilateration when this many of the last 64 ranges (or time differences) failed the gate; 0 never",
+        get: |c| Value::Count(c.filter.restart_after),
+    },
+    choice!(
+        filter.tdoa_robust,
+        RobustKind,
+        "robust loss of the TDoA update"
+    ),
+    number!(
+        filter.tdoa_robust_threshold,
+        POSITIVE,
+        "σ",
+        "threshold or scale of the TDoA robust loss, in innovation standard deviations"
+    ),
+    flag!(
+        filter.estimate_tdoa_offsets,
+        "estimate one TDoA offset per responder online (a pair's offset is the difference of its two)"
+    ),
+    number!(
+        initial.position_sigma,
+        POSITIVE,
+        "m",
+        "position, 1σ after the multilateration start"
+    ),
+    number!(initial.velocity_sigma, POSITIVE, "m/s", "velocity, 1σ"),
+    number!(
+        initial.attitude_sigma,
+        POSITIVE,
+        "rad",
+        "roll and pitch, 1σ"
+    ),
+    number!(initial.yaw_sigma, POSITIVE, "rad", "yaw, 1σ"),
+    number!(
+        initial.gyro_bias_sigma,
+        POSITIVE,
+        "rad/s",
+        "gyro bias, 1σ"
+    ),
+    number!(
+        initial.accel_bias_sigma,
+        POSITIVE,
+        "m/s²",
+        "accelerometer bias, 1σ"
+    ),
+    number!(
+        initial.range_bias_sigma,
+        POSITIVE,
+        "m",
+        "range bias, 1σ (with `filter.estimate_range_bias`)"
+    ),
+    number!(
+        initial.target_velocity_sigma,
+        POSITIVE,
+        "m/s",
+        "target velocity, 1σ (with `filter.estimate_target_velocity`)"
+    ),
+];
+
+/// The schema's entry for a dotted key path.
+pub fn key(path: &str) -> Option<&'static Key> {
+    SCHEMA.iter().find(|k| k.path == path)
+}
+
+/// The sections of the configuration (`noise`, `filter`, `filter.gate`,
+/// `initial`): the mappings that hold keys, in schema order.
+pub fn sections() -> Vec<&'static str> {
+    let mut out: Vec<&'static str> = Vec::new();
+    for k in SCHEMA {
+        let mut section = k.section();
+        let mut chain = Vec::new();
+        while !section.is_empty() {
+            chain.push(section);
+            section = section.rsplit_once('.').map_or("", |(parent, _)| parent);
+        }
+        for s in chain.into_iter().rev() {
+            if !out.contains(&s) {
+                out.push(s);
+            }
+        }
+    }
+    out
+}
+
+/// The names allowed directly inside `section` (`""`: the top level), in
+/// schema order: its keys and its sub-sections.
+pub fn names_in(section: &str) -> Vec<&'static str> {
+    let mut out: Vec<&'static str> = Vec::new();
+    let children = SCHEMA
+        .iter()
+        .map(|k| k.path)
+        .chain(sections())
+        .filter_map(|path| {
+            let (parent, name) = path.rsplit_once('.').unwrap_or(("", path));
+            (parent == section).then_some((path, name))
+        });
+    // keys and sections interleaved in the order their first key appears
+    let mut order: Vec<(usize, &'static str)> = children
+        .map(|(path, name)| {
+            let first = SCHEMA
+                .iter()
+                .position(|k| k.path == path || k.path.starts_with(&format!("{path}.")))
+                .unwrap_or(usize::MAX);
+            (first, name)
+        })
+        .collect();
+    order.sort_by_key(|(first, _)| *first);
+    for (_, name) in order {
+        if !out.contains(&name) {
+            out.push(name);
+        }
+    }
+    out
 }
 
 impl Config {
@@ -377,150 +1088,166 @@ impl Config {
         }
     }
 
-    /// Checks the values that the types cannot.
+    /// Checks the values that the types cannot: every key against its
+    /// [`SCHEMA`] entry, then the rules that tie keys together.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.requesters_b.is_empty() {
-            return Err(error("requesters_b", "needs at least one antenna"));
+        for key in SCHEMA {
+            key.check(self)?;
         }
-        if self.responders_t.is_empty() {
-            return Err(error("responders_t", "needs at least one antenna"));
-        }
-        for (key, list) in [
-            ("requesters_b", &self.requesters_b),
-            ("responders_t", &self.responders_t),
-        ] {
-            for (k, a) in list.iter().enumerate() {
-                if !a.iter().all(|c| c.is_finite()) {
-                    return Err(error(&format!("{key}[{k}]"), "must be finite"));
-                }
-            }
-        }
-        let pairs = self.requesters_b.len() * self.responders_t.len();
+        let (n_req, n_resp) = (self.requesters_b.len(), self.responders_t.len());
+        let pairs = n_req * n_resp;
         if self.filter.estimate_range_bias && pairs > MAX_BIAS_PAIRS {
             return Err(error(
                 "filter.estimate_range_bias",
                 format!("supports at most {MAX_BIAS_PAIRS} antenna pairs, the rig has {pairs}"),
             ));
         }
-        let correlated = self.noise.uwb_range_correlated;
-        if !(correlated.is_finite() && correlated >= 0.0) {
-            return Err(error(
-                "noise.uwb_range_correlated",
-                format!("must be a non-negative number, got {correlated}"),
-            ));
-        }
-        if correlated > 0.0 && pairs > MAX_BIAS_PAIRS {
+        if self.noise.uwb_range_correlated > 0.0 && pairs > MAX_BIAS_PAIRS {
             return Err(error(
                 "noise.uwb_range_correlated",
                 format!("supports at most {MAX_BIAS_PAIRS} antenna pairs, the rig has {pairs}"),
             ));
         }
-        if !self.range_offsets.is_empty() {
-            if self.range_offsets.len() != self.requesters_b.len() {
-                return Err(error(
-                    "range_offsets",
-                    format!("needs one row per requester ({})", self.requesters_b.len()),
-                ));
-            }
-            for (i, row) in self.range_offsets.iter().enumerate() {
-                if row.len() != self.responders_t.len() || !row.iter().all(|c| c.is_finite()) {
-                    return Err(error(
-                        &format!("range_offsets[{i}]"),
-                        format!("needs {} finite values", self.responders_t.len()),
-                    ));
+        // An empty list means "all zero", as when the key is absent.
+        let rows = &self.range_offsets;
+        if !rows.is_empty() && (rows.len() != n_req || rows.iter().any(|r| r.len() != n_resp)) {
+            let mut widths: Vec<usize> = rows.iter().map(Vec::len).collect();
+            widths.sort_unstable();
+            widths.dedup();
+            let widths: Vec<String> = widths.iter().map(|w| w.to_string()).collect();
+            return Err(error(
+                "range_offsets",
+                format!(
+                    "expected {n_req} rows (requesters_b) of {n_resp} numbers (responders_t), \
+                     got {} rows of {}",
+                    rows.len(),
+                    widths.join("/")
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every key the configuration serialises to is in the schema, and every
+    /// schema key is one the configuration has: the schema cannot miss a
+    /// field or name one that is not there.
+    #[test]
+    fn the_schema_lists_every_key_of_the_configuration() {
+        fn leaves(value: &serde_json::Value, at: &str, out: &mut Vec<String>) {
+            if let serde_json::Value::Object(map) = value {
+                for (name, inner) in map {
+                    let path = if at.is_empty() {
+                        name.clone()
+                    } else {
+                        format!("{at}.{name}")
+                    };
+                    if inner.is_object() {
+                        leaves(inner, &path, out);
+                    } else {
+                        out.push(path);
+                    }
                 }
             }
         }
-        if !self.target_height.is_finite() {
-            return Err(error("target_height", "must be finite"));
+        let config = Config::with_antennas(vec![[0.0; 3]], vec![[1.0, 0.0, 0.0]]);
+        let mut serialised = Vec::new();
+        leaves(&serde_json::to_value(&config).unwrap(), "", &mut serialised);
+        let mut schema: Vec<String> = SCHEMA.iter().map(|k| k.path.to_string()).collect();
+        serialised.sort();
+        schema.sort();
+        assert_eq!(serialised, schema);
+    }
+
+    /// A key's getter reads its own field: a changed value shows in exactly
+    /// that key, and its default is what serde fills in when it is absent.
+    #[test]
+    fn each_getter_reads_its_own_key() {
+        let config = Config::with_antennas(vec![[0.0; 3]], vec![[1.0, 0.0, 0.0]]);
+        let json = serde_json::to_value(&config).unwrap();
+        for key in SCHEMA {
+            let mut at = &json;
+            for part in key.path.split('.') {
+                at = &at[part];
+            }
+            let from_serde = match (key.default_value(), at) {
+                (Value::Number(v), j) => j.as_f64() == Some(v),
+                (Value::Count(v), j) => j.as_u64() == Some(u64::from(v)),
+                (Value::Bool(v), j) => j.as_bool() == Some(v),
+                (Value::Choice(v), j) => j.as_str() == Some(v),
+                (Value::Vector3(v), j) => serde_json::to_value(v).unwrap() == *j,
+                (Value::Antennas(_), _) | (Value::PairMatrix(_), _) => true,
+            };
+            assert!(from_serde, "{}: getter and serde disagree", key.path);
+            let mut changed = json.clone();
+            let mut slot = &mut changed;
+            for part in key.path.split('.') {
+                slot = &mut slot[part];
+            }
+            *slot = match key.kind {
+                Kind::Number(_) => serde_json::json!(0.123_456),
+                Kind::Count { .. } => serde_json::json!(7),
+                Kind::Bool => serde_json::json!(!slot.as_bool().unwrap()),
+                Kind::Choice(options) => {
+                    serde_json::json!(options.iter().find(|o| Some(**o) != slot.as_str()).unwrap())
+                }
+                Kind::Vector3 => serde_json::json!([0.0, 0.0, 2.0]),
+                Kind::Antennas => serde_json::json!([[0.5, 0.5, 0.5]]),
+                Kind::PairMatrix => serde_json::json!([[0.25]]),
+            };
+            let changed: Config = serde_json::from_value(changed).unwrap();
+            for other in SCHEMA {
+                let moved = (other.get)(&changed) != (other.get)(&config);
+                assert_eq!(
+                    moved,
+                    other.path == key.path,
+                    "{} vs {}",
+                    key.path,
+                    other.path
+                );
+            }
         }
-        let field = nalgebra::Vector3::from(self.mag_field_w);
-        if !field.iter().all(|c| c.is_finite()) || field.norm() < 1e-9 {
-            return Err(error("mag_field_w", "must be a finite non-zero vector"));
-        }
-        check_positive("flow_scale", self.flow_scale)?;
-        let n = &self.noise;
-        for (key, value) in [
-            ("noise.uwb_range", n.uwb_range),
-            (
-                "noise.uwb_range_correlation_time",
-                n.uwb_range_correlation_time,
-            ),
-            ("noise.flow", n.flow),
-            ("noise.rangefinder", n.rangefinder),
-            ("noise.baro", n.baro),
-            ("noise.mag", n.mag),
-            ("noise.attitude_roll_pitch", n.attitude_roll_pitch),
-            ("noise.attitude_yaw", n.attitude_yaw),
-            ("noise.gyro", n.gyro),
-            ("noise.accel", n.accel),
-            ("noise.gyro_bias_rw", n.gyro_bias_rw),
-            ("noise.accel_bias_rw", n.accel_bias_rw),
-            ("noise.target_accel", n.target_accel),
-            ("noise.kinematic_accel", n.kinematic_accel),
-            ("noise.kinematic_attitude", n.kinematic_attitude),
-            ("noise.baro_offset_rw", n.baro_offset_rw),
-            ("noise.range_bias_rw", n.range_bias_rw),
-            ("noise.yaw_offset_rw", n.yaw_offset_rw),
-            ("noise.target_velocity_rw", n.target_velocity_rw),
-            ("noise.tdoa", n.tdoa),
-            (
-                "filter.tdoa_robust_threshold",
-                self.filter.tdoa_robust_threshold,
-            ),
-            ("initial.position_sigma", self.initial.position_sigma),
-            ("initial.velocity_sigma", self.initial.velocity_sigma),
-            ("initial.attitude_sigma", self.initial.attitude_sigma),
-            ("initial.yaw_sigma", self.initial.yaw_sigma),
-            ("initial.gyro_bias_sigma", self.initial.gyro_bias_sigma),
-            ("initial.accel_bias_sigma", self.initial.accel_bias_sigma),
-            ("initial.range_bias_sigma", self.initial.range_bias_sigma),
-            (
-                "initial.target_velocity_sigma",
-                self.initial.target_velocity_sigma,
-            ),
-            ("filter.output_rate", self.filter.output_rate),
-            (
-                "filter.rangefinder_max_tilt",
-                self.filter.rangefinder_max_tilt,
-            ),
-            (
-                "filter.rangefinder_max_range",
-                self.filter.rangefinder_max_range,
-            ),
-        ] {
-            check_positive(key, value)?;
-        }
-        let f = &self.filter;
-        if f.output_rate > MAX_OUTPUT_RATE {
-            return Err(error(
-                "filter.output_rate",
-                "at most 1000 Hz (a row per millisecond)",
-            ));
-        }
-        if f.restart_after > 64 {
-            return Err(error(
-                "filter.restart_after",
-                "counts the last 64 ranges: at most 64",
-            ));
-        }
-        if !(f.lag.is_finite() && f.lag >= 0.0) {
-            return Err(error("filter.lag", "must be a non-negative number"));
-        }
-        if !f.flow_min_quality.is_finite() || !f.flow_min_height.is_finite() {
-            return Err(error("filter.flow_min_*", "must be finite"));
-        }
-        for (key, value) in [
-            ("filter.gate.uwb", f.gate.uwb),
-            ("filter.gate.flow", f.gate.flow),
-            ("filter.gate.rangefinder", f.gate.rangefinder),
-            ("filter.gate.baro", f.gate.baro),
-            ("filter.gate.mag", f.gate.mag),
-            ("filter.gate.attitude", f.gate.attitude),
-            ("filter.gate.tdoa", f.gate.tdoa),
-        ] {
-            check_probability(key, value)?;
-        }
-        Ok(())
+    }
+
+    #[test]
+    fn names_and_sections_follow_the_schema() {
+        assert_eq!(sections(), ["noise", "filter", "filter.gate", "initial"]);
+        let top = names_in("");
+        assert_eq!(top[..2], ["requesters_b", "responders_t"]);
+        assert!(top.contains(&"noise") && top.contains(&"initial"));
+        assert!(names_in("filter").contains(&"gate"));
+        assert_eq!(names_in("filter.gate").len(), 7);
+    }
+
+    #[test]
+    fn range_errors_name_the_key_and_the_bound() {
+        let mut config = Config::with_antennas(vec![[0.0; 3]], vec![[1.0, 0.0, 0.0]]);
+        config.noise.gyro = -1.0;
+        let e = config.validate().unwrap_err();
+        assert_eq!(e.to_string(), "noise.gyro: must be > 0, got -1");
+        config.noise.gyro = 0.005;
+        config.filter.gate.uwb = 1.5;
+        assert_eq!(
+            config.validate().unwrap_err().to_string(),
+            "filter.gate.uwb: must be <= 1, got 1.5"
+        );
+        config.filter.gate.uwb = 0.9999;
+        config.filter.restart_after = 65;
+        assert_eq!(
+            config.validate().unwrap_err().to_string(),
+            "filter.restart_after: must be in [0, 64], got 65"
+        );
+        config.filter.restart_after = 48;
+        config.responders_t.push([1.0, 0.0, 0.0005]);
+        let e = config.validate().unwrap_err();
+        assert_eq!(e.key, "responders_t[1]");
+        assert!(e.problem.starts_with("the same antenna as [0] ([1, 0, 0])"));
+        assert!(Config::with_antennas(vec![[0.0; 3]], vec![[1.0, 0.0, 0.0]])
+            .validate()
+            .is_ok());
     }
 }
