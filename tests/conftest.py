@@ -11,6 +11,19 @@ import pytest
 
 import relnav
 
+
+def paper_noise(**keys: float) -> dict:
+    """The simulator's noise of the paper's logs (relnav::sim::NoiseConfig::
+    paper_logs), with ``keys`` changed: a simulation document's absent noise
+    keys take the estimator's defaults, so a flight meant to keep the
+    paper's setup states its noise."""
+    import json
+
+    from relnav import _core
+
+    return {**json.loads(_core.PAPER_LOG_NOISE_JSON), **keys}
+
+
 # Subprocesses import the same relnav as the tests: the source tree under
 # PYTHONPATH=python, or the installed package (with its native engine).
 RELNAV_ROOT = Path(relnav.__file__).resolve().parents[1]

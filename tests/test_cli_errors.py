@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import paper_noise
 
 from relnav.logio import write_log
 
@@ -149,7 +150,9 @@ def test_a_filter_that_never_starts_is_one_clear_line(tmp_path: Path, run_relnav
     import json
 
     core = pytest.importorskip("relnav._core", reason="the native engine is not built")
-    streams, config_json = core.simulate_flight(json.dumps({"duration": 5}), 1)
+    streams, config_json = core.simulate_flight(
+        json.dumps({"duration": 5, "noise": paper_noise()}), 1
+    )
     truth = streams.pop("truth")
     rig = json.loads(config_json)
     rig["responders_t"] = [[50.0, 0.0, 1.75], [-50.0, 0.0, 1.75]]

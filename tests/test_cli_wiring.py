@@ -32,10 +32,30 @@ RIG = {
 
 
 class StandInEngine(types.ModuleType):
-    """Records its calls; estimates a hover at the truth's mean position."""
+    """Records its calls; estimates a hover at the truth's mean position.
+    What is not estimation — the configuration check and schema, the
+    scoring, the shared constants — is the real engine's."""
 
     def __init__(self) -> None:
         super().__init__("relnav._core")
+        real = pytest.importorskip("relnav._core", reason="the native engine is not built")
+        for name in (
+            "config_schema",
+            "check_config",
+            "error_stats",
+            "position_nees",
+            "effective_sample_size",
+            "chi2_quantile",
+            "mean_chi2_band",
+            "nees_consistency",
+            "NEES_BAND_PROBABILITY",
+            "SETTLE_S",
+            "PAPER_UWB_CYCLE",
+            "PAPER_UWB_STEP_SPACING",
+            "RESPONDER_HEIGHT",
+            "PAPER_LOG_NOISE_JSON",
+        ):
+            setattr(self, name, getattr(real, name))
         self.ESTIMATE_COLUMNS = COLUMNS
         self.STREAMS = {name: list(columns) for name, columns in STREAM_COLUMNS.items()}
         self.Estimator = lambda config_json: StandInEstimator(self, config_json)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import paper_noise
 
 from relnav.errormodel import fit_error_model, format_error_model
 from relnav.logio import read_log, write_log
@@ -18,7 +19,7 @@ core = pytest.importorskip("relnav._core", reason="the native engine is not buil
 
 
 def _flight(folder: Path, noise: dict, seed: int) -> Path:
-    sim = {"duration": 120, "noise": noise}
+    sim = {"duration": 120, "noise": paper_noise(**noise)}
     streams, config_json = core.simulate_flight(json.dumps(sim), seed)
     truth = streams.pop("truth")
     return write_log(folder, json.loads(config_json), streams, truth)

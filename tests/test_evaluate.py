@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from relnav.errors import RelnavError
-from relnav.evaluate import chi2_ppf, evaluate, format_table, regularized_gamma_p
+from relnav.evaluate import chi2_ppf, effective_sample_size, evaluate, format_table
 
 TRUTH_COLUMNS = ["t", "px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz"]
 WITH_VARIANCE = [*TRUTH_COLUMNS, "var_px", "var_py", "var_pz", "var_vx", "var_vy", "var_vz"]
@@ -204,14 +204,21 @@ def test_chi2_ppf_matches_reference_values(
     assert chi2_ppf(probability, dof) == pytest.approx(expected, rel=rel)
 
 
-def test_regularized_gamma_p() -> None:
-    # P(1, x) = 1 - exp(-x);  P(1/2, x) = erf(sqrt(x))
-    for x in (0.01, 0.5, 3.0, 20.0):
-        assert regularized_gamma_p(1.0, x) == pytest.approx(1 - np.exp(-x), rel=1e-12)
-    import math
+def test_chi2_ppf_refuses_values_outside_its_domain() -> None:
+    for probability, dof in [(0.0, 3), (1.0, 3), (0.5, 0), (0.5, -1)]:
+        with pytest.raises(ValueError, match="chi2_quantile"):
+            chi2_ppf(probability, dof)
 
-    assert regularized_gamma_p(0.5, 2.0) == pytest.approx(math.erf(math.sqrt(2.0)), rel=1e-12)
-    assert regularized_gamma_p(2.0, 0.0) == 0.0
+
+def test_effective_sample_size_counts_what_a_correlated_series_is_worth() -> None:
+    rng = np.random.default_rng(4)
+    white = rng.standard_normal(2000)
+    assert effective_sample_size(white) > 1500
+    slow = np.copy(white)
+    for k in range(1, len(slow)):  # AR(1), phi = 0.9: tau = (1 + phi) / (1 - phi) = 19
+        slow[k] = 0.9 * slow[k - 1] + white[k]
+    assert 2000 / 40 < effective_sample_size(slow) < 2000 / 10
+    assert effective_sample_size(np.array([1.0, 2.0])) == 2
 
 
 def test_format_table_is_the_papers_row() -> None:

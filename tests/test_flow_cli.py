@@ -13,6 +13,7 @@ import pytest
 
 pytest.importorskip("PIL")
 core = pytest.importorskip("relnav._core")
+from conftest import paper_noise
 from PIL import Image
 
 from relnav.cli_flow import camera_from_rig, load_frame
@@ -55,7 +56,9 @@ def _true_flow(truth: np.ndarray, t: np.ndarray) -> np.ndarray:
 def flight(tmp_path_factory) -> dict:
     """Rendered frames on disk, the flight's imu.csv, rig.yaml and truth."""
     folder = tmp_path_factory.mktemp("flight")
-    times, frames = core.render_camera_frames(json.dumps(SIM), json.dumps(CAMERA), SEED)
+    times, frames = core.render_camera_frames(
+        json.dumps({**SIM, "noise": paper_noise()}), json.dumps(CAMERA), SEED
+    )
     frames_dir = folder / "frames"
     frames_dir.mkdir()
     lines = ["t,file"]
@@ -67,7 +70,7 @@ def flight(tmp_path_factory) -> dict:
         image.save(frames_dir / name, quality=95)
         lines.append(f"{t:.6f},{name}")
     (frames_dir / "frames.csv").write_text("\n".join(lines) + "\n")
-    streams, _ = core.simulate_flight(json.dumps(SIM), SEED)
+    streams, _ = core.simulate_flight(json.dumps({**SIM, "noise": paper_noise()}), SEED)
     imu = folder / "imu.csv"
     header = "t,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z"
     np.savetxt(imu, streams["imu"], delimiter=",", header=header, comments="", fmt="%.9g")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import RELNAV_ROOT, _run_relnav
+from conftest import RELNAV_ROOT, _run_relnav, paper_noise
 
 from relnav import cli
 from relnav.errors import RelnavError
@@ -31,7 +31,9 @@ def flight_log(tmp_path_factory) -> Path:
     """A 20 s simulated flight with truth."""
     from relnav import _core
 
-    streams, config_json = _core.simulate_flight(json.dumps({"duration": 20.0}), 7)
+    streams, config_json = _core.simulate_flight(
+        json.dumps({"duration": 20.0, "noise": paper_noise()}), 7
+    )
     truth = streams.pop("truth")
     return write_log(
         tmp_path_factory.mktemp("safety") / "log", json.loads(config_json), streams, truth
@@ -236,7 +238,7 @@ def test_seeds_counts_and_sizes_are_range_checked(tmp_path) -> None:
         assert needle in result.stderr and "Traceback" not in result.stderr
     spec = tmp_path / "spec.yaml"
     spec.write_text(
-        "seeds: 2000\nparameters: {uwb_noise: [0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07,"
+        "seeds: 2000\nparameters: {uwb_range: [0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.07,"
         " 0.08, 0.09, 0.1], uwb_rate: [10, 20, 30, 40, 50, 60]}\n"
     )
     result = _run_relnav("sweep", spec, "--out", tmp_path / "w")

@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import paper_noise
 
 from relnav import _core
 from relnav import config as _config
@@ -18,7 +19,9 @@ from relnav.logio import read_estimate, read_log, read_truth, write_log
 
 @pytest.fixture(scope="module")
 def log_dir(tmp_path_factory):
-    streams, config_json = _core.simulate_flight(json.dumps({"duration": 20.0}), 3)
+    streams, config_json = _core.simulate_flight(
+        json.dumps({"duration": 20.0, "noise": paper_noise()}), 3
+    )
     truth = streams.pop("truth")
     return write_log(
         tmp_path_factory.mktemp("stream") / "log", json.loads(config_json), streams, truth

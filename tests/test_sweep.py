@@ -20,7 +20,7 @@ seeds: 2
 settle: 4
 bound: true
 parameters:
-  uwb_noise: [0.01, 0.1]
+  uwb_range: [0.01, 0.1]
   flow: [true, false]
 """
 
@@ -54,12 +54,12 @@ def test_small_sweep_on_a_local_cluster(tmp_path, client):
     assert (frame["error"] == "").all()
     for name in ("results.csv", "summary.csv", "spec.json"):
         assert (tmp_path / "out" / name).is_file()
-    for name in ("uwb_noise", "flow"):
+    for name in ("uwb_range", "flow"):
         assert (tmp_path / "out" / "figures" / f"{name}.png").stat().st_size > 0
 
     # Ten times the range noise: the horizontal error grows, and so does
     # the bound; no run beats its bound by more than seed scatter.
-    means = frame.groupby("uwb_noise")[["rmse_x", "rmse_y", "bound_x"]].mean()
+    means = frame.groupby("uwb_range")[["rmse_x", "rmse_y", "bound_x"]].mean()
     assert means.loc[0.1, "rmse_x"] > 2 * means.loc[0.01, "rmse_x"]
     assert means.loc[0.1, "bound_x"] > 2 * means.loc[0.01, "bound_x"]
     assert (frame["rmse_x"] > 0.5 * frame["bound_x"]).all()
@@ -73,7 +73,7 @@ def test_runs_are_deterministic_whatever_the_chunking(tmp_path, client):
     spec = _spec(tmp_path)
     one = run_sweep(spec, tmp_path / "a", client=client, chunk=1, figures=False, progress=False)
     many = run_sweep(spec, tmp_path / "b", client=client, chunk=3, figures=False, progress=False)
-    columns = ["run", "seed", "uwb_noise", "flow", "rmse_x", "rmse_y", "rmse_z", "nees_mean"]
+    columns = ["run", "seed", "uwb_range", "flow", "rmse_x", "rmse_y", "rmse_z", "nees_mean"]
     assert one[columns].equals(many[columns])
 
 
@@ -108,7 +108,8 @@ def test_cli_sweep_runs_and_reports(tmp_path, capsys):
     "text, needle",
     [
         ("parameters: {antenna_size: [1]}\n", "parameters.antenna_size: unknown"),
-        ("parameters: {uwb_noise: [-0.1]}\n", "parameters.uwb_noise: must be > 0"),
+        ("parameters: {uwb_range: [-0.1]}\n", "parameters.uwb_range: must be > 0"),
+        ("parameters: {uwb_noise: [0.1]}\n", "parameters.uwb_noise: renamed uwb_range"),
         ("seeds: 0\nparameters: {flow: [true]}\n", "seeds: must be in .1, 100000."),
         ("design: random\nparameters: {flow: [true]}\n", "design: expected grid"),
         ("parameters: {flow: [1]}\n", "parameters.flow: expected true or false"),
@@ -122,7 +123,7 @@ def test_bad_specs_name_the_key(tmp_path, text, needle):
 
 def test_cli_bad_spec_is_one_line_exit_2(tmp_path, capsys):
     spec = tmp_path / "spec.yaml"
-    spec.write_text("parameters: {uwb_noise: []}\n", encoding="utf-8")
+    spec.write_text("parameters: {uwb_range: []}\n", encoding="utf-8")
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("relnav: ") and err.count("\n") == 1

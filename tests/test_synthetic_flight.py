@@ -18,11 +18,13 @@ import yaml
 
 core = pytest.importorskip("relnav._core", reason="the native engine is not built (pip install .)")
 
+from conftest import paper_noise
+
 from relnav.logio import write_log
 
 
 def _paper_flight(tmp_path, seed=1, duration=60.0, **sensors):
-    sim = {"duration": duration, "noise": {"uwb_range": 0.03}, "sensors": sensors}
+    sim = {"duration": duration, "noise": paper_noise(uwb_range=0.03), "sensors": sensors}
     streams, config_json = core.simulate_flight(json.dumps(sim), seed)
     truth = streams.pop("truth")
     log_dir = tmp_path / f"flight{seed}"

@@ -14,105 +14,64 @@ estimation error squared ``NEES = eᵀ P⁻¹ e`` (3 degrees of freedom) tests
 whether the filter's claimed uncertainty is honest. Errors of a filter are
 strongly correlated over a fraction of a second, so averaging every 35 Hz
 sample and comparing with the band for that many *independent* samples
-would reject every real filter. The test therefore decimates to one sample
-per second and compares the mean of those ``n_ind`` samples with the
+would reject every real filter. The test therefore counts the independent
+samples the series is worth, ``n_ind = n / tau`` with ``tau`` its integrated
+autocorrelation time, and compares the mean NEES with the
 two-sided 95% band of the mean of ``n_ind`` independent χ²(3) variables,
 ``[χ²⁻¹(0.025; 3 n_ind), χ²⁻¹(0.975; 3 n_ind)] / n_ind``.
+
+The scoring itself is the engine's (``relnav::metrics``, the same code the
+simulator's scores use): error statistics, the NEES, the independent
+samples and the χ² band; this module selects and interpolates the rows.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
-from statistics import NormalDist
 from typing import Any
 
 import numpy as np
 
 from relnav.errors import RelnavError
+from relnav.native import core as _core
 
 __all__ = [
-    "NEES_BAND_PROBABILITY",
     "chi2_ppf",
+    "effective_sample_size",
     "evaluate",
     "format_table",
-    "regularized_gamma_p",
 ]
-
-NEES_BAND_PROBABILITY = 0.95
-"""Two-sided probability of the NEES consistency band."""
 
 _POSITION = ("px", "py", "pz")
 _VARIANCE = ("var_px", "var_py", "var_pz")
 # (row, column) of the 3x3 position covariance each off-diagonal column fills
 _COVARIANCE = {"cov_pxpy": (0, 1), "cov_pxpz": (0, 2), "cov_pypz": (1, 2)}
-_WILSON_HILFERTY_MIN_DOF = 30.0
 
 
-# --------------------------------------------------------------------------
-# Chi-square quantiles without scipy
-# --------------------------------------------------------------------------
-
-
-def regularized_gamma_p(a: float, x: float) -> float:
-    """Lower regularized incomplete gamma ``P(a, x) = γ(a, x) / Γ(a)``.
-
-    By its power series ``P = xᵃ e⁻ˣ / Γ(a+1) · Σₙ xⁿ / ((a+1)…(a+n))``,
-    whose terms are all positive (no cancellation); it converges for every
-    x, in about ``x`` terms, which is cheap for the small ``a`` it is used for.
-    """
-    if a <= 0:
-        raise ValueError(f"a must be > 0, got {a}")
-    if x <= 0:
-        return 0.0
-    term = total = 1.0
-    n = 0
-    while term > total * 1e-17:
-        n += 1
-        term *= x / (a + n)
-        total += term
-        if n > 100_000:
-            raise ArithmeticError(f"gamma series did not converge for a={a}, x={x}")
-    log_prefix = a * math.log(x) - x - math.lgamma(a + 1.0)
-    return min(1.0, math.exp(log_prefix + math.log(total)))
+def __getattr__(name: str) -> Any:
+    if name == "NEES_BAND_PROBABILITY":
+        # Two-sided probability of the NEES consistency band
+        # (relnav::metrics::NEES_BAND_PROBABILITY).
+        return _core().NEES_BAND_PROBABILITY
+    raise AttributeError(f"module 'relnav.evaluate' has no attribute {name!r}")
 
 
 def chi2_ppf(probability: float, dof: float) -> float:
-    """Quantile of the chi-square distribution with ``dof`` degrees of freedom.
+    """Quantile of the chi-square distribution with ``dof`` degrees of freedom
+    (``relnav::metrics::chi2_quantile``: Wilson–Hilferty's approximation for
+    ``dof >= 30``, else bisection to 1e-12 relative).
 
-    Wilson–Hilferty's cube-root normal approximation for ``dof >= 30``
-    (relative error below 1e-3 there), else bisection on
-    ``P(dof/2, x/2) = probability`` to 1e-12 relative.
+    Raises:
+        ValueError: ``probability`` outside (0, 1) or ``dof <= 0``.
     """
-    if not 0.0 < probability < 1.0:
-        raise ValueError(f"probability must be in (0, 1), got {probability}")
-    if dof <= 0:
-        raise ValueError(f"dof must be > 0, got {dof}")
-    if dof >= _WILSON_HILFERTY_MIN_DOF:
-        z = NormalDist().inv_cdf(probability)
-        spread = 2.0 / (9.0 * dof)
-        return dof * (1.0 - spread + z * math.sqrt(spread)) ** 3
-
-    half_dof = 0.5 * dof
-    low, high = 0.0, dof + 10.0 * math.sqrt(2.0 * dof) + 10.0
-    while regularized_gamma_p(half_dof, 0.5 * high) < probability:
-        low, high = high, 2.0 * high
-    for _ in range(200):
-        middle = 0.5 * (low + high)
-        if regularized_gamma_p(half_dof, 0.5 * middle) < probability:
-            low = middle
-        else:
-            high = middle
-        if high - low <= 1e-12 * high:
-            break
-    return 0.5 * (low + high)
+    return float(_core().chi2_quantile(float(probability), float(dof)))
 
 
-def _nees_band(count: int) -> tuple[float, float]:
-    """Band holding the mean of ``count`` independent χ²(3) samples w.p. 95%."""
-    tail = 0.5 * (1.0 - NEES_BAND_PROBABILITY)
-    dof = 3.0 * count
-    return chi2_ppf(tail, dof) / count, chi2_ppf(1.0 - tail, dof) / count
+def effective_sample_size(series: np.ndarray) -> int:
+    """How many independent samples a time-correlated series is worth
+    (``relnav::metrics::effective_sample_size``: ``n / tau``, ``tau = 1 +
+    2 Σ ρ_k`` summed while the autocorrelations stay positive)."""
+    return int(_core().effective_sample_size(np.ascontiguousarray(series, dtype=np.float64)))
 
 
 # --------------------------------------------------------------------------
@@ -199,12 +158,13 @@ def evaluate(
     p_tb_w_est = np.column_stack([np.interp(t, t_est, est[:, columns[name]]) for name in _POSITION])
     error_w = truth[rows, 1:4] - p_tb_w_est
 
+    stats = _core().error_stats(np.ascontiguousarray(error_w))
     result: dict[str, Any] = {
-        "rmse": np.sqrt(np.mean(error_w**2, axis=0)).tolist(),
-        "sd": np.std(error_w, axis=0, ddof=0).tolist(),
-        "mean": np.mean(error_w, axis=0).tolist(),
-        "rmse_3d": float(np.sqrt(np.mean(np.sum(error_w**2, axis=1)))),
-        "n": int(rows.size),
+        "rmse": stats["rmse"],
+        "sd": stats["sd"],
+        "mean": stats["mean"],
+        "rmse_3d": stats["rmse_3d"],
+        "n": int(stats["n"]),
         "window": (
             [float(start), float(end)]
             if window is not None
@@ -295,49 +255,25 @@ def _nees(
         for name, (i, j) in _COVARIANCE.items():
             p_w[:, i, j] = p_w[:, j, i] = np.interp(t, t_est, est[:, columns[name]])
 
-    smallest = np.linalg.eigvalsh(p_w)[:, 0]
-    if np.any(smallest <= 0):
-        bad = int(np.flatnonzero(smallest <= 0)[0])
+    core = _core()
+    nees, bad = core.position_nees(np.ascontiguousarray(error_w), p_w)
+    if nees is None:
         return empty | {
             "nees_note": "position covariance not positive definite at "
             f"t = {t[bad] - t_zero:.3f} s from the first truth row",
         }
-
-    nees = np.einsum("ni,ni->n", error_w, np.linalg.solve(p_w, error_w[:, :, None])[:, :, 0])
     # Filter errors are correlated in time: the mean over n samples varies
     # like the mean of n / tau independent ones, tau the NEES series'
     # integrated autocorrelation time. The band is that of n_eff samples.
-    n_eff = effective_sample_size(nees)
-    nees_mean = float(np.mean(nees))
-    low, high = _nees_band(n_eff)
+    test = core.nees_consistency(nees, core.NEES_BAND_PROBABILITY)
     return {
-        "nees_mean": nees_mean,
-        "nees_band": [low, high],
-        "nees_in_band": bool(low <= nees_mean <= high),
-        "nees_n": n_eff,
-        "nees_mean_all": nees_mean,
+        "nees_mean": test["mean"],
+        "nees_band": test["band"],
+        "nees_in_band": test["in_band"],
+        "nees_n": int(test["n_independent"]),
+        "nees_mean_all": test["mean"],
         "nees_covariance": "full" if full else "diagonal",
     }
-
-
-def effective_sample_size(series: np.ndarray) -> int:
-    """``n / tau``: how many independent samples a time-correlated series is
-    worth, with ``tau = 1 + 2 Σ ρ_k`` summed over the autocorrelations while
-    they stay positive (Geyer's initial positive sequence, simplified)."""
-    n = len(series)
-    if n < 3:
-        return max(n, 1)
-    centred = series - np.mean(series)
-    variance = float(np.dot(centred, centred))
-    if variance <= 0.0:
-        return n
-    size = 1 << int(np.ceil(np.log2(2 * n)))
-    spectrum = np.fft.rfft(centred, size)
-    rho = np.fft.irfft(spectrum * np.conj(spectrum), size)[:n] / variance
-    negative = np.flatnonzero(rho[1:] <= 0.0)
-    last = int(negative[0]) if len(negative) else n - 1
-    tau = 1.0 + 2.0 * float(np.sum(rho[1 : last + 1]))
-    return int(max(1, min(n, round(n / max(tau, 1.0)))))
 
 
 def format_table(result: Mapping[str, Any]) -> str:

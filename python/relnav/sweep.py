@@ -20,7 +20,7 @@ Spec (every key but ``parameters`` optional)::
     parameters:
       antenna_square: [0.3, 0.55, 0.8]   # m, side of the MAV's antenna square
       responder_baseline: [0.5, 1, 2]    # m, spacing of the two responders
-      uwb_noise: [0.01, 0.03, 0.1]       # m, range noise sigma
+      uwb_range: [0.01, 0.03, 0.1]       # m, range noise sigma (noise.uwb_range)
       uwb_rate: [35, 69, 138]            # Hz, ranges per second (8-pair pattern)
       flow: [true, false]                # optical flow on or off
       target_speed: [0, 0.3]             # m/s, target driving along w's x
@@ -49,22 +49,39 @@ from relnav.safeio import save_figure, write_text
 
 __all__ = ["PARAMETERS", "SweepSpec", "load_spec", "register", "run_sweep", "runs_of"]
 
-PAPER_UWB_CYCLE = 0.116
-"""s, the paper's ranging cycle (``relnav::sim::PAPER_UWB_CYCLE``)."""
-PAPER_UWB_STEP = 0.025
-"""s, between the four steps of a cycle (``relnav::sim::PAPER_UWB_STEP_SPACING``)."""
-RESPONDER_HEIGHT = 1.75
-"""m, height of the responders on the target (the simulation's default)."""
-
 PARAMETERS: dict[str, tuple[str, Any]] = {
     "antenna_square": ("m, side of the square of the four MAV antennas", 0.55),
     "responder_baseline": ("m, spacing of the two responders", 1.0),
-    "uwb_noise": ("m, UWB range noise sigma", 0.03),
-    "uwb_rate": ("Hz, UWB ranges per second", 8 / PAPER_UWB_CYCLE),
+    "uwb_range": ("m, UWB range noise sigma (noise.uwb_range)", None),
+    "uwb_rate": ("Hz, UWB ranges per second", None),
     "flow": ("optical flow on", True),
     "target_speed": ("m/s, target speed along w's x", 0.0),
 }
-"""Parameter name -> (meaning and unit, the paper's value)."""
+"""Parameter name -> (meaning and unit, the paper's value; None: the
+engine's, :func:`paper_values`)."""
+
+_RENAMED = {"uwb_noise": "uwb_range"}
+"""Former parameter names -> today's (the estimator's key names)."""
+
+
+def paper_values() -> dict[str, Any]:
+    """Every parameter at the paper's value; those defined in the engine
+    (the noise of the paper's logs, its ranging cycle of eight ranges) read
+    from it."""
+    from relnav.native import core
+
+    engine = core()
+    out = {name: value for name, (_, value) in PARAMETERS.items()}
+    out["uwb_range"] = json.loads(engine.PAPER_LOG_NOISE_JSON)["uwb_range"]
+    out["uwb_rate"] = 8 / engine.PAPER_UWB_CYCLE
+    return out
+
+
+def _unknown(name: str) -> str:
+    if name in _RENAMED:
+        return f"renamed {_RENAMED[name]} (the estimator's key name)"
+    return f"unknown (known: {', '.join(PARAMETERS)})"
+
 
 RESULT_METRICS = [
     "rmse_x",
@@ -110,7 +127,10 @@ class SweepSpec:
         self.duration = float(duration)
         if not (math.isfinite(self.duration) and 0 < self.duration <= MAX_DURATION_S):
             raise fail("duration", f"must be in (0, {MAX_DURATION_S:g}] s, got {duration!r}")
-        self.settle = float(raw.get("settle", 5.0))
+        from relnav.native import core
+
+        # the settling time scoring skips, relnav::sim::scenarios::SETTLE
+        self.settle = float(raw.get("settle", core().SETTLE_S))
         if not (0 <= self.settle < self.duration):
             raise fail("settle", "must be in [0, duration)")
         seeds = raw.get("seeds", 5)
@@ -141,7 +161,7 @@ class SweepSpec:
         self.parameters: dict[str, list[Any]] = {}
         for name, values in parameters.items():
             if name not in PARAMETERS:
-                raise fail(f"parameters.{name}", f"unknown (known: {', '.join(PARAMETERS)})")
+                raise fail(f"parameters.{name}", _unknown(name))
             if isinstance(values, list) and not values:
                 raise fail(f"parameters.{name}", "expected a non-empty list of values")
             if not isinstance(values, list):
@@ -150,10 +170,10 @@ class SweepSpec:
         baseline = raw.get("baseline") or {}
         if not isinstance(baseline, Mapping):
             raise fail("baseline", "expected a mapping of parameter -> value")
-        self.baseline = {name: default for name, (_, default) in PARAMETERS.items()}
+        self.baseline = paper_values()
         for name, value in baseline.items():
             if name not in PARAMETERS:
-                raise fail(f"baseline.{name}", f"unknown (known: {', '.join(PARAMETERS)})")
+                raise fail(f"baseline.{name}", _unknown(name))
             self.baseline[name] = _check_value(name, value, fail)
         points = (
             math.prod(len(values) for values in self.parameters.values())
@@ -214,12 +234,26 @@ def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def simulation_of(spec: SweepSpec, values: Mapping[str, Any]) -> dict[str, Any]:
-    """The ``SimConfig`` JSON object of one parameter point."""
+    """The ``SimConfig`` JSON object of one parameter point.
+
+    The noise not varied is the paper's logs' (``relnav::sim::NoiseConfig::
+    paper_logs``, the simulator's paper setup) unless ``simulation`` states
+    it; the rig and the ranging schedule are the paper's, scaled.
+    """
+    from relnav.native import core
+
+    engine = core()
     sim = _merge({"duration": spec.duration}, spec.simulation)
     half = values["antenna_square"] / 2
     spacing = values["responder_baseline"] / 2
     cycle = 8 / values["uwb_rate"]
-    step = PAPER_UWB_STEP * cycle / PAPER_UWB_CYCLE
+    step = engine.PAPER_UWB_STEP_SPACING * cycle / engine.PAPER_UWB_CYCLE
+    height = engine.RESPONDER_HEIGHT
+    noise = {
+        **json.loads(engine.PAPER_LOG_NOISE_JSON),
+        **dict(spec.simulation.get("noise") or {}),
+        "uwb_range": values["uwb_range"],
+    }
     pairs = [[[0, 0], [2, 1]], [[0, 1], [2, 0]], [[1, 0], [3, 1]], [[1, 1], [3, 0]]]
     derived = {
         "rig": {
@@ -230,13 +264,13 @@ def simulation_of(spec: SweepSpec, values: Mapping[str, Any]) -> dict[str, Any]:
                 [-half, -half, 0.0],
                 [-half, half, 0.0],
             ],
-            "responders_t": [[spacing, 0.0, RESPONDER_HEIGHT], [-spacing, 0.0, RESPONDER_HEIGHT]],
+            "responders_t": [[spacing, 0.0, height], [-spacing, 0.0, height]],
         },
         "uwb_schedule": {
             "cycle": cycle,
             "steps": [{"offset": k * step, "pairs": p} for k, p in enumerate(pairs)],
         },
-        "noise": {"uwb_range": values["uwb_noise"]},
+        "noise": noise,
         "sensors": {"flow": values["flow"]},
     }
     return _merge(sim, derived)

@@ -4,10 +4,12 @@
 // The pyo3 0.22 macros expand to a conversion newer clippy calls useless.
 #![allow(clippy::useless_conversion)]
 
+mod constants; // constants defined once in Rust, shared with Python
 mod csv;
 mod flow;
 mod json;
 mod live; // relnav live: the relnav-live crate's command line
+mod metrics; // relnav::metrics: the one scoring path
 mod schema; // the configuration schema and its one check
 mod sweep; // Monte Carlo runs and the Cramér–Rao bound
 
@@ -492,5 +494,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sweep::register(m)?;
     live::register(m)?;
     schema::register(m)?;
+    metrics::register(m)?;
+    constants::register(m)?;
     Ok(())
 }

@@ -51,7 +51,7 @@ fn run_config(sim: &SimConfig, config_json: Option<&str>, moving: bool) -> PyRes
 /// None). Raises ValueError on a bad configuration, or when nothing could
 /// be scored (the estimator never started).
 #[pyfunction]
-#[pyo3(signature = (sim_json, seed, config_json=None, target_speed=0.0, bound=false, settle=5.0))]
+#[pyo3(signature = (sim_json, seed, config_json=None, target_speed=0.0, bound=false, settle=relnav::sim::scenarios::SETTLE))]
 pub fn simulate_and_score<'py>(
     py: Python<'py>,
     sim_json: &str,

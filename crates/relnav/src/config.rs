@@ -571,13 +571,29 @@ impl Key {
     }
 }
 
-/// `%g`-like: a number as a person writes it (`-1`, `1.5`, `1e-5`).
+/// A number as C's `%g` writes it (six significant digits, an exponent
+/// below 1e-4 and from 1e6 on): `-1`, `1.5`, `1e+06`, the form the front
+/// end's own messages use.
 fn show(value: f64) -> String {
-    let magnitude = value.abs();
-    if value != 0.0 && value.is_finite() && !(1e-4..1e16).contains(&magnitude) {
-        format!("{value:e}")
+    if value == 0.0 || !value.is_finite() {
+        return format!("{value}");
+    }
+    let scientific = format!("{value:.5e}");
+    let (mantissa, exponent) = scientific.split_once('e').expect("{:e} has an exponent");
+    let exponent: i32 = exponent.parse().expect("an integer exponent");
+    let trim = |text: &str| -> String {
+        if text.contains('.') {
+            text.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            text.to_string()
+        }
+    };
+    if !(-4..6).contains(&exponent) {
+        let sign = if exponent < 0 { '-' } else { '+' };
+        format!("{}e{sign}{:02}", trim(mantissa), exponent.abs())
     } else {
-        format!("{value}")
+        let decimals = usize::try_from(5 - exponent).unwrap_or(0);
+        trim(&format!("{value:.decimals$}"))
     }
 }
 
@@ -1221,6 +1237,22 @@ mod tests {
         assert!(top.contains(&"noise") && top.contains(&"initial"));
         assert!(names_in("filter").contains(&"gate"));
         assert_eq!(names_in("filter.gate").len(), 7);
+    }
+
+    #[test]
+    fn numbers_are_shown_as_percent_g() {
+        for (value, text) in [
+            (-1.0, "-1"),
+            (1.5, "1.5"),
+            (1e6, "1e+06"),
+            (123_456.0, "123456"),
+            (0.123_456_789, "0.123457"),
+            (1e-5, "1e-05"),
+            (0.0001, "0.0001"),
+            (2.5e-300, "2.5e-300"),
+        ] {
+            assert_eq!(show(value), text);
+        }
     }
 
     #[test]

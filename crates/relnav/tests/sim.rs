@@ -728,9 +728,40 @@ fn noise_has_the_configured_standard_deviations() {
 
 #[test]
 fn config_deserializes_partially_rejects_unknown_keys_and_validates() {
+    // A document's absent keys take their defaults: the paper's setup,
+    // except the noise, whose keys default to the estimator's (the paper's
+    // setup states the smaller scatter of the paper's logs).
     let empty: SimConfig = serde_json::from_str("{}").unwrap();
-    assert_eq!(empty, SimConfig::default());
+    assert_eq!(
+        empty,
+        SimConfig {
+            noise: NoiseConfig::default(),
+            ..SimConfig::default()
+        }
+    );
+    assert_eq!(SimConfig::default().noise, NoiseConfig::paper_logs());
     assert!(empty.validate().is_ok());
+    let engine = relnav::config::Noise::default();
+    let noise = NoiseConfig::default();
+    for (sim, estimator) in [
+        (noise.uwb_range, engine.uwb_range),
+        (noise.uwb_range_correlated, engine.uwb_range_correlated),
+        (
+            noise.uwb_range_correlation_time,
+            engine.uwb_range_correlation_time,
+        ),
+        (noise.flow, engine.flow),
+        (noise.rangefinder, engine.rangefinder),
+        (noise.baro, engine.baro),
+        (noise.mag, engine.mag),
+        (noise.gyro, engine.gyro),
+        (noise.accel, engine.accel),
+        (noise.gyro_bias_rw, engine.gyro_bias_rw),
+        (noise.accel_bias_rw, engine.accel_bias_rw),
+        (noise.baro_offset_rw, engine.baro_offset_rw),
+    ] {
+        assert_eq!(sim, estimator);
+    }
 
     let partial: SimConfig = serde_json::from_str(
         r#"{"duration": 10, "trajectory": {"altitude": 1.2, "shape": "circle"}, "noise": {"uwb_range": 0.1}}"#,
@@ -741,7 +772,7 @@ fn config_deserializes_partially_rejects_unknown_keys_and_validates() {
     assert_eq!(partial.trajectory.shape, PathShape::Circle);
     assert_eq!(partial.trajectory.side, 4.0);
     assert_eq!(partial.noise.uwb_range, 0.1);
-    assert_eq!(partial.noise.flow, 0.05);
+    assert_eq!(partial.noise.flow, relnav::config::Noise::default().flow);
 
     assert!(serde_json::from_str::<SimConfig>(r#"{"noise": {"uwb": 0.1}}"#).is_err());
 

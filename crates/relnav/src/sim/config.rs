@@ -19,7 +19,7 @@ const REQUESTER_HALF_SIDE: f64 = 0.275;
 /// Half the ≈ 1 m spacing of the paper's two responders, m.
 const RESPONDER_HALF_SPACING: f64 = 0.5;
 /// Height of the paper's responders above the target frame origin, m.
-const RESPONDER_HEIGHT: f64 = 1.75;
+pub const RESPONDER_HEIGHT: f64 = 1.75;
 
 /// Length of one UWB ranging cycle of the paper, s (8 ranges per cycle).
 pub const PAPER_UWB_CYCLE: f64 = 0.116;
@@ -236,46 +236,80 @@ impl Default for UwbSchedule {
 
 /// Random sensor errors. Standard deviations are per sample unless named a
 /// density; all zero gives exact measurements ([`NoiseConfig::zero`]).
+///
+/// The keys are the estimator's `noise.*` keys where the two describe the
+/// same error, and a key left out takes the estimator's default
+/// (`relnav::config::Noise`), so a simulation and the filter that runs on
+/// it agree unless one of them says otherwise. The paper's setup
+/// ([`SimConfig::default`]) states the scatter of the paper's logs,
+/// [`NoiseConfig::paper_logs`], which is smaller.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NoiseConfig {
-    /// UWB range white noise σ, m. Default 0.03: the 0.025–0.04 m scatter
-    /// of the paper's logs against motion capture.
+    /// UWB range white noise σ, m (the estimator's `noise.uwb_range`).
     pub uwb_range: f64,
     /// UWB range, time-correlated error σ per antenna pair (a first-order
     /// Gauss–Markov process: multipath and the antenna pattern, which
-    /// change as the MAV moves), m. Default 0: the real-flight error model
-    /// is used only when a rig states it (`relnav calibrate --error-model`).
+    /// change as the MAV moves), m. 0 (the default) uses the real-flight
+    /// error model only when a rig states it (`relnav calibrate
+    /// --error-model`).
     pub uwb_range_correlated: f64,
     /// Correlation time of [`NoiseConfig::uwb_range_correlated`], s.
-    /// Default 5.
     pub uwb_range_correlation_time: f64,
-    /// Optical flow white noise σ per axis, 1/s. Default 0.05.
+    /// Optical flow white noise σ per axis, 1/s.
     pub flow: f64,
-    /// Rangefinder white noise σ, m. Default 0.02.
+    /// Rangefinder white noise σ, m.
     pub rangefinder: f64,
-    /// Barometer white noise σ, m. Default 0.3.
+    /// Barometer white noise σ, m.
     pub baro: f64,
     /// Magnetometer white noise σ per axis, in the unit of `mag_field_w`.
-    /// Default 0.02 (2 % of the default unit field).
     pub mag: f64,
     /// Gyroscope white-noise density, rad/s/√Hz; the per-sample σ is
-    /// `gyro · √rate`. Default 0.002 (0.02 rad/s per sample at 100 Hz, an
-    /// in-flight level including vibration).
+    /// `gyro · √rate`.
     pub gyro: f64,
     /// Accelerometer white-noise density, m/s²/√Hz; the per-sample σ is
-    /// `accel · √rate`. Default 0.03 (0.3 m/s² per sample at 100 Hz).
+    /// `accel · √rate`.
     pub accel: f64,
-    /// Gyroscope bias random walk, rad/s²/√Hz (rad/s per √s). Default 2e-5.
+    /// Gyroscope bias random walk, rad/s²/√Hz (rad/s per √s).
     pub gyro_bias_rw: f64,
-    /// Accelerometer bias random walk, m/s³/√Hz (m/s² per √s). Default 2e-4.
+    /// Accelerometer bias random walk, m/s³/√Hz (m/s² per √s).
     pub accel_bias_rw: f64,
-    /// Barometer offset random walk, m/√s. Default 0 (a constant offset).
+    /// Barometer offset random walk, m/√s (0: a constant offset).
     pub baro_offset_rw: f64,
 }
 
 impl Default for NoiseConfig {
+    /// The estimator's defaults, key for key.
     fn default() -> Self {
+        let n = crate::config::Noise::default();
+        Self {
+            uwb_range: n.uwb_range,
+            uwb_range_correlated: n.uwb_range_correlated,
+            uwb_range_correlation_time: n.uwb_range_correlation_time,
+            flow: n.flow,
+            rangefinder: n.rangefinder,
+            baro: n.baro,
+            mag: n.mag,
+            gyro: n.gyro,
+            accel: n.accel,
+            gyro_bias_rw: n.gyro_bias_rw,
+            accel_bias_rw: n.accel_bias_rw,
+            baro_offset_rw: n.baro_offset_rw,
+        }
+    }
+}
+
+impl NoiseConfig {
+    /// The scatter of the paper's logs, the noise of the paper's setup
+    /// ([`SimConfig::default`]): UWB 0.03 m (the 0.025–0.04 m scatter
+    /// against motion capture), flow 0.05 1/s, rangefinder 0.02 m,
+    /// barometer 0.3 m, magnetometer 0.02 (2 % of the unit field), gyro
+    /// 0.002 rad/s/√Hz (0.02 rad/s per sample at 100 Hz, an in-flight level
+    /// including vibration), accelerometer 0.03 m/s²/√Hz (0.3 m/s² per
+    /// sample at 100 Hz), bias random walks 2e-5 rad/s²/√Hz and
+    /// 2e-4 m/s³/√Hz, a constant barometer offset; no correlated range
+    /// error.
+    pub fn paper_logs() -> Self {
         Self {
             uwb_range: 0.03,
             uwb_range_correlated: 0.0,
@@ -291,9 +325,7 @@ impl Default for NoiseConfig {
             baro_offset_rw: 0.0,
         }
     }
-}
 
-impl NoiseConfig {
     /// No random error at all: every measurement equals its model exactly
     /// (plus the systematic errors of [`SystematicErrors`]).
     pub fn zero() -> Self {
@@ -396,7 +428,10 @@ impl Default for SensorSwitches {
 
 /// A complete synthetic-flight scenario. `Default` is the paper's static
 /// target setup: a 60 s flight of the 4 m square at 0.9 m around two
-/// responders 1 m apart, with the paper's rates and ranging schedule.
+/// responders 1 m apart, with the paper's rates, ranging schedule and the
+/// noise of its logs ([`NoiseConfig::paper_logs`]). A document (JSON,
+/// YAML) takes each absent key's own default: the paper's setup everywhere
+/// except `noise`, whose keys default to the estimator's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
@@ -410,7 +445,8 @@ pub struct SimConfig {
     pub rates: RateConfig,
     /// UWB ranging pattern.
     pub uwb_schedule: UwbSchedule,
-    /// Random errors.
+    /// Random errors; absent keys take the estimator's defaults.
+    #[serde(default)]
     pub noise: NoiseConfig,
     /// Deterministic errors.
     pub systematic: SystematicErrors,
@@ -470,7 +506,7 @@ impl Default for SimConfig {
             trajectory: TrajectoryConfig::default(),
             rates: RateConfig::default(),
             uwb_schedule: UwbSchedule::default(),
-            noise: NoiseConfig::default(),
+            noise: NoiseConfig::paper_logs(),
             systematic: SystematicErrors::default(),
             sensors: SensorSwitches::default(),
             ranging: TwoWayRanging::default(),

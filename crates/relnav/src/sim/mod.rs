@@ -37,7 +37,7 @@ pub use camera::{simulate_trajectory_with_camera, simulate_with_camera, CameraCo
 pub use config::{
     NoiseConfig, PathShape, RateConfig, RigConfig, SampleFaults, SensorSwitches, SimConfig,
     SimConfigError, SystematicErrors, TrajectoryConfig, UwbSchedule, UwbStep, FAULT_FLOW_QUALITY,
-    PAPER_UWB_CYCLE, PAPER_UWB_STEP_SPACING,
+    PAPER_UWB_CYCLE, PAPER_UWB_STEP_SPACING, RESPONDER_HEIGHT,
 };
 pub use controller::{ControllerGains, Feedback, PositionController, SetpointFrame, Setpoints};
 pub use flight::{fly, FeedbackSource, Flight, FlightConfig};
