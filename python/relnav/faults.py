@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from relnav import native
 from relnav.errors import RelnavError
 from relnav.evaluate import evaluate
 from relnav.safeio import save_figure, write_text
@@ -63,9 +64,9 @@ last one shorter): a filter consistent on average can still be
 overconfident for a while (learning biases, after an outage), and a user
 acts on the σ at every moment, so NEES must be in band throughout."""
 
-SETTLE_S = 5.0
+SETTLE_S: float = native.core().SETTLE_S
 """Scores start here, s after take-off: the start-up transient is not a fault
-(the engine's tests use the same, ``crates/relnav/tests/robustness.rs``)."""
+(``relnav::sim::scenarios::SETTLE``, which the engine's tests use too)."""
 
 FAULT_START_S = 30.0
 """Start of the outages and the blockage, s (``relnav::robustness::FAULT_START``)."""

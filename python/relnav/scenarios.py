@@ -37,9 +37,9 @@ __all__ = [
     "write_flight",
 ]
 
-SETTLE_S = 5.0
-"""Seconds at the start that scoring skips (the estimator's convergence);
-the same as ``relnav::sim::scenarios::SETTLE``."""
+SETTLE_S: float = _core().SETTLE_S
+"""Seconds at the start that scoring skips (the estimator's convergence),
+``relnav::sim::scenarios::SETTLE``: defined once, in the engine."""
 
 _DEFAULT_DATA = Path("..") / "shared" / "data"
 
