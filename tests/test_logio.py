@@ -346,4 +346,5 @@ def test_read_truth_from_a_log_or_a_file(tmp_path: Path) -> None:
 
 def test_columns_match_the_native_engine() -> None:
     core = pytest.importorskip("relnav._core")
+    assert {name: tuple(columns) for name, columns in core.STREAMS.items()} == STREAM_COLUMNS
     assert list(core.ESTIMATE_COLUMNS) == ESTIMATE_COLUMNS

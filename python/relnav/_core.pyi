@@ -177,3 +177,46 @@ def check_config(config_json: str) -> tuple[str, str] | None:
     """The engine's one check of a configuration (serde and
     ``Config::validate``): None when it is accepted, else ``(key path,
     problem)``, e.g. ``("noise.uwb_range", "must be > 0, got -1")``."""
+
+# Scoring (relnav::metrics): the one implementation relnav eval and the
+# simulator's scores share.
+
+def error_stats(errors: npt.NDArray[np.float64]) -> dict[str, Any] | None:
+    """``{"rmse", "sd", "mean"}`` per axis, ``"rmse_3d"`` and ``"n"`` of
+    (n, 3) errors truth − estimate; None when there are none."""
+
+def position_nees(
+    errors: npt.NDArray[np.float64], covariances: npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.float64] | None, int | None]:
+    """``eᵀ P⁻¹ e`` per row of (n, 3) errors and (n, 3, 3) covariances, or
+    ``(None, k)`` when covariance k is not positive definite."""
+
+def effective_sample_size(series: npt.NDArray[np.float64]) -> int:
+    """How many independent samples a time-correlated series is worth."""
+
+def chi2_quantile(probability: float, dof: float) -> float:
+    """χ² quantile; ValueError outside probability in (0, 1), dof > 0."""
+
+def mean_chi2_band(count: int, dof: int, probability: float) -> tuple[float, float]:
+    """Band holding the mean of ``count`` independent χ²(dof) samples."""
+
+def nees_consistency(nees: npt.NDArray[np.float64], probability: float) -> dict[str, Any] | None:
+    """``{"mean", "n_independent", "band": [low, high], "in_band"}``."""
+
+# Constants defined once in the engine.
+SETTLE_S: float
+"""s at the start of a simulated flight that scoring skips."""
+PAPER_UWB_CYCLE: float
+"""s, the paper's UWB ranging cycle (eight ranges)."""
+PAPER_UWB_STEP_SPACING: float
+"""s, between the four ranging steps of a cycle."""
+RESPONDER_HEIGHT: float
+"""m, height of the paper's responders above the target frame origin."""
+PAPER_LOG_NOISE_JSON: str
+"""The simulator's noise of the paper's logs (``NoiseConfig::paper_logs``), JSON."""
+NEES_BAND_PROBABILITY: float
+"""Two-sided probability of relnav eval's NEES band."""
+MAX_ANTENNAS: int
+"""Most antennas in one of the configuration's antenna lists."""
+DUPLICATE_ANTENNA_M: float
+"""m: two antennas of one list closer than this are one antenna listed twice."""

@@ -47,6 +47,10 @@ fn error_stats<'py>(
     Ok(Some(out))
 }
 
+/// The NEES per row, or the first row whose covariance is not positive
+/// definite.
+type NeesOrBadRow<'py> = (Option<Bound<'py, PyArray1<f64>>>, Option<usize>);
+
 /// `eᵀ P⁻¹ e` of (n, 3) errors and (n, 3, 3) covariances: `(nees, None)`,
 /// or `(None, k)` when covariance k is not positive definite.
 #[pyfunction]
@@ -54,7 +58,7 @@ fn position_nees<'py>(
     py: Python<'py>,
     errors: PyReadonlyArray2<'py, f64>,
     covariances: PyReadonlyArray3<'py, f64>,
-) -> PyResult<(Option<Bound<'py, PyArray1<f64>>>, Option<usize>)> {
+) -> PyResult<NeesOrBadRow<'py>> {
     let errors = vectors(&errors, "errors")?;
     let shape = covariances.shape();
     if shape[0] != errors.len() || shape[1] != 3 || shape[2] != 3 {

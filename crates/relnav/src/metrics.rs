@@ -42,41 +42,30 @@ fn interpolate(rows: &[EstimateRow], t: f64) -> Option<EstimateRow> {
 /// Scores `rows` against truth rows `t, px, py, pz, ...` with truth time in
 /// `[from, to]`; truth outside the estimate's time span is not scored.
 pub fn score(rows: &[EstimateRow], truth: &[[f64; 11]], from: f64, to: f64) -> Option<Scores> {
-    let mut sum = Vector3::zeros();
-    let mut sum_sq = Vector3::zeros();
+    let mut errors = Vec::new();
     let mut nees = 0.0;
-    let mut n = 0usize;
     for tr in truth.iter().filter(|r| r[0] >= from && r[0] <= to) {
         let Some(est) = interpolate(rows, tr[0]) else {
             continue;
         };
-        let e = Vector3::new(tr[1] - est[1], tr[2] - est[2], tr[3] - est[3]);
-        sum += e;
-        sum_sq += e.component_mul(&e);
+        let e = [tr[1] - est[1], tr[2] - est[2], tr[3] - est[3]];
+        errors.push(e);
         let p = Matrix3::new(
             est[11], est[17], est[18], est[17], est[12], est[19], est[18], est[19], est[13],
         );
+        // a covariance that is not positive definite adds nothing
         if let Some(chol) = p.cholesky() {
+            let e = Vector3::from(e);
             nees += e.dot(&chol.solve(&e));
         }
-        n += 1;
     }
-    if n == 0 {
-        return None;
-    }
-    let nf = n as f64;
-    let mean = sum / nf;
-    let ms = sum_sq / nf;
+    let stats = error_stats(&errors)?;
     Some(Scores {
-        rmse: [ms.x.sqrt(), ms.y.sqrt(), ms.z.sqrt()],
-        sd: [
-            (ms.x - mean.x * mean.x).max(0.0).sqrt(),
-            (ms.y - mean.y * mean.y).max(0.0).sqrt(),
-            (ms.z - mean.z * mean.z).max(0.0).sqrt(),
-        ],
-        rmse_3d: (ms.x + ms.y + ms.z).sqrt(),
-        nees_mean: nees / nf,
-        n,
+        rmse: stats.rmse,
+        sd: stats.sd,
+        rmse_3d: stats.rmse_3d,
+        nees_mean: nees / stats.n as f64,
+        n: stats.n,
     })
 }
 
@@ -206,7 +195,8 @@ pub fn chi2_quantile(probability: f64, dof: f64) -> Option<f64> {
     use statrs::distribution::{ContinuousCDF, Normal};
     use statrs::function::gamma::gamma_lr;
 
-    if !(probability > 0.0 && probability < 1.0) || !(dof > 0.0) || !dof.is_finite() {
+    let valid = probability > 0.0 && probability < 1.0 && dof > 0.0 && dof.is_finite();
+    if !valid {
         return None;
     }
     if dof >= WILSON_HILFERTY_MIN_DOF {
