@@ -289,7 +289,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=5, help="relnav runs (best is kept)")
     args = parser.parse_args()
-    streams, config_json = _core.simulate_flight(json.dumps({"duration": args.duration}), args.seed)
+    streams, config_json = _core.simulate_flight(
+        json.dumps({"duration": args.duration, "noise": json.loads(_core.PAPER_LOG_NOISE_JSON)}),
+        args.seed,
+    )
     truth = streams.pop("truth")
     config = json.loads(config_json)
     events = sum(len(v) for v in streams.values())

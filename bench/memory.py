@@ -44,7 +44,7 @@ def peak_rss_mb(command: list[str]) -> tuple[float, float]:
 
 def write_flight(folder: Path, minutes: float) -> tuple[int, float]:
     """A simulated log of ``minutes``; returns (events, MB of CSV)."""
-    sim = {"duration": minutes * 60.0}
+    sim = {"duration": minutes * 60.0, "noise": json.loads(_core.PAPER_LOG_NOISE_JSON)}
     streams, config_json = _core.simulate_flight(json.dumps(sim), 1)
     truth = streams.pop("truth")
     write_log(folder, json.loads(config_json), streams, truth)

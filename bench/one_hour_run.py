@@ -36,6 +36,7 @@ def main() -> None:
     sim = {
         "duration": args.duration,
         "sensors": {"baro": False, "mag": False, "target": True},
+        "noise": json.loads(_core.PAPER_LOG_NOISE_JSON),  # the paper's setup
     }
     streams, config_json = _core.simulate_flight(json.dumps(sim), 1)
     truth = streams.pop("truth")

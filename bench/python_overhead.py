@@ -41,7 +41,10 @@ def main() -> None:
         ).stdout.strip().splitlines()[-1]
     )  # fmt: skip
 
-    streams, config_json = _core.simulate_flight(json.dumps({"duration": args.duration}), args.seed)
+    streams, config_json = _core.simulate_flight(
+        json.dumps({"duration": args.duration, "noise": json.loads(_core.PAPER_LOG_NOISE_JSON)}),
+        args.seed,
+    )
     streams.pop("truth")
     events = sum(len(v) for v in streams.values())
     best = float("inf")

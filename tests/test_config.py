@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from relnav.config import engine_config, load_rig, merge, to_json, validate
@@ -237,3 +238,51 @@ def test_front_end_keys_stay_out_of_the_engine_configuration():
     }
     checked = _config.validate(rig)
     assert "camera" not in checked and "camera" not in _config.to_json(checked)
+
+
+def test_unknown_keys_list_the_schema_keys_of_their_section() -> None:
+    """The engine's check names the keys its schema allows where the
+    misspelt one stands, and the front end locates it; no key list of its
+    own."""
+    from relnav.config import schema
+
+    base = {"requesters_b": [[0, 0, 0]], "responders_t": [[1, 2, 3]]}
+    sections = {key["section"] for key in schema()}
+    assert sections == {"", "noise", "filter", "filter.gate", "initial"}
+    for section in sorted(sections):
+        config: dict = dict(base)
+        node = config
+        for part in filter(None, section.split(".")):
+            node = node.setdefault(part, {})
+        node["bogus"] = 1
+        with pytest.raises(RelnavError) as caught:
+            validate(config)
+        message = str(caught.value)
+        where = f"{section}.bogus" if section else "bogus"
+        assert message.startswith(f"<config>: {where}: unknown key (known here: "), message
+        for key in schema():
+            if key["section"] == section:
+                assert key["name"] in message, (key["key"], message)
+
+
+def test_the_schema_defaults_are_what_the_engine_runs_with() -> None:
+    """A configuration stating every schema default runs exactly as one
+    stating none."""
+    core = pytest.importorskip("relnav._core")
+    from relnav.config import schema
+
+    streams, config_json = core.simulate_flight(json.dumps({"duration": 8.0}), 2)
+    streams.pop("truth")
+    given = json.loads(config_json)
+    rig = {"requesters_b": given["requesters_b"], "responders_t": given["responders_t"]}
+    full = dict(rig)
+    for key in schema():
+        if key["required"]:
+            continue
+        node = full
+        for part in filter(None, key["section"].split(".")):
+            node = node.setdefault(part, {})
+        node[key["name"]] = key["default"]
+    plain, _ = core.run_batch(to_json(validate(rig)), streams)
+    stated, _ = core.run_batch(to_json(validate(full)), streams)
+    np.testing.assert_array_equal(plain, stated)

@@ -1,8 +1,9 @@
 //! Pure-Rust throughput of `relnav::batch::run` on a simulated log, the
 //! reference for `bench/python_overhead.py`: the same log (the paper's
 //! default flight of `SECONDS` with noise `SEED`, which the Python side gets
-//! bit for bit from `relnav._core.simulate_flight('{"duration": SECONDS}',
-//! SEED)`), its events concatenated stream by stream as `run_batch` builds
+//! bit for bit from `relnav._core.simulate_flight` with `{"duration":
+//! SECONDS, "noise": PAPER_LOG_NOISE_JSON}` and `SEED`), its events
+//! concatenated stream by stream as `run_batch` builds
 //! them, then sorted and run by `batch::run` exactly as `run_batch` does.
 //! Prints one JSON line: events, estimate rows, best seconds of `REPEATS`.
 //!
