@@ -47,7 +47,7 @@ def _default(key: dict[str, Any]) -> str:
     if key["type"] == "vector3":
         return "[" + ", ".join(_number(c) for c in value) + "]"
     if key["type"] == "pair_matrix":
-        return "[] (all zero)" if not value else str(value)
+        return "all zero" if not value else str(value)
     return str(value)
 
 
