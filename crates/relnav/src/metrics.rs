@@ -178,7 +178,14 @@ pub fn effective_sample_size(series: &[f64]) -> usize {
         positive += rho;
     }
     let tau = (1.0 + 2.0 * positive).max(1.0);
-    let size = (n as f64 / tau).round_ties_even();
+    let ratio = n as f64 / tau;
+    // to the nearest whole number, halves to the even one
+    let floor = ratio.floor();
+    let size = if ratio - floor == 0.5 {
+        floor + floor % 2.0
+    } else {
+        ratio.round()
+    };
     (size as usize).clamp(1, n)
 }
 
@@ -308,6 +315,8 @@ mod tests {
         assert!(effective_sample_size(&slow) < 50);
         assert_eq!(effective_sample_size(&[1.0, 2.0]), 2);
         assert_eq!(effective_sample_size(&[4.0; 10]), 10);
+        // ρ₁ = 0.44 / 1.2, ρ₂ < 0: n / τ = 5 / (1 + 2 ρ₁) = 2.88 -> 3
+        assert_eq!(effective_sample_size(&[1.0, 1.0, 0.0, 0.0, 0.0]), 3);
     }
 
     #[test]
