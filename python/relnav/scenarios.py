@@ -41,9 +41,9 @@ __all__ = [
     "write_frames",
 ]
 
-SETTLE_S = 5.0
-"""Seconds at the start that scoring skips (the estimator's convergence);
-the same as ``relnav_sim::scenarios::SETTLE``."""
+SETTLE_S: float = _core().SETTLE_S
+"""Seconds at the start that scoring skips (the estimator's convergence),
+``relnav_sim::scenarios::SETTLE``: defined once, in the engine."""
 
 DEMO_SCENARIO = "static-square-0.9"
 """The demo's flight: the paper's Fig. 5 (Table I, 0.9 m), closed loop."""
