@@ -17,7 +17,7 @@ def test_the_docs_key_tables_are_generated_from_the_schema(name: str, style: str
     text = (DOCS / name).read_text(encoding="utf-8")
     assert f"<!-- config-keys:{style}:begin -->" in text, f"{name} lost its key-table markers"
     assert schema_doc.update(text) == text, (
-        f"docs/{name} differs from the schema: run `python -m relnav.schema_doc`"
+        f"docs/{name} differs from the schema: run `python scripts/config_docs.py`"
     )
 
 
@@ -37,7 +37,8 @@ def test_a_changed_schema_shows_in_the_table() -> None:
 def test_check_mode_reports_a_stale_file(tmp_path: Path) -> None:
     fresh = schema_doc.update("<!-- config-keys:table:begin -->\n<!-- config-keys:table:end -->\n")
     (tmp_path / "a.md").write_text(fresh.replace("[0.05]", "[0.5]", 1), encoding="utf-8")
-    assert schema_doc.main(["--docs", str(tmp_path), "--check"]) == 1
-    assert schema_doc.main(["--docs", str(tmp_path)]) == 0
+    assert schema_doc.refresh(tmp_path, check=True) == [tmp_path / "a.md"]
+    assert (tmp_path / "a.md").read_text(encoding="utf-8") != fresh
+    assert schema_doc.refresh(tmp_path) == [tmp_path / "a.md"]
     assert (tmp_path / "a.md").read_text(encoding="utf-8") == fresh
-    assert schema_doc.main(["--docs", str(tmp_path), "--check"]) == 0
+    assert schema_doc.refresh(tmp_path, check=True) == []

@@ -1,6 +1,6 @@
 """The docs' configuration key tables, generated from the engine's schema.
 
-``python -m relnav.schema_doc`` rewrites the text between the marker
+``python scripts/config_docs.py`` (:func:`refresh`) rewrites the text between the marker
 comments ``<!-- config-keys:table:begin -->`` / ``...:end -->`` (a Markdown
 table, docs/log-format.md) and ``<!-- config-keys:block:begin -->`` /
 ``...:end -->`` (a YAML-like listing, docs/engine-api.md) in every file
@@ -12,16 +12,14 @@ one place and the docs follow.
 
 from __future__ import annotations
 
-import argparse
 import re
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from relnav.config import schema
 
-__all__ = ["main", "render", "render_block", "render_table", "update"]
+__all__ = ["refresh", "render", "render_block", "render_table", "update"]
 
 _MARKERS = re.compile(
     r"(<!-- config-keys:(?P<style>table|block):begin -->\n)(?P<body>.*?)"
@@ -123,32 +121,22 @@ def update(text: str) -> str:
     )
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m relnav.schema_doc",
-        description="Regenerate the configuration key tables in docs/ from the engine's schema.",
-    )
-    parser.add_argument("--docs", type=Path, default=Path("docs"), help="the docs folder")
-    parser.add_argument(
-        "--check", action="store_true", help="only report the files that differ (exit 1)"
-    )
-    args = parser.parse_args(argv)
+def refresh(docs: Path, check: bool = False) -> list[Path]:
+    """Regenerate the marked key tables of every ``docs/*.md`` file.
+
+    Returns the files that differed from the schema; with ``check`` they are
+    only reported, not rewritten (each rewrite is atomic).
+    """
     stale = []
-    for path in sorted(args.docs.glob("*.md")):
+    for path in sorted(Path(docs).glob("*.md")):
         text = path.read_text(encoding="utf-8")
         if not _MARKERS.search(text):
             continue
         fresh = update(text)
         if fresh != text:
             stale.append(path)
-            if not args.check:
+            if not check:
                 tmp = path.with_suffix(".md.tmp")
                 tmp.write_text(fresh, encoding="utf-8")
                 tmp.replace(path)
-    for path in stale:
-        print(f"{path}: {'differs from' if args.check else 'regenerated from'} the schema")
-    return 1 if stale and args.check else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return stale
