@@ -57,9 +57,10 @@ fn hover_with_known_truth() {
     let hover = HarmonicTrajectory::hover(Vector3::new(1.5, -2.0, 0.9), 0.4);
     let log = simulate_trajectory(&sim, &hover, 3);
     let s = scores(&sim, &log);
-    assert!(s.rmse.iter().all(|&e| e < 0.05), "hover RMSE {:?}", s.rmse);
+    // Measured 9.5, 9.4, 6.2 mm and NEES 2.7 (seed 3).
+    assert!(s.rmse.iter().all(|&e| e < 0.015), "hover RMSE {:?}", s.rmse);
     assert!(
-        s.nees_mean > 0.5 && s.nees_mean < 10.0,
+        s.nees_mean > 2.0 && s.nees_mean < 4.5,
         "hover NEES {}",
         s.nees_mean
     );
@@ -78,8 +79,9 @@ fn constant_velocity_with_known_truth() {
     let log = simulate_trajectory(&sim, &flight, 4);
     let (rows, _) = run_log(&sim, &log);
     let s = score(&rows, &log.truth, SETTLE, sim.duration).unwrap();
+    // Measured 8.0, 14.4, 5.6 mm (seed 4).
     assert!(
-        s.rmse.iter().all(|&e| e < 0.05),
+        s.rmse.iter().all(|&e| e < 0.022),
         "constant-velocity RMSE {:?}",
         s.rmse
     );
@@ -94,7 +96,12 @@ fn paper_square_flight_accuracy() {
     let sim = SimConfig::default();
     let log = simulate(&sim, 1);
     let s = scores(&sim, &log);
-    assert!(s.rmse.iter().all(|&e| e < 0.05), "square RMSE {:?}", s.rmse);
+    // Measured 9.6, 11.4, 7.0 mm (seed 1).
+    assert!(
+        s.rmse.iter().all(|&e| e < 0.017),
+        "square RMSE {:?}",
+        s.rmse
+    );
 }
 
 /// The 95% band of the mean of `n` independent χ²(3) samples.
@@ -254,8 +261,9 @@ fn bad_samples_are_rejected_counted_and_harmless() {
     assert_eq!(counters.get(Sensor::Imu).invalid, 5);
     assert!(rows.iter().all(|r| r.iter().all(|v| v.is_finite())));
     let s = score(&rows, &log.truth, SETTLE, sim.duration).unwrap();
+    // Measured 12.3, 9.5, 6.8 mm.
     assert!(
-        s.rmse.iter().all(|&e| e < 0.05),
+        s.rmse.iter().all(|&e| e < 0.02),
         "RMSE with bad samples {:?}",
         s.rmse
     );
