@@ -346,5 +346,8 @@ def test_read_truth_from_a_log_or_a_file(tmp_path: Path) -> None:
 
 def test_columns_match_the_native_engine() -> None:
     core = pytest.importorskip("relnav._core")
+    # The columns are the engine's; the front end only orders the streams,
+    # and lists every one of them once.
+    assert sorted(STREAM_COLUMNS) == sorted(core.STREAMS)
     assert {name: tuple(columns) for name, columns in core.STREAMS.items()} == STREAM_COLUMNS
     assert list(core.ESTIMATE_COLUMNS) == ESTIMATE_COLUMNS

@@ -32,6 +32,7 @@ import numpy as np
 import yaml
 
 from relnav import config as _config
+from relnav import native
 from relnav.errors import RelnavError
 from relnav.safeio import atomic_file, atomic_folder, check_input_file, input_exists
 
@@ -50,25 +51,22 @@ __all__ = [
     "write_log",
 ]
 
+STREAM_ORDER: tuple[str, ...] = (
+    "uwb",
+    "imu",
+    "flow",
+    "rangefinder",
+    "baro",
+    "mag",
+    "attitude",
+    "target",
+    "tdoa",
+)
+"""The order in which the front end lists a log's streams (the engine's own
+order, ``_core.STREAMS``, is the order it processes them in)."""
+
 STREAM_COLUMNS: dict[str, tuple[str, ...]] = {
-    # indices into rig.yaml's requesters_b / responders_t; range in m
-    "uwb": ("t", "requester", "responder", "range"),
-    # gyro rad/s, specific force m/s^2, both in the body frame b
-    "imu": ("t", "gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z"),
-    # de-rotated flow = body velocity over ground / height, 1/s; quality unitless
-    "flow": ("t", "flow_x", "flow_y", "quality"),
-    # m, along body -z
-    "rangefinder": ("t", "range"),
-    # m, unknown offset
-    "baro": ("t", "altitude"),
-    # body frame, any unit
-    "mag": ("t", "mag_x", "mag_y", "mag_z"),
-    # q_wb from an external AHRS, Hamilton, w-first
-    "attitude": ("t", "qw", "qx", "qy", "qz"),
-    # q_wt as received over UWB, Hamilton, w-first
-    "target": ("t", "qw", "qx", "qy", "qz"),
-    # indices into requesters_b / responders_t; diff = |p_a - r_b| - |p_a - r_a|, m
-    "tdoa": ("t", "requester", "responder_a", "responder_b", "diff"),
+    name: tuple(native.core().STREAMS[name]) for name in STREAM_ORDER
 }
 """Stream name -> its leading CSV columns (``LOG/<name>.csv``), in order."""
 

@@ -14,7 +14,7 @@ use relnav_sim::synthetic;
 use relnav_sim::{simulate_trajectory, HarmonicTrajectory, SimConfig};
 
 /// Seconds at the start that scoring skips (the estimator's convergence).
-const SETTLE: f64 = 5.0;
+use relnav_sim::scenarios::SETTLE;
 
 /// A deterministic pseudo-random matrix with entries in [-0.5, 0.5).
 fn pseudo_random(rows: usize, cols: usize, seed: u64) -> DMatrix<f64> {

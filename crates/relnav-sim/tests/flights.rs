@@ -15,7 +15,7 @@ use relnav_sim::{HarmonicTrajectory, Trajectory, TrueState};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 /// Seconds at the start that are not scored (the filter's convergence).
-const SETTLE: f64 = 5.0;
+use relnav_sim::scenarios::SETTLE;
 
 fn run_log(sim: &SimConfig, log: &SimLog) -> (Vec<EstimateRow>, relnav::Counters) {
     let result = batch::run(synthetic::estimator_config(sim), synthetic::events(log)).unwrap();

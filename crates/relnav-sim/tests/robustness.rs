@@ -11,7 +11,7 @@ use relnav_sim::robustness::{run, scenarios, FaultScenario, FAULT_START};
 use relnav_sim::synthetic;
 use relnav_sim::SimLog;
 
-const SETTLE: f64 = 5.0;
+use relnav_sim::scenarios::SETTLE;
 const SEEDS: u64 = 3;
 
 fn scenario(name: &str) -> FaultScenario {

@@ -14,7 +14,7 @@ const ATTITUDE_SIGMA: f64 = 0.01;
 /// Yaw offset of the synthetic AHRS frame, rad.
 const AHRS_YAW_OFFSET: f64 = 0.3;
 /// Seconds not scored at the start (convergence).
-const SETTLE: f64 = 5.0;
+use relnav_sim::scenarios::SETTLE;
 
 /// A simulated kinematic flight (no IMU) of the paper's square, with an
 /// attitude stream made from truth: `q_ahrs = Rz(ψ_off) q_wb Exp(n)`,

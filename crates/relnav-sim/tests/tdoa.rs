@@ -14,7 +14,7 @@ use relnav_sim::synthetic;
 use relnav_sim::{simulate_trajectory, HarmonicTrajectory, SimConfig, Trajectory};
 
 /// Seconds at the start that scoring skips (the estimator's convergence).
-const SETTLE: f64 = 5.0;
+use relnav_sim::scenarios::SETTLE;
 /// σ of the simulated time differences, m.
 const TDOA_SIGMA: f64 = 0.1;
 /// Time differences per second, all pairs together (the Loco ring's rate).
