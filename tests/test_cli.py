@@ -74,6 +74,43 @@ def test_run_writes_an_estimate_of_the_contracts_columns(tmp_path: Path, run_rel
     assert est[-1, 0] - est[0, 0] > 50.0  # the whole 60 s flight
 
 
+def test_run_prints_and_writes_what_it_learned(tmp_path: Path, run_relnav) -> None:
+    # A rig that gives only its antennas: the range biases are learned
+    # online and the noise scales too, and run says so, with the values,
+    # on stdout and in --json; with the rig's calibrated offsets it says
+    # it used those.
+    pytest.importorskip("relnav._core")
+    from relnav.cli import _demo_flight
+
+    rig, streams, truth = _demo_flight()
+    geometry = {key: rig[key] for key in ("requesters_b", "responders_t", "target_height")}
+    write_log(tmp_path / "bare", geometry, streams, truth)
+    result = run_relnav(
+        "run", tmp_path / "bare", "--out", tmp_path / "bare.csv", "--json", tmp_path / "b.json"
+    )
+    assert result.returncode == 0, result.stderr
+    assert "range biases: estimated online (used)" in result.stdout
+    assert "noise (σ learned online" in result.stdout and "uwb ×" in result.stdout
+    learned = json.loads((tmp_path / "b.json").read_text())["learned"]
+    pairs = len(rig["requesters_b"]) * len(rig["responders_t"])
+    assert learned["range_bias"] == "learned"
+    assert len(learned["range_biases"]) == pairs
+    # The simulated rig has no offsets: each learned bias is near zero and
+    # within three of its σ, which is well below the 0.3 m prior.
+    for pair in learned["range_biases"]:
+        assert 0.0 < pair["sigma"] < 0.1, pair
+        assert abs(pair["bias"]) < 3.0 * pair["sigma"], pair
+    assert learned["noise_estimated"] is True
+    assert learned["noise"]["uwb"]["measurements"] > 1000
+    assert learned["target_velocity"] is True
+
+    calibrated = dict(geometry, range_offsets=rig["range_offsets"])
+    write_log(tmp_path / "calibrated", calibrated, streams, truth)
+    result = run_relnav("run", tmp_path / "calibrated", "--out", tmp_path / "cal.csv")
+    assert result.returncode == 0, result.stderr
+    assert "range biases: not estimated: the rig's range_offsets are used" in result.stdout
+
+
 def test_demo_writes_log_estimate_results_and_figures(tmp_path: Path, run_relnav) -> None:
     pytest.importorskip("relnav._core")
     result = run_relnav("demo", "--out", tmp_path / "demo")

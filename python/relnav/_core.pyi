@@ -52,6 +52,11 @@ class Estimator:
     def estimate(self) -> npt.NDArray[np.float64] | None:
         """The latest estimate row (ESTIMATE_COLUMNS), or None before initialisation."""
     def counters(self) -> dict[str, dict[str, int]]: ...
+    def learned(self) -> dict[str, Any]:
+        """What the engine learned: "range_bias" (calibrated, learned, held or
+        off), "range_biases" (per pair: requester, responder, bias, sigma, m),
+        "noise_estimated", "noise" ({sensor: {"sigma_factor", "measurements"}}),
+        "target_velocity"."""
     def initialized(self) -> bool:
         """True once the filter has started."""
 

@@ -287,6 +287,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     parts = [f"{name} {count}" for name, count in result["streams"].items()]
     print(f"log {args.log}: {result['duration']:.1f} s; rows: {', '.join(parts)}")
     print(_format_counters(result["counters"]))
+    print(_format_learned(result["learned"]))
     for message in result["warnings"]:
         warn(message)
     print(f"wrote {args.out} ({result['rows']} rows)")
@@ -463,6 +464,49 @@ def _format_counters(counters: Mapping[str, Mapping[str, int]]) -> str:
             "integrity: "
             + ", ".join(f"{key.replace('_', ' ')} {value}" for key, value in integrity.items())
         )
+    return "\n".join(lines)
+
+
+def _format_learned(learned: Mapping[str, Any]) -> str:
+    """What the engine learned and used: the per-pair range biases (± σ)
+    and how they were handled, the noise σ of each sensor as a factor of the
+    configured one, and whether the target's velocity was estimated."""
+    mode = learned.get("range_bias", "off")
+    how = {
+        "calibrated": "not estimated: the rig's range_offsets are used",
+        "learned": "estimated online (used)",
+        "held": "estimated online, but held at their prior (the MAV never moved "
+        "1 m from its start): their uncertainty is in the estimate",
+        "off": "not estimated, and no range_offsets given",
+    }.get(mode, mode)
+    lines = [f"range biases: {how}"]
+    pairs = learned.get("range_biases") or []
+    if pairs:
+        lines.append(
+            "  "
+            + ", ".join(
+                f"{p['requester']}-{p['responder']} {p['bias']:+.3f}±{p['sigma']:.3f}"
+                for p in pairs
+            )
+            + " m"
+        )
+    noise = learned.get("noise") or {}
+    if learned.get("noise_estimated") and noise:
+        lines.append(
+            "noise (σ learned online, × configured; used): "
+            + ", ".join(
+                f"{name} ×{row['sigma_factor']:.2f} ({row['measurements']})"
+                for name, row in noise.items()
+            )
+        )
+    elif learned.get("noise_estimated"):
+        lines.append("noise: estimated online, nothing learned yet (configured σ used)")
+    else:
+        lines.append("noise: as configured (filter.estimate_noise off)")
+    lines.append(
+        "target velocity: "
+        + ("estimated" if learned.get("target_velocity") else "not estimated (static target)")
+    )
     return "\n".join(lines)
 
 

@@ -275,6 +275,7 @@ ENGINE_KEYS: dict[str, Any] = {
         },
         "estimate_range_bias": _Bool(),
         "estimate_target_velocity": _Bool(),
+        "estimate_noise": _Bool(),
         "flow_model": _Choice(("full", "augmented")),
         "flow_min_quality": _Number(),
         "flow_min_height": _Number(),

@@ -52,7 +52,8 @@ def format_rows(rows: np.ndarray) -> bytes:
 
 class StreamResult(dict):
     """What :func:`stream_run` reports: ``rows`` (estimate rows written),
-    ``counters`` (per sensor), ``duration`` (s of log), ``streams``
+    ``counters`` (per sensor), ``learned`` (what the engine learned: range
+    biases and noise scales, see ``Estimator.learned``), ``duration`` (s of log), ``streams``
     (rows read per stream), ``plausibility`` (the range checks' counts),
     ``warnings`` (one line each), ``inputs`` (the files read)."""
 
@@ -200,6 +201,7 @@ def stream_run(
             for reader in readers:
                 reader.close()
         counters = dict(estimator.counters())
+        learned = dict(estimator.learned())
         truth_path = log_dir / "truth.csv"
         if input_exists(truth_path):
             # Not an input of the engine, but part of the log: a damaged
@@ -220,6 +222,7 @@ def stream_run(
     return StreamResult(
         rows=written,
         counters=counters,
+        learned=learned,
         duration=duration,
         streams=counts,
         plausibility=plausibility.summary(),

@@ -51,6 +51,46 @@ fn counters_dict<'py>(
     Ok(out)
 }
 
+/// What the engine learned (`relnav::adapt::Learned`): how the per-pair
+/// range biases were handled and their values with σ, every sensor's
+/// noise σ factor with the measurements it rests on, and whether the
+/// target's velocity was estimated.
+fn learned_dict<'py>(py: Python<'py>, engine: &Engine) -> PyResult<Bound<'py, PyDict>> {
+    let learned = engine.learned();
+    let out = PyDict::new_bound(py);
+    out.set_item("range_bias", learned.bias_mode.name())?;
+    let n_responders = engine.config().responders_t.len().max(1);
+    let pairs = pyo3::types::PyList::empty_bound(py);
+    if matches!(
+        learned.bias_mode,
+        relnav::adapt::BiasMode::Learned | relnav::adapt::BiasMode::Held
+    ) {
+        for (k, (bias, sigma)) in learned.biases.iter().take(learned.pairs).enumerate() {
+            let d = PyDict::new_bound(py);
+            d.set_item("requester", k / n_responders)?;
+            d.set_item("responder", k % n_responders)?;
+            d.set_item("bias", *bias)?;
+            d.set_item("sigma", *sigma)?;
+            pairs.append(d)?;
+        }
+    }
+    out.set_item("range_biases", pairs)?;
+    out.set_item("noise_estimated", learned.noise_enabled)?;
+    let noise = PyDict::new_bound(py);
+    for sensor in Sensor::ALL {
+        let (factor, count) = learned.noise[sensor.index()];
+        if count > 0 {
+            let d = PyDict::new_bound(py);
+            d.set_item("sigma_factor", factor)?;
+            d.set_item("measurements", count)?;
+            noise.set_item(sensor.name(), d)?;
+        }
+    }
+    out.set_item("noise", noise)?;
+    out.set_item("target_velocity", learned.target_velocity)?;
+    Ok(out)
+}
+
 fn sensor_of(name: &str) -> PyResult<Sensor> {
     Sensor::from_name(name).ok_or_else(|| {
         let known: Vec<&str> = Sensor::ALL.iter().map(|s| s.name()).collect();
@@ -247,6 +287,13 @@ impl Estimator {
     /// Per-sensor counters.
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         counters_dict(py, self.engine.counters(), self.engine.integrity())
+    }
+
+    /// What the engine learned so far: per-pair range biases (with σ) and
+    /// how they were handled, noise σ factors per sensor, whether the
+    /// target velocity was estimated.
+    fn learned<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        learned_dict(py, &self.engine)
     }
 
     /// True once the filter has started.

@@ -178,7 +178,7 @@ impl Default for Noise {
             baro_offset_rw: 0.01,
             range_bias_rw: 0.0005,
             yaw_offset_rw: 0.002,
-            target_velocity_rw: 0.2,
+            target_velocity_rw: 1.0e-4,
             tdoa: 0.5,
         }
     }
@@ -231,9 +231,18 @@ pub struct FilterSettings {
     /// χ² gates.
     pub gate: Gates,
     /// Estimate one range bias per antenna pair online (the paper's Δ).
-    pub estimate_range_bias: bool,
-    /// Estimate the target's velocity `v_wt_w`.
+    /// Absent: estimated whenever the rig gives no calibrated
+    /// `range_offsets` (and has at most [`MAX_BIAS_PAIRS`] pairs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimate_range_bias: Option<bool>,
+    /// Estimate the target's velocity `v_wt_w` (on by default: with the
+    /// default random walk `noise.target_velocity_rw` it is a nearly
+    /// constant unknown, which costs a static target a few percent and
+    /// lets a moving one need no switch).
     pub estimate_target_velocity: bool,
+    /// Estimate each sensor's noise scale online from its accepted
+    /// innovations, the configured noise as its prior (`adapt`).
+    pub estimate_noise: bool,
     /// How optical flow is fused.
     pub flow_model: FlowModel,
     /// Flow samples with a quality below this are invalid.
@@ -271,8 +280,9 @@ impl Default for FilterSettings {
             lag: 0.2,
             output_rate: 100.0,
             gate: Gates::default(),
-            estimate_range_bias: false,
-            estimate_target_velocity: false,
+            estimate_range_bias: None,
+            estimate_target_velocity: true,
+            estimate_noise: true,
             flow_model: FlowModel::Full,
             flow_min_quality: 0.0,
             flow_min_height: 0.2,
@@ -361,6 +371,16 @@ fn check_probability(key: &str, value: f64) -> Result<(), ConfigError> {
 }
 
 impl Config {
+    /// Whether the per-pair range biases are estimated: as configured, or,
+    /// with `filter.estimate_range_bias` absent, whenever the rig gives no
+    /// `range_offsets` and has at most [`MAX_BIAS_PAIRS`] pairs.
+    pub fn range_biases_estimated(&self) -> bool {
+        let pairs = self.requesters_b.len() * self.responders_t.len();
+        self.filter
+            .estimate_range_bias
+            .unwrap_or(self.range_offsets.is_empty() && pairs <= MAX_BIAS_PAIRS)
+    }
+
     /// A configuration with default settings for the given antennas.
     pub fn with_antennas(requesters_b: Vec<[f64; 3]>, responders_t: Vec<[f64; 3]>) -> Self {
         Self {
@@ -396,7 +416,7 @@ impl Config {
             }
         }
         let pairs = self.requesters_b.len() * self.responders_t.len();
-        if self.filter.estimate_range_bias && pairs > MAX_BIAS_PAIRS {
+        if self.filter.estimate_range_bias == Some(true) && pairs > MAX_BIAS_PAIRS {
             return Err(error(
                 "filter.estimate_range_bias",
                 format!("supports at most {MAX_BIAS_PAIRS} antenna pairs, the rig has {pairs}"),

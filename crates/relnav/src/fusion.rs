@@ -18,6 +18,7 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
+use crate::adapt::{self, BiasMode, Learned, NoiseAdapter};
 use crate::config::{Config, ConfigError, FlowModel, MotionModel, RobustKind};
 use crate::event::{Event, Measurement, Sensor};
 use crate::filter::{Ekf, Outcome, RobustLoss};
@@ -347,6 +348,8 @@ pub struct Engine {
     transition: ErrCov,
     /// Starts (the first and every restart) so far.
     starts: u32,
+    /// The learned noise scales of every sensor (`adapt`).
+    noise: NoiseAdapter,
 }
 
 fn gates(config: &Config, dof: usize) -> [f64; Sensor::COUNT] {
@@ -400,7 +403,7 @@ impl Engine {
             rangefinder_max_range: f.rangefinder_max_range,
             mag_field_w: Vector3::from(config.mag_field_w).normalize(),
             target_extrapolate: f.target_extrapolate,
-            estimate_range_bias: f.estimate_range_bias,
+            estimate_range_bias: config.range_biases_estimated(),
             range_markov: (n.uwb_range_correlated > 0.0)
                 .then_some((n.uwb_range_correlated, n.uwb_range_correlation_time)),
             estimate_target_velocity: f.estimate_target_velocity,
@@ -425,6 +428,10 @@ impl Engine {
             restart_after: f.restart_after,
         };
         let rig = Rig::from_config(&config);
+        let noise = NoiseAdapter::new(
+            config.filter.estimate_noise,
+            config.noise.uwb_range_correlated > 0.0,
+        );
         let capacity = 64 + (f.lag * 2000.0).min(1.0e6) as usize;
         let empty_range = BurstRange {
             pair: PairGeometry {
@@ -480,6 +487,7 @@ impl Engine {
             carried_offsets: false,
             transition: ErrCov::identity(),
             starts: 0,
+            noise,
         })
     }
 
@@ -1152,12 +1160,12 @@ impl Engine {
                 self.predict_to(t);
                 let gate = self.settings.gate_2d[Sensor::Flow.index()];
                 let sigma = self.config.noise.flow;
-                match self.settings.flow_model {
+                let outcome = match self.settings.flow_model {
                     FlowModel::Full => {
                         match optical_flow::innovation(&self.ekf.x, &self.settings.flow, flow_b) {
                             Some((nu, h)) => {
                                 let r = SMatrix::<f64, 2, 2>::identity() * (sigma * sigma);
-                                self.ekf.update(&nu, &h, &r, gate)
+                                self.adapted_update(Sensor::Flow, &nu, &h, &r, gate)
                             }
                             None => Outcome::Skipped,
                         }
@@ -1171,12 +1179,13 @@ impl Engine {
                         ) {
                             Some((nu, h, r)) => {
                                 let gate = self.settings.gate_3d[Sensor::Flow.index()];
-                                self.ekf.update(&nu, &h, &r, gate)
+                                self.adapted_update(Sensor::Flow, &nu, &h, &r, gate)
                             }
                             None => Outcome::Skipped,
                         }
                     }
-                }
+                };
+                outcome
             }
             Measurement::Rangefinder { range } => {
                 if !range.is_finite() || range <= 0.0 || range > self.settings.rangefinder_max_range
@@ -1192,12 +1201,8 @@ impl Engine {
                     Some((nu, h)) => {
                         let sigma = self.config.noise.rangefinder;
                         let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
-                        self.ekf.update(
-                            &nu,
-                            &h,
-                            &r,
-                            self.settings.gate_1d[Sensor::Rangefinder.index()],
-                        )
+                        let gate = self.settings.gate_1d[Sensor::Rangefinder.index()];
+                        self.adapted_update(Sensor::Rangefinder, &nu, &h, &r, gate)
                     }
                     None => Outcome::Skipped,
                 }
@@ -1224,8 +1229,8 @@ impl Engine {
                 }
                 let (nu, h) = barometer::innovation(&self.ekf.x, altitude);
                 let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
-                self.ekf
-                    .update(&nu, &h, &r, self.settings.gate_1d[Sensor::Baro.index()])
+                let gate = self.settings.gate_1d[Sensor::Baro.index()];
+                self.adapted_update(Sensor::Baro, &nu, &h, &r, gate)
             }
             Measurement::Mag { mag_b } => {
                 if !is_finite3(&mag_b) {
@@ -1240,8 +1245,8 @@ impl Engine {
                     Some((nu, h)) => {
                         let sigma = self.config.noise.mag;
                         let r = Matrix3::identity() * (sigma * sigma);
-                        self.ekf
-                            .update(&nu, &h, &r, self.settings.gate_3d[Sensor::Mag.index()])
+                        let gate = self.settings.gate_3d[Sensor::Mag.index()];
+                        self.adapted_update(Sensor::Mag, &nu, &h, &r, gate)
                     }
                     None => Outcome::Invalid,
                 }
@@ -1268,8 +1273,8 @@ impl Engine {
                 let (nu, h) = attitude::innovation(&self.ekf.x, &q_ahrs);
                 let n = &self.config.noise;
                 let r = attitude::noise(n.attitude_roll_pitch, n.attitude_yaw);
-                self.ekf
-                    .update(&nu, &h, &r, self.settings.gate_3d[Sensor::Attitude.index()])
+                let gate = self.settings.gate_3d[Sensor::Attitude.index()];
+                self.adapted_update(Sensor::Attitude, &nu, &h, &r, gate)
             }
         }
     }
@@ -1306,17 +1311,31 @@ impl Engine {
         let outcome = match uwb_range::innovation(&self.ekf.x, &geometry, range) {
             Some((mut nu, h)) => {
                 let sigma = self.config.noise.uwb_range;
-                let mut r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let mut extra = SMatrix::<f64, 1, 1>::zeros();
                 if let Some((excess, variance)) =
                     uwb_range::second_order(&self.ekf.x, &geometry, &self.ekf.p)
                 {
                     nu[0] -= excess;
-                    r[(0, 0)] += variance;
+                    extra[(0, 0)] = variance;
                 }
                 let gate = self.settings.gate_1d[Sensor::Uwb.index()];
                 let held = self.held_biases();
-                self.ekf
-                    .update_considering(&nu, &h, &r, gate, self.settings.uwb_loss, held)
+                let learn = self.learning_noise();
+                let loss = self.settings.uwb_loss;
+                adapt::update(
+                    &mut self.ekf,
+                    &mut self.noise,
+                    learn,
+                    Sensor::Uwb,
+                    &nu,
+                    &h,
+                    &r,
+                    &extra,
+                    gate,
+                    loss,
+                    held,
+                )
             }
             None => Outcome::Invalid,
         };
@@ -1509,7 +1528,7 @@ impl Engine {
             a_b_t: self.rig.responders_t[responder_b],
             q_wt: self.target.at(t, self.settings.target_extrapolate),
             offset: self.rig.range_offset(pair_b) - self.rig.range_offset(pair_a),
-            bias_slots: (self.settings.estimate_tdoa_offsets || self.settings.estimate_range_bias)
+            bias_slots: (self.settings.estimate_tdoa_offsets || self.tdoa_uses_range_biases())
                 .then_some((pair_a, pair_b)),
         })
     }
@@ -1559,13 +1578,116 @@ impl Engine {
                 let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
                 let gate = self.settings.gate_1d[Sensor::Tdoa.index()];
                 let held = self.held_biases();
-                self.ekf
-                    .update_considering(&nu, &h, &r, gate, self.settings.tdoa_loss, held)
+                let learn = self.learning_noise();
+                let loss = self.settings.tdoa_loss;
+                adapt::update(
+                    &mut self.ekf,
+                    &mut self.noise,
+                    learn,
+                    Sensor::Tdoa,
+                    &nu,
+                    &h,
+                    &r,
+                    &SMatrix::zeros(),
+                    gate,
+                    loss,
+                    held,
+                )
             }
             None => Outcome::Invalid,
         };
         self.count_for_restart(outcome);
         outcome
+    }
+
+    /// Time differences take the range-bias slots as their offsets only when
+    /// `filter.estimate_range_bias` is set explicitly: the automatic range
+    /// biases are the two-way ranges' (TDoA offsets learned on the UTIL
+    /// flights made the filter worse, docs/models.md).
+    fn tdoa_uses_range_biases(&self) -> bool {
+        self.settings.estimate_range_bias && self.config.filter.estimate_range_bias == Some(true)
+    }
+
+    /// A measurement update with `sensor`'s learned noise scale
+    /// (`adapt::update`), the noise learned from it when
+    /// [`Engine::learning_noise`], the held range biases (consider states)
+    /// held.
+    fn adapted_update<const M: usize>(
+        &mut self,
+        sensor: Sensor,
+        nu: &nalgebra::SVector<f64, M>,
+        h: &crate::state::ErrJac<M>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+    ) -> Outcome {
+        let learn = self.learning_noise();
+        // Biases held until the MAV has moved are held in every update, not
+        // only the ranges': another sensor correlated with them through the
+        // position must not learn them in a hover either. (The correlated
+        // range errors' consider states are the ranges' alone.)
+        let held = if self.range_markov_considered().is_some() {
+            0..0
+        } else {
+            self.held_biases()
+        };
+        adapt::update(
+            &mut self.ekf,
+            &mut self.noise,
+            learn,
+            sensor,
+            nu,
+            h,
+            r,
+            &SMatrix::zeros(),
+            gate,
+            RobustLoss::None,
+            held,
+        )
+    }
+
+    /// The noise scales learn from this update: past the start's settling,
+    /// with one hypothesis (an ambiguous start's innovations say more about
+    /// the hypotheses than about the noise).
+    fn learning_noise(&self) -> bool {
+        self.bank.is_empty() && !self.running_alternative && self.t_state >= self.noise.frozen_until
+    }
+
+    /// What the engine has learned so far: the per-pair range biases (with
+    /// their σ) and how they were handled, and every sensor's noise scale.
+    pub fn learned(&self) -> Learned {
+        let pairs = self.rig.pair_count();
+        let ranged = self.counters.get(Sensor::Uwb).fused > 0;
+        let bias_mode = if self.settings.estimate_range_bias && ranged {
+            if self.bias_hold_from.is_some() {
+                BiasMode::Held
+            } else {
+                BiasMode::Learned
+            }
+        } else if self.config.range_offsets.is_empty() {
+            BiasMode::Off
+        } else {
+            BiasMode::Calibrated
+        };
+        let mut biases = [(0.0, 0.0); crate::state::MAX_BIAS_PAIRS];
+        if self.settings.estimate_range_bias && ranged {
+            for (k, b) in biases.iter_mut().enumerate().take(pairs) {
+                let i = idx::RANGE_BIAS + k;
+                *b = (self.ekf.x.range_bias[k], self.ekf.p[(i, i)].max(0.0).sqrt());
+            }
+        }
+        let mut noise = [(1.0, 0); Sensor::COUNT];
+        for sensor in Sensor::ALL {
+            let e = self.noise.estimate(sensor);
+            noise[sensor.index()] = (e.scale.sqrt(), e.count);
+        }
+        Learned {
+            bias_mode,
+            pairs,
+            biases,
+            noise_enabled: self.noise.enabled,
+            noise,
+            target_velocity: self.settings.estimate_target_velocity,
+        }
     }
 
     /// The bias slots held as consider states (the MAV has not yet moved
@@ -1694,7 +1816,7 @@ impl Engine {
         } else {
             markov_var
         };
-        if self.settings.estimate_range_bias {
+        if self.settings.estimate_range_bias && start.bias_sensitivity.iter().any(|a| *a != 0.0) {
             // Unknown per-pair biases moved the start by A Δ: its error is
             // −A Δ, correlated with the bias states (Cov = −A Σ_Δ), and its
             // variance grows by A Σ_Δ Aᵀ.
@@ -1712,6 +1834,9 @@ impl Engine {
         let yaw_floor = START_YAW_SIGMA_FLOOR.powi(2);
         let yaw_var = inflated[(3, 3)].clamp(yaw_floor, yaw_cap.max(yaw_floor));
         p[(idx::ATT + 2, idx::ATT + 2)] = yaw_var;
+        if let Some(coupling) = bias_coupling.as_mut() {
+            adapt::scale_start_block(&mut inflated, coupling, &p);
+        }
         for k in 0..3 {
             set(&mut p, idx::VEL + k, s.velocity_sigma);
             if self.settings.motion_model == MotionModel::Inertial {
@@ -1719,7 +1844,8 @@ impl Engine {
                 set(&mut p, idx::ACCEL_BIAS + k, s.accel_bias_sigma);
             }
             if self.settings.estimate_target_velocity {
-                set(&mut p, idx::TARGET_VEL + k, s.target_velocity_sigma);
+                let sigma = s.target_velocity_sigma * adapt::target_velocity_prior_fraction(k);
+                set(&mut p, idx::TARGET_VEL + k, sigma);
             }
         }
         if self.uses_pair_slots() {
@@ -1779,6 +1905,7 @@ impl Engine {
         self.ekf.active_dim = self.active_dim();
         self.t_state = t;
         self.initialized = true;
+        self.noise.started(t);
         self.uwb_gated_history = 0;
         self.primary_weak_since = None;
         self.monitor = Monitor::default();

@@ -20,6 +20,7 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod adapt;
 pub mod batch;
 pub mod config;
 pub mod crlb;

@@ -180,7 +180,7 @@ pub fn scenarios() -> Vec<FaultScenario> {
 /// The estimator configuration of a scenario.
 pub fn estimator_config(scenario: &FaultScenario) -> Config {
     let mut config = synthetic::estimator_config(&scenario.sim);
-    config.filter.estimate_range_bias = scenario.estimate_range_bias;
+    config.filter.estimate_range_bias = Some(scenario.estimate_range_bias);
     config
 }
 

@@ -71,5 +71,14 @@ pub fn estimator_config(sim: &SimConfig) -> Config {
     n.baro_offset_rw = floor(s.baro_offset_rw);
     n.target_accel = STATIC_TARGET_ACCEL;
     config.flow_scale = sim.systematic.flow_scale;
+    // A simulated rig without range biases is a calibrated one: its
+    // offsets are known to be zero (so none are learned); one with biases
+    // leaves them to the estimator, as a real rig would.
+    if sim.systematic.range_bias.is_empty() {
+        let (n_i, n_j) = (sim.rig.requesters_b.len(), sim.rig.responders_t.len());
+        config.range_offsets = vec![vec![0.0; n_j]; n_i];
+    }
+    // The simulated target is static unless a scenario drives it.
+    config.filter.estimate_target_velocity = false;
     config
 }

@@ -29,6 +29,7 @@ noise:
   kinematic_accel: 0.195     # m/s^2/sqrt(Hz); fitted to the truth's velocity steps
   kinematic_attitude: 0.02   # rad/sqrt(s)
   yaw_offset_rw: 0.02        # rad/sqrt(s); the onboard yaw offset drifts
+  target_velocity_rw: 0.2    # m/s/sqrt(s)
 filter:
   gate: {uwb: 0.999, rangefinder: 0.999, attitude: 0.9999, flow: 0.999}
   estimate_target_velocity: true

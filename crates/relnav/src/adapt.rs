@@ -1,0 +1,333 @@
+//! Online estimation of the measurement noise, and the report of what the
+//! engine learned in a run.
+//!
+//! Each sensor's noise covariance is `λ R₀`, `R₀` the configured (or
+//! default) noise and `λ` a scale estimated from the sensor's own accepted
+//! innovations. The estimate is the expectation–maximisation step of the
+//! variational-Bayes noise filter (Särkkä and Nummenmaa 2009) taken on the
+//! prior innovation: for an innovation `ν = H δx + v` with `δx ~ N(0, P)`
+//! and `v ~ N(0, r)`, `r = λ R₀`, `S = H P Hᵀ + r`,
+//!
+//! ```text
+//! E[v vᵀ | ν] = r − r S⁻¹ r + r S⁻¹ ν νᵀ S⁻¹ r,
+//! e = tr(R₀⁻¹ E[v vᵀ | ν]) / m,
+//! ```
+//!
+//! and `λ = (n₀ + Σ ρᵏ e_k) / (n₀ + Σ ρᵏ)`: an inverse-gamma posterior mean
+//! whose prior has mean 1 (the configured noise) and weight `n₀`
+//! ([`NOISE_PRIOR_WEIGHT`]), with the evidence forgotten over
+//! [`NOISE_MEMORY`] measurements, bounded by [`NOISE_SCALE_FLOOR`] and
+//! [`NOISE_SCALE_CEILING`]. Since it conditions on the prior innovation,
+//! whose covariance `S` holds every consider state (the time-correlated
+//! range errors, held range biases) once, the part of the innovation those
+//! explain is not taken for measurement noise: at `E[ν νᵀ] = S` the step
+//! returns `λ` unchanged whatever the share of `S` that is `r`.
+//!
+//! Only fused innovations count (a gated one is an outlier, not noise), each
+//! capped at [`NIS_CAP`] per degree of freedom (a tail the robust loss
+//! down-weights must not inflate the noise of every other measurement), and
+//! none while the estimate is settling after a start or is ambiguous.
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::event::Sensor;
+use crate::filter::{Ekf, Outcome, RobustLoss};
+use crate::state::{ErrCov, ErrJac, ERR_DIM, MAX_BIAS_PAIRS};
+
+/// Weight of the configured noise as the prior of its scale, in
+/// measurements: an honest configured value moves little, a wrong one is
+/// outweighed after a few hundred measurements.
+pub const NOISE_PRIOR_WEIGHT: f64 = 100.0;
+/// The scale's evidence is forgotten over this many measurements (an
+/// exponential window): long enough to average, short enough to follow a
+/// change of conditions within a minute of ranging.
+pub const NOISE_MEMORY: f64 = 3000.0;
+/// Smallest noise scale (of the variance) of the two-way ranges: the σ at
+/// least a quarter of the configured one.
+pub const NOISE_SCALE_FLOOR: f64 = 1.0 / 16.0;
+
+/// The smallest scale of `sensor`'s noise: [`NOISE_SCALE_FLOOR`] for the
+/// two-way ranges (unless `correlated`), 1 for every other sensor. Their errors are dominated by
+/// offsets that drift slowly (an AHRS's attitude bias, the surface under a
+/// rangefinder, the barometer's weather, the time differences' position-
+/// dependent errors, for which `noise.tdoa` is deliberately widened): the
+/// scatter of their innovations is smaller than their error, and a scale
+/// learned down from it made the filter over-confident on the paper's
+/// recorded flights (AHRS σ learned ×0.4, NEES 4.7 → 6.0). A noise that
+/// is too small shows in the innovations and is raised for every sensor.
+/// With a time-correlated range error model (`correlated`: Gauss–Markov
+/// consider states) the ranges' noise is not lowered either: the
+/// innovation's variance is the white and the correlated part added, and
+/// a per-measurement estimate cannot tell which of the two is smaller than
+/// stated (only their time structure differs); taken from the white part,
+/// it learned the paper's flights' fitted 2 cm down to 1.4 cm and raised
+/// their NEES.
+pub fn scale_floor(sensor: Sensor, correlated: bool) -> f64 {
+    match sensor {
+        Sensor::Uwb if !correlated => NOISE_SCALE_FLOOR,
+        _ => 1.0,
+    }
+}
+/// Largest noise scale (of the variance): the σ at most 3 × the configured
+/// one (a model that is wrong elsewhere must not push a sensor's noise
+/// without bound).
+pub const NOISE_SCALE_CEILING: f64 = 9.0;
+/// An innovation's normalised square counts at most this much per degree
+/// of freedom (the expectation of a χ² variable capped so is within 0.5%
+/// of its mean).
+pub const NIS_CAP: f64 = 9.0;
+/// After a start (or restart) the scales are not updated for this long, s:
+/// the state is still settling from the multilateration and its innovations
+/// say more about the start than about the noise.
+pub const NOISE_FREEZE_AFTER_START: f64 = 5.0;
+
+/// The running scale estimate of one sensor's noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseScale {
+    /// Forgotten sum of the per-measurement estimates `e_k`.
+    sum: f64,
+    /// Forgotten count of measurements.
+    weight: f64,
+    /// Measurements that contributed.
+    pub count: u64,
+    /// The current scale `λ` of the noise variance.
+    pub scale: f64,
+}
+
+impl Default for NoiseScale {
+    fn default() -> Self {
+        Self {
+            sum: 0.0,
+            weight: 0.0,
+            count: 0,
+            scale: 1.0,
+        }
+    }
+}
+
+impl NoiseScale {
+    fn add(&mut self, e: f64, floor: f64) {
+        let keep = 1.0 - 1.0 / NOISE_MEMORY;
+        self.sum = keep * self.sum + e;
+        self.weight = keep * self.weight + 1.0;
+        self.count += 1;
+        self.scale = ((NOISE_PRIOR_WEIGHT + self.sum) / (NOISE_PRIOR_WEIGHT + self.weight))
+            .clamp(floor, NOISE_SCALE_CEILING);
+    }
+}
+
+/// The noise scales of every sensor, and whether they are learned.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseAdapter {
+    /// Learn the scales (`filter.estimate_noise`); off, every scale stays 1.
+    pub enabled: bool,
+    /// The ranges carry a time-correlated error model ([`scale_floor`]).
+    pub correlated_ranges: bool,
+    /// No learning before this time (the start's settling), s.
+    pub frozen_until: f64,
+    scales: [NoiseScale; Sensor::COUNT],
+}
+
+impl NoiseAdapter {
+    /// Scales of 1, learned when `enabled`; `correlated_ranges` when the
+    /// ranges carry a time-correlated error model ([`scale_floor`]).
+    pub fn new(enabled: bool, correlated_ranges: bool) -> Self {
+        Self {
+            enabled,
+            correlated_ranges,
+            frozen_until: f64::INFINITY,
+            scales: [NoiseScale::default(); Sensor::COUNT],
+        }
+    }
+
+    /// The noise-variance scale of `sensor` (1 unless learned).
+    pub fn scale(&self, sensor: Sensor) -> f64 {
+        self.scales[sensor.index()].scale
+    }
+
+    /// The running estimate of `sensor`.
+    pub fn estimate(&self, sensor: Sensor) -> &NoiseScale {
+        &self.scales[sensor.index()]
+    }
+
+    /// Holds the scales for [`NOISE_FREEZE_AFTER_START`] from `t` (a start).
+    pub fn started(&mut self, t: f64) {
+        self.frozen_until = t + NOISE_FREEZE_AFTER_START;
+    }
+
+    /// The measurement's contribution `e` (see the module's documentation),
+    /// from the prior `P`, or `None` when `S` or `R₀` is singular.
+    fn contribution<const M: usize>(
+        nu: &SVector<f64, M>,
+        h: &ErrJac<M>,
+        p: &ErrCov,
+        dim: usize,
+        r: &SMatrix<f64, M, M>,
+        r_total: &SMatrix<f64, M, M>,
+        r0: &SMatrix<f64, M, M>,
+    ) -> Option<f64> {
+        let mut u = SMatrix::<f64, ERR_DIM, M>::zeros();
+        for m in 0..M {
+            for j in 0..dim {
+                let h_mj = h[(m, j)];
+                if h_mj != 0.0 {
+                    u.column_mut(m).axpy(h_mj, &p.column(j), 1.0);
+                }
+            }
+        }
+        let s: SMatrix<f64, M, M> = h * u + r_total;
+        let chol = s.cholesky()?;
+        let nis = nu.dot(&chol.solve(nu));
+        if !nis.is_finite() {
+            return None;
+        }
+        let cap = NIS_CAP * M as f64;
+        let nu = if nis > cap {
+            nu * (cap / nis).sqrt()
+        } else {
+            *nu
+        };
+        let r_s_nu = r * chol.solve(&nu);
+        let expected = r - r * chol.solve(r) + r_s_nu * r_s_nu.transpose();
+        let r0_inv = r0.try_inverse()?;
+        let e = (r0_inv * expected).trace() / M as f64;
+        e.is_finite().then_some(e)
+    }
+}
+
+/// A measurement update with the sensor's learned noise: `R = λ R₀ +
+/// extra` (`extra` the part of the noise that is not the sensor's, e.g. the
+/// range's second-order term), and, when `learn` and the update fuses, the
+/// prior innovation added to the sensor's scale estimate.
+#[allow(clippy::too_many_arguments)]
+pub fn update<const M: usize>(
+    ekf: &mut Ekf,
+    adapter: &mut NoiseAdapter,
+    learn: bool,
+    sensor: Sensor,
+    nu: &SVector<f64, M>,
+    h: &ErrJac<M>,
+    r0: &SMatrix<f64, M, M>,
+    extra: &SMatrix<f64, M, M>,
+    gate: f64,
+    loss: RobustLoss,
+    consider: core::ops::Range<usize>,
+) -> Outcome {
+    let r = r0 * adapter.scale(sensor);
+    let r_total = r + extra;
+    let contribution = (learn && adapter.enabled)
+        .then(|| NoiseAdapter::contribution(nu, h, &ekf.p, ekf.active_dim, &r, &r_total, r0))
+        .flatten();
+    let outcome = ekf.update_considering(nu, h, &r_total, gate, loss, consider);
+    if let (Outcome::Fused(_), Some(e)) = (outcome, contribution) {
+        let floor = scale_floor(sensor, adapter.correlated_ranges);
+        adapter.scales[sensor.index()].add(e, floor);
+    }
+    outcome
+}
+
+/// How the per-pair range biases were handled in a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BiasMode {
+    /// The rig gave calibrated offsets (`range_offsets`) and biases were
+    /// not estimated.
+    Calibrated,
+    /// Estimated online and learned (the MAV moved far enough).
+    Learned,
+    /// Estimated online but still held as consider states at the end (the
+    /// MAV never moved far enough from its start to tell them from the
+    /// position): their uncertainty is in the estimate, their value is the
+    /// prior's.
+    Held,
+    /// Not estimated, and no offsets given (switched off, or too many pairs).
+    Off,
+}
+
+impl BiasMode {
+    /// Lower-case name, as printed and written to JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            BiasMode::Calibrated => "calibrated",
+            BiasMode::Learned => "learned",
+            BiasMode::Held => "held",
+            BiasMode::Off => "off",
+        }
+    }
+}
+
+/// What the engine learned: per-pair range biases and the noise scales.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Learned {
+    /// How the range biases were handled.
+    pub bias_mode: BiasMode,
+    /// Antenna pairs (`requester · n_responders + responder`).
+    pub pairs: usize,
+    /// Per pair: the bias (m) and its σ (m); meaningful for the first
+    /// [`Learned::pairs`] entries when [`Learned::bias_mode`] is learned
+    /// or held.
+    pub biases: [(f64, f64); MAX_BIAS_PAIRS],
+    /// Noise scales were learned (`filter.estimate_noise`).
+    pub noise_enabled: bool,
+    /// Per sensor (indexed by [`Sensor::index`]): the σ factor `√λ` applied
+    /// to the configured noise, and how many measurements it rests on.
+    pub noise: [(f64, u64); Sensor::COUNT],
+    /// The target's velocity was estimated.
+    pub target_velocity: bool,
+}
+
+/// The target's vertical velocity starts with this fraction of the
+/// prior σ `initial.target_velocity_sigma` of its horizontal velocity: the
+/// targets a MAV lands on (vehicles, vessels) move horizontally, and the
+/// flow sees the vertical component only through the MAV's tilt, so a
+/// full prior there is a near-unobservable state that the linearisation
+/// drives to metres per second.
+pub const TARGET_VERTICAL_VELOCITY_FRACTION: f64 = 0.1;
+
+/// The factor of `initial.target_velocity_sigma` for component `k` of the
+/// target's velocity in w (x, y: 1; z: [`TARGET_VERTICAL_VELOCITY_FRACTION`]).
+pub fn target_velocity_prior_fraction(k: usize) -> f64 {
+    if k == 2 {
+        TARGET_VERTICAL_VELOCITY_FRACTION
+    } else {
+        1.0
+    }
+}
+
+/// Error-state indices of the start's (p_x, p_y, p_z, yaw) block.
+const START_ROWS: [usize; 4] = [
+    crate::state::idx::POS,
+    crate::state::idx::POS + 1,
+    crate::state::idx::POS + 2,
+    crate::state::idx::ATT + 2,
+];
+
+/// Makes the start's joint covariance of (position, yaw) and the range
+/// biases consistent with the variances the start kept: where a variance
+/// of `inflated` was clamped to `p`'s diagonal, its row and column (its
+/// correlations with the other three and its coupling to the biases) are
+/// scaled by `√(kept / computed)`. This is `D M D` with `D` diagonal and
+/// positive, so the joint covariance stays positive semi-definite; copying
+/// the unclamped off-diagonal terms beside clamped variances does not
+/// (a tag at the body origin leaves the yaw unknown to thousands of rad²,
+/// capped at π², and the start's covariance then was indefinite).
+pub fn scale_start_block(
+    inflated: &mut nalgebra::Matrix4<f64>,
+    coupling: &mut SMatrix<f64, 4, MAX_BIAS_PAIRS>,
+    p: &ErrCov,
+) {
+    let mut d = [1.0f64; 4];
+    for (r, &i) in START_ROWS.iter().enumerate() {
+        let computed = inflated[(r, r)];
+        if computed > 0.0 && computed.is_finite() {
+            d[r] = (p[(i, i)] / computed).sqrt();
+        }
+    }
+    for r in 0..4 {
+        for c in 0..4 {
+            inflated[(r, c)] *= d[r] * d[c];
+        }
+        for k in 0..MAX_BIAS_PAIRS {
+            coupling[(r, k)] *= d[r];
+        }
+    }
+}
