@@ -117,6 +117,15 @@ class StandInEstimator:
     def counters(self) -> dict:
         return self.counts
 
+    def learned(self) -> dict:
+        return {
+            "range_bias": "calibrated",
+            "range_biases": [],
+            "noise_estimated": False,
+            "noise": {},
+            "target_velocity": False,
+        }
+
 
 @pytest.fixture
 def engine(monkeypatch: pytest.MonkeyPatch):

@@ -68,6 +68,23 @@ pub fn scale_floor(sensor: Sensor, correlated: bool) -> f64 {
         _ => 1.0,
     }
 }
+
+/// The largest scale of `sensor`'s noise: [`NOISE_SCALE_CEILING`], except
+/// for the two sensors whose noise is not learned at all (1). The time
+/// differences': `noise.tdoa` is the core of a heavy-tailed,
+/// position-dependent error whose tails the robust loss takes, not a
+/// Gaussian σ this estimator can measure. The barometer's: its error is the
+/// slowly drifting offset (a state of its own) and the propellers' wash near
+/// the ground, so its innovations are largest at take-off and landing;
+/// raised from them on the UTIL flights, it left the height of a landing to
+/// the time differences alone (the smoother 1.05 m off on `0426-traj1`,
+/// against 0.87 m).
+pub fn scale_ceiling(sensor: Sensor) -> f64 {
+    match sensor {
+        Sensor::Tdoa | Sensor::Baro => 1.0,
+        _ => NOISE_SCALE_CEILING,
+    }
+}
 /// Largest noise scale (of the variance): the σ at most 3 × the configured
 /// one (a model that is wrong elsewhere must not push a sensor's noise
 /// without bound).
@@ -106,13 +123,13 @@ impl Default for NoiseScale {
 }
 
 impl NoiseScale {
-    fn add(&mut self, e: f64, floor: f64) {
+    fn add(&mut self, e: f64, floor: f64, ceiling: f64) {
         let keep = 1.0 - 1.0 / NOISE_MEMORY;
         self.sum = keep * self.sum + e;
         self.weight = keep * self.weight + 1.0;
         self.count += 1;
         self.scale = ((NOISE_PRIOR_WEIGHT + self.sum) / (NOISE_PRIOR_WEIGHT + self.weight))
-            .clamp(floor, NOISE_SCALE_CEILING);
+            .clamp(floor, ceiling);
     }
 }
 
@@ -221,7 +238,7 @@ pub fn update<const M: usize>(
     let outcome = ekf.update_considering(nu, h, &r_total, gate, loss, consider);
     if let (Outcome::Fused(_), Some(e)) = (outcome, contribution) {
         let floor = scale_floor(sensor, adapter.correlated_ranges);
-        adapter.scales[sensor.index()].add(e, floor);
+        adapter.scales[sensor.index()].add(e, floor, scale_ceiling(sensor));
     }
     outcome
 }
