@@ -1160,7 +1160,7 @@ impl Engine {
                 self.predict_to(t);
                 let gate = self.settings.gate_2d[Sensor::Flow.index()];
                 let sigma = self.config.noise.flow;
-                let outcome = match self.settings.flow_model {
+                match self.settings.flow_model {
                     FlowModel::Full => {
                         match optical_flow::innovation(&self.ekf.x, &self.settings.flow, flow_b) {
                             Some((nu, h)) => {
@@ -1184,8 +1184,7 @@ impl Engine {
                             None => Outcome::Skipped,
                         }
                     }
-                };
-                outcome
+                }
             }
             Measurement::Rangefinder { range } => {
                 if !range.is_finite() || range <= 0.0 || range > self.settings.rangefinder_max_range
