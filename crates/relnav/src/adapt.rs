@@ -348,3 +348,146 @@ pub fn scale_start_block(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::state::{idx, NominalState};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// A filter whose position x is uncertain by `sigma_p` and whose bias
+    /// slot 0 holds a consider state of σ `sigma_c`, and one range-like
+    /// measurement `H = [1 on x, 1 on the slot]`.
+    fn setup(sigma_p: f64, sigma_c: f64) -> (Ekf, ErrJac<1>) {
+        let mut p = ErrCov::zeros();
+        p[(idx::POS, idx::POS)] = sigma_p * sigma_p;
+        p[(idx::RANGE_BIAS, idx::RANGE_BIAS)] = sigma_c * sigma_c;
+        let mut h = ErrJac::<1>::zeros();
+        h[(0, idx::POS)] = 1.0;
+        h[(0, idx::RANGE_BIAS)] = 1.0;
+        (Ekf::new(NominalState::default(), p), h)
+    }
+
+    /// Feeds innovations drawn from `N(0, σ_p² + σ_c² + r_true)` for a
+    /// configured noise `r0` (the prior's covariance restored after each
+    /// update, so every innovation sees the same prior) and returns the
+    /// learned scale of the ranges.
+    fn learned_scale(r_true: f64, r0: f64, sigma_c: f64, correlated: bool) -> f64 {
+        let (sigma_p, n) = (0.01, 20_000);
+        let (mut ekf, h) = setup(sigma_p, sigma_c);
+        let prior = ekf.clone();
+        let mut adapter = NoiseAdapter::new(true, correlated);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let spread = (sigma_p * sigma_p + sigma_c * sigma_c + r_true).sqrt();
+        let normal = Normal::new(0.0, spread).unwrap();
+        for _ in 0..n {
+            let nu = SVector::<f64, 1>::new(normal.sample(&mut rng));
+            let r0 = SMatrix::<f64, 1, 1>::new(r0);
+            let outcome = update(
+                &mut ekf,
+                &mut adapter,
+                true,
+                Sensor::Uwb,
+                &nu,
+                &h,
+                &r0,
+                &SMatrix::zeros(),
+                f64::INFINITY,
+                RobustLoss::None,
+                idx::RANGE_BIAS..idx::RANGE_BIAS + 1,
+            );
+            assert!(matches!(outcome, Outcome::Fused(_)));
+            ekf = prior.clone();
+        }
+        adapter.scale(Sensor::Uwb)
+    }
+
+    #[test]
+    fn the_scale_converges_to_the_true_noise_from_either_side() {
+        let r = 0.03f64.powi(2);
+        for (declared, expected) in [(2.0, 0.25), (0.5, 4.0), (1.0, 1.0)] {
+            let r0 = r * declared * declared;
+            let scale = learned_scale(r, r0, 0.0, false);
+            // The prior (weight 100 against a memory of 3000) holds the
+            // estimate a few percent towards 1.
+            let pull = NOISE_PRIOR_WEIGHT / (NOISE_PRIOR_WEIGHT + NOISE_MEMORY);
+            let target = expected * (1.0 - pull) + pull;
+            assert!(
+                (scale / target - 1.0).abs() < 0.08,
+                "declared {declared}× σ: scale {scale:.3}, expected {target:.3}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_consider_state_in_the_innovation_is_not_taken_for_noise() {
+        // The innovation's variance is mostly the consider state's (3 cm of
+        // correlated error against 1 cm of white noise): with the noise
+        // stated right, the scale stays at 1; the posterior-residual form
+        // would count the consider variance again and raise it ~10×.
+        let r = 0.01f64.powi(2);
+        let scale = learned_scale(r, r, 0.03, false);
+        assert!((scale - 1.0).abs() < 0.1, "scale {scale:.3}");
+        // Smaller than stated, with a correlated model: not lowered.
+        let scale = learned_scale(r / 4.0, r, 0.03, true);
+        assert_eq!(scale, 1.0);
+    }
+
+    /// The joint covariance of (x, y, z, yaw, bias 0) as the start builds
+    /// it: `block` beside `coupling`, the bias's variance `var_bias`.
+    fn joint(
+        block: &nalgebra::Matrix4<f64>,
+        coupling: &SMatrix<f64, 4, MAX_BIAS_PAIRS>,
+        var_bias: f64,
+    ) -> SMatrix<f64, 5, 5> {
+        let mut joint = SMatrix::<f64, 5, 5>::zeros();
+        joint.fixed_view_mut::<4, 4>(0, 0).copy_from(block);
+        for r in 0..4 {
+            joint[(r, 4)] = coupling[(r, 0)];
+            joint[(4, r)] = coupling[(r, 0)];
+        }
+        joint[(4, 4)] = var_bias;
+        joint
+    }
+
+    #[test]
+    fn a_clamped_start_block_stays_positive_semi_definite() {
+        // A start whose yaw a bias moves 200 rad per metre (a tag at the
+        // body origin): Cov = [[C + a aᵀ σ², −a σ²], [−aᵀ σ², σ²]], positive
+        // semi-definite by construction, its yaw variance 3610 rad².
+        let var_bias = 0.09;
+        let a = nalgebra::Vector4::new(0.1, -0.2, 0.0, 200.0);
+        let c = nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(0.01, 0.01, 0.01, 10.0));
+        let mut inflated = c + a * a.transpose() * var_bias;
+        let mut coupling = SMatrix::<f64, 4, MAX_BIAS_PAIRS>::zeros();
+        coupling.set_column(0, &(-a * var_bias));
+        assert!(
+            joint(&inflated, &coupling, var_bias)
+                .symmetric_eigenvalues()
+                .min()
+                > -1e-9
+        );
+        // The start keeps the yaw variance at π².
+        let mut p = ErrCov::zeros();
+        for (r, &i) in START_ROWS.iter().enumerate() {
+            p[(i, i)] = inflated[(r, r)];
+        }
+        let kept = core::f64::consts::PI.powi(2);
+        p[(idx::ATT + 2, idx::ATT + 2)] = kept;
+        // Clamping the variance alone leaves it indefinite ...
+        let mut clamped = inflated;
+        clamped[(3, 3)] = kept;
+        let before = joint(&clamped, &coupling, var_bias)
+            .symmetric_eigenvalues()
+            .min();
+        assert!(before < -1.0, "clamped alone: smallest eigenvalue {before}");
+        // ... scaling its row and column with it does not.
+        scale_start_block(&mut inflated, &mut coupling, &p);
+        assert!((inflated[(3, 3)] - kept).abs() < 1e-9);
+        let after = joint(&inflated, &coupling, var_bias)
+            .symmetric_eigenvalues()
+            .min();
+        assert!(after > -1e-9, "scaled: smallest eigenvalue {after}");
+    }
+}
