@@ -109,6 +109,11 @@ def test_run_prints_and_writes_what_it_learned(tmp_path: Path, run_relnav) -> No
     result = run_relnav("run", tmp_path / "calibrated", "--out", tmp_path / "cal.csv")
     assert result.returncode == 0, result.stderr
     assert "range biases: not estimated: the rig's range_offsets are used" in result.stdout
+    # The smoothed run's forward pass says the same.
+    result = run_relnav("run", tmp_path / "bare", "--out", tmp_path / "sm.csv", "--smooth")
+    assert result.returncode == 0, result.stderr
+    assert "range biases: estimated online (used)" in result.stdout
+    assert "uwb ×" in result.stdout
 
 
 def test_demo_writes_log_estimate_results_and_figures(tmp_path: Path, run_relnav) -> None:

@@ -25,7 +25,8 @@ def run_batch(
     """Run a whole log: (estimate rows (m, len(ESTIMATE_COLUMNS)) at
     filter.output_rate, {sensor: {"fused", "gated", "late", "invalid", ...},
     "integrity": {"ambiguous_starts", "hypotheses_pruned", "monitor_alarms",
-    "monitor_inflations", "monitor_restarts"}}). Raises ValueError on a bad
+    "monitor_inflations", "monitor_restarts"}, "learned": what the engine
+    learned, as Estimator.learned()}). Raises ValueError on a bad
     configuration or a wrongly shaped array."""
 
 def run_batch_smoothed(

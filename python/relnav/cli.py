@@ -451,7 +451,7 @@ def _format_counters(counters: Mapping[str, Mapping[str, int]]) -> str:
     """The engine's per-sensor counters as a small table, one sensor a row,
     then a line on what the hypothesis bank and the fault monitor did."""
     integrity = counters.get("integrity")
-    counters = {name: row for name, row in counters.items() if name != "integrity"}
+    counters = {name: row for name, row in counters.items() if name not in ("integrity", "learned")}
     known = ["fused", "gated", "late", "invalid"]
     extra = sorted({key for row in counters.values() for key in row} - set(known))
     keys = known + extra

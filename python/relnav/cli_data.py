@@ -409,5 +409,6 @@ def _cmd_run_smoothed(args: argparse.Namespace) -> int:
     _, smoothed, counters = core.run_batch_smoothed(_config.to_json(engine_config), log.streams)
     write_estimate(args.out, np.asarray(smoothed), list(core.ESTIMATE_COLUMNS), inputs=inputs)
     print(cli._format_counters(counters))
+    print(cli._format_learned(counters["learned"]))
     print(f"wrote {args.out} ({len(smoothed)} rows, RTS-smoothed)")
     return 0

@@ -55,11 +55,14 @@ fn counters_dict<'py>(
 /// range biases were handled and their values with σ, every sensor's
 /// noise σ factor with the measurements it rests on, and whether the
 /// target's velocity was estimated.
-fn learned_dict<'py>(py: Python<'py>, engine: &Engine) -> PyResult<Bound<'py, PyDict>> {
-    let learned = engine.learned();
+fn learned_dict<'py>(
+    py: Python<'py>,
+    learned: &relnav::adapt::Learned,
+    n_responders: usize,
+) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new_bound(py);
     out.set_item("range_bias", learned.bias_mode.name())?;
-    let n_responders = engine.config().responders_t.len().max(1);
+    let n_responders = n_responders.max(1);
     let pairs = pyo3::types::PyList::empty_bound(py);
     if matches!(
         learned.bias_mode,
@@ -110,6 +113,7 @@ fn run_batch<'py>(
     streams: HashMap<String, PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyDict>)> {
     let config = parse_config(config_json)?;
+    let n_responders = config.responders_t.len();
     let events = events_of_streams(&streams)?;
     let result = py
         .allow_threads(|| relnav::batch::run(config, events))
@@ -117,10 +121,9 @@ fn run_batch<'py>(
     let m = result.rows.len();
     let flat: Vec<f64> = result.rows.iter().flatten().copied().collect();
     let rows = PyArray1::from_vec_bound(py, flat).reshape([m, ESTIMATE_COLUMNS.len()])?;
-    Ok((
-        rows.into_any(),
-        counters_dict(py, &result.counters, &result.integrity)?,
-    ))
+    let counters = counters_dict(py, &result.counters, &result.integrity)?;
+    counters.set_item("learned", learned_dict(py, &result.learned, n_responders)?)?;
+    Ok((rows.into_any(), counters))
 }
 
 /// Engine events of the log streams (`name -> (n, k)` float64 arrays).
@@ -166,14 +169,17 @@ fn run_batch_smoothed<'py>(
     streams: HashMap<String, PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyDict>)> {
     let config = parse_config(config_json)?;
+    let n_responders = config.responders_t.len();
     let events = events_of_streams(&streams)?;
     let result = py
         .allow_threads(|| relnav::smoother::run(config, events))
         .map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
+    let counters = counters_dict(py, &result.counters, &result.integrity)?;
+    counters.set_item("learned", learned_dict(py, &result.learned, n_responders)?)?;
     Ok((
         rows_array(py, &result.filtered)?,
         rows_array(py, &result.smoothed)?,
-        counters_dict(py, &result.counters, &result.integrity)?,
+        counters,
     ))
 }
 
@@ -293,7 +299,8 @@ impl Estimator {
     /// how they were handled, noise σ factors per sensor, whether the
     /// target velocity was estimated.
     fn learned<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        learned_dict(py, &self.engine)
+        let n_responders = self.engine.config().responders_t.len();
+        learned_dict(py, &self.engine.learned(), n_responders)
     }
 
     /// True once the filter has started.

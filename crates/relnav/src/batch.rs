@@ -21,6 +21,8 @@ pub struct BatchResult {
     pub counters: Counters,
     /// What the hypothesis bank and the fault monitor did.
     pub integrity: IntegrityCounters,
+    /// What the engine learned (range biases, noise scales).
+    pub learned: crate::adapt::Learned,
 }
 
 /// Longest time a grid row is carried forward from the latest filter state,
@@ -205,6 +207,7 @@ pub fn run(config: Config, mut events: Vec<Event>) -> Result<BatchResult, Config
         rows: grid.take(),
         counters: *engine.counters(),
         integrity: *engine.integrity(),
+        learned: engine.learned(),
     })
 }
 

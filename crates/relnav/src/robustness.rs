@@ -215,6 +215,7 @@ pub fn run_with_restarts(scenario: &FaultScenario, seed: u64) -> (SimLog, BatchR
         rows,
         counters: *engine.counters(),
         integrity: *engine.integrity(),
+        learned: engine.learned(),
     };
     let restarts = engine.restarts();
     (log, result, restarts)

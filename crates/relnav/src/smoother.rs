@@ -342,6 +342,8 @@ pub struct SmoothedResult {
     pub counters: Counters,
     /// What the forward pass's hypothesis bank and fault monitor did.
     pub integrity: IntegrityCounters,
+    /// What the forward pass learned (range biases, noise scales).
+    pub learned: crate::adapt::Learned,
 }
 
 /// Why a smoothed run cannot be made.
@@ -410,6 +412,7 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
 
     let counters = *engine.counters();
     let integrity = *engine.integrity();
+    let learned = engine.learned();
     let filtered = sample(
         recorder
             .steps
@@ -423,6 +426,7 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
         smoothed,
         counters,
         integrity,
+        learned,
     })
 }
 
