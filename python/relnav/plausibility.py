@@ -140,6 +140,8 @@ def sensor_warnings(counters: Mapping[str, Mapping[str, int]]) -> list[str]:
     measurements gated (rejected as outliers) or invalid."""
     lines = []
     for name, row in counters.items():
+        if name in ("integrity", "learned"):
+            continue
         total = sum(int(value) for value in row.values())
         bad = int(row.get("gated", 0)) + int(row.get("invalid", 0))
         if total and bad / total > GATED_WARNING_SHARE:

@@ -290,9 +290,11 @@ impl Estimator {
             .map(|row| PyArray1::from_vec_bound(py, row.to_vec()))
     }
 
-    /// Per-sensor counters.
+    /// Per-sensor counters, as run_batch's (with "integrity" and "learned").
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        counters_dict(py, self.engine.counters(), self.engine.integrity())
+        let counters = counters_dict(py, self.engine.counters(), self.engine.integrity())?;
+        counters.set_item("learned", self.learned(py)?)?;
+        Ok(counters)
     }
 
     /// What the engine learned so far: per-pair range biases (with σ) and
