@@ -25,7 +25,8 @@ def run_batch(
     """Run a whole log: (estimate rows (m, len(ESTIMATE_COLUMNS)) at
     filter.output_rate, {sensor: {"fused", "gated", "late", "invalid", ...},
     "integrity": {"ambiguous_starts", "hypotheses_pruned", "monitor_alarms",
-    "monitor_inflations", "monitor_restarts"}}). Raises ValueError on a bad
+    "monitor_inflations", "monitor_restarts"}, "learned": what the engine
+    learned, as Estimator.learned()}). Raises ValueError on a bad
     configuration or a wrongly shaped array."""
 
 def run_batch_smoothed(
@@ -52,6 +53,11 @@ class Estimator:
     def estimate(self) -> npt.NDArray[np.float64] | None:
         """The latest estimate row (ESTIMATE_COLUMNS), or None before initialisation."""
     def counters(self) -> dict[str, dict[str, int]]: ...
+    def learned(self) -> dict[str, Any]:
+        """What the engine learned: "range_bias" (calibrated, learned, held or
+        off), "range_biases" (per pair: requester, responder, bias, sigma, m),
+        "noise_estimated", "noise" ({sensor: {"sigma_factor", "measurements"}}),
+        "target_velocity"."""
     def initialized(self) -> bool:
         """True once the filter has started."""
 

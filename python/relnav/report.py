@@ -21,6 +21,7 @@ __all__ = [
     "describe_log",
     "describe_streams",
     "format_counters",
+    "format_learned",
     "print_run_summary",
     "warn",
     "write_json",
@@ -51,7 +52,7 @@ def format_counters(counters: Mapping[str, Mapping[str, int]]) -> str:
     """The engine's per-sensor counters as a small table, one sensor a row,
     then a line on what the hypothesis bank and the fault monitor did."""
     integrity = counters.get("integrity")
-    counters = {name: row for name, row in counters.items() if name != "integrity"}
+    counters = {name: row for name, row in counters.items() if name not in ("integrity", "learned")}
     known = ["fused", "gated", "late", "invalid"]
     extra = sorted({key for row in counters.values() for key in row} - set(known))
     keys = known + extra
@@ -67,6 +68,49 @@ def format_counters(counters: Mapping[str, Mapping[str, int]]) -> str:
     return "\n".join(lines)
 
 
+def format_learned(learned: Mapping[str, Any]) -> str:
+    """What the engine learned and used: the per-pair range biases (± σ)
+    and how they were handled, the noise σ of each sensor as a factor of the
+    configured one, and whether the target's velocity was estimated."""
+    mode = learned.get("range_bias", "off")
+    how = {
+        "calibrated": "not estimated: the rig's range_offsets are used",
+        "learned": "estimated online (used)",
+        "held": "estimated online, but held at their prior (the MAV never moved "
+        "1 m from its start): their uncertainty is in the estimate",
+        "off": "not estimated, and no range_offsets given",
+    }.get(mode, mode)
+    lines = [f"range biases: {how}"]
+    pairs = learned.get("range_biases") or []
+    if pairs:
+        lines.append(
+            "  "
+            + ", ".join(
+                f"{p['requester']}-{p['responder']} {p['bias']:+.3f}±{p['sigma']:.3f}"
+                for p in pairs
+            )
+            + " m"
+        )
+    noise = learned.get("noise") or {}
+    if learned.get("noise_estimated") and noise:
+        lines.append(
+            "noise (σ learned online, × configured; used): "
+            + ", ".join(
+                f"{name} ×{row['sigma_factor']:.2f} ({row['measurements']})"
+                for name, row in noise.items()
+            )
+        )
+    elif learned.get("noise_estimated"):
+        lines.append("noise: estimated online, nothing learned yet (configured σ used)")
+    else:
+        lines.append("noise: as configured (filter.estimate_noise off)")
+    lines.append(
+        "target velocity: "
+        + ("estimated" if learned.get("target_velocity") else "not estimated (static target)")
+    )
+    return "\n".join(lines)
+
+
 def warn(message: str) -> None:
     """A warning: one line ``relnav: warning: ...`` on stderr."""
     print(f"relnav: warning: {message}", file=sys.stderr, flush=True)
@@ -78,6 +122,7 @@ def print_run_summary(log_dir: str | Path, out: str | Path, result: Mapping[str,
     and the estimate file written."""
     print(describe_streams(log_dir, result["duration"], result["streams"]))
     print(format_counters(result["counters"]))
+    print(format_learned(result["learned"]))
     for message in result["warnings"]:
         warn(message)
     print(f"wrote {out} ({result['rows']} rows)")

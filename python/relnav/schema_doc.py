@@ -38,6 +38,8 @@ def _default(key: dict[str, Any]) -> str:
         return "required"
     if key["type"] == "bool":
         return "true" if value else "false"
+    if key["type"] == "auto_bool":
+        return "automatic" if value is None else ("true" if value else "false")
     if key["type"] == "number":
         return _number(value)
     if key["type"] == "count":
@@ -64,6 +66,8 @@ def _type(key: dict[str, Any]) -> str:
         return f"whole number {key['min']:g}–{key['max']:g}"
     if kind == "bool":
         return "`true` or `false`"
+    if kind == "auto_bool":
+        return "`true`, `false` or left out"
     if kind == "choice":
         words = [f"`{c}`" for c in key["choices"]]
         return ", ".join(words[:-1]) + " or " + words[-1]

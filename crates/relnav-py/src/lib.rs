@@ -54,6 +54,49 @@ fn counters_dict<'py>(
     Ok(out)
 }
 
+/// What the engine learned (`relnav::adapt::Learned`): how the per-pair
+/// range biases were handled and their values with σ, every sensor's
+/// noise σ factor with the measurements it rests on, and whether the
+/// target's velocity was estimated.
+fn learned_dict<'py>(
+    py: Python<'py>,
+    learned: &relnav::adapt::Learned,
+    n_responders: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new_bound(py);
+    out.set_item("range_bias", learned.bias_mode.name())?;
+    let n_responders = n_responders.max(1);
+    let pairs = pyo3::types::PyList::empty_bound(py);
+    if matches!(
+        learned.bias_mode,
+        relnav::adapt::BiasMode::Learned | relnav::adapt::BiasMode::Held
+    ) {
+        for (k, (bias, sigma)) in learned.biases.iter().take(learned.pairs).enumerate() {
+            let d = PyDict::new_bound(py);
+            d.set_item("requester", k / n_responders)?;
+            d.set_item("responder", k % n_responders)?;
+            d.set_item("bias", *bias)?;
+            d.set_item("sigma", *sigma)?;
+            pairs.append(d)?;
+        }
+    }
+    out.set_item("range_biases", pairs)?;
+    out.set_item("noise_estimated", learned.noise_enabled)?;
+    let noise = PyDict::new_bound(py);
+    for sensor in Sensor::ALL {
+        let (factor, count) = learned.noise[sensor.index()];
+        if count > 0 {
+            let d = PyDict::new_bound(py);
+            d.set_item("sigma_factor", factor)?;
+            d.set_item("measurements", count)?;
+            noise.set_item(sensor.name(), d)?;
+        }
+    }
+    out.set_item("noise", noise)?;
+    out.set_item("target_velocity", learned.target_velocity)?;
+    Ok(out)
+}
+
 fn sensor_of(name: &str) -> PyResult<Sensor> {
     Sensor::from_name(name).ok_or_else(|| {
         let known: Vec<&str> = Sensor::ALL.iter().map(|s| s.name()).collect();
@@ -73,6 +116,7 @@ fn run_batch<'py>(
     streams: HashMap<String, PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyDict>)> {
     let config = parse_config(config_json)?;
+    let n_responders = config.responders_t.len();
     let events = events_of_streams(&streams)?;
     let result = py
         .allow_threads(|| relnav::batch::run(config, events))
@@ -80,10 +124,9 @@ fn run_batch<'py>(
     let m = result.rows.len();
     let flat: Vec<f64> = result.rows.iter().flatten().copied().collect();
     let rows = PyArray1::from_vec_bound(py, flat).reshape([m, ESTIMATE_COLUMNS.len()])?;
-    Ok((
-        rows.into_any(),
-        counters_dict(py, &result.counters, &result.integrity)?,
-    ))
+    let counters = counters_dict(py, &result.counters, &result.integrity)?;
+    counters.set_item("learned", learned_dict(py, &result.learned, n_responders)?)?;
+    Ok((rows.into_any(), counters))
 }
 
 /// Engine events of the log streams (`name -> (n, k)` float64 arrays).
@@ -129,14 +172,17 @@ fn run_batch_smoothed<'py>(
     streams: HashMap<String, PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyDict>)> {
     let config = parse_config(config_json)?;
+    let n_responders = config.responders_t.len();
     let events = events_of_streams(&streams)?;
     let result = py
         .allow_threads(|| relnav::smoother::run(config, events))
         .map_err(|e| PyValueError::new_err(format!("config: {e}")))?;
+    let counters = counters_dict(py, &result.counters, &result.integrity)?;
+    counters.set_item("learned", learned_dict(py, &result.learned, n_responders)?)?;
     Ok((
         rows_array(py, &result.filtered)?,
         rows_array(py, &result.smoothed)?,
-        counters_dict(py, &result.counters, &result.integrity)?,
+        counters,
     ))
 }
 
@@ -247,9 +293,19 @@ impl Estimator {
             .map(|row| PyArray1::from_vec_bound(py, row.to_vec()))
     }
 
-    /// Per-sensor counters.
+    /// Per-sensor counters, as run_batch's (with "integrity" and "learned").
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        counters_dict(py, self.engine.counters(), self.engine.integrity())
+        let counters = counters_dict(py, self.engine.counters(), self.engine.integrity())?;
+        counters.set_item("learned", self.learned(py)?)?;
+        Ok(counters)
+    }
+
+    /// What the engine learned so far: per-pair range biases (with σ) and
+    /// how they were handled, noise σ factors per sensor, whether the
+    /// target velocity was estimated.
+    fn learned<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let n_responders = self.engine.config().responders_t.len();
+        learned_dict(py, &self.engine.learned(), n_responders)
     }
 
     /// True once the filter has started.

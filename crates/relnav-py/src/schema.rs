@@ -15,6 +15,7 @@ fn value_json(value: &Value) -> Json {
         Value::Number(v) => json!(v),
         Value::Count(v) => json!(v),
         Value::Bool(v) => json!(v),
+        Value::Auto(v) => json!(v),
         Value::Choice(v) => json!(v),
         Value::Vector3(v) => json!(v),
         Value::Antennas(v) => json!(v),

@@ -223,7 +223,7 @@ impl Default for Noise {
             baro_offset_rw: 0.01,
             range_bias_rw: 0.0005,
             yaw_offset_rw: 0.002,
-            target_velocity_rw: 0.2,
+            target_velocity_rw: 1.0e-4,
             tdoa: 0.5,
         }
     }
@@ -276,9 +276,17 @@ pub struct FilterSettings {
     /// χ² gates.
     pub gate: Gates,
     /// Estimate one range bias per antenna pair online (the paper's Δ).
-    pub estimate_range_bias: bool,
-    /// Estimate the target's velocity `v_wt_w`.
+    /// Absent: estimated whenever the rig gives no calibrated
+    /// `range_offsets` (and has at most [`MAX_BIAS_PAIRS`] pairs).
+    pub estimate_range_bias: Option<bool>,
+    /// Estimate the target's velocity `v_wt_w` (on by default: with the
+    /// default random walk `noise.target_velocity_rw` it is a nearly
+    /// constant unknown, which costs a static target a few percent and
+    /// lets a moving one need no switch).
     pub estimate_target_velocity: bool,
+    /// Estimate each sensor's noise scale online from its accepted
+    /// innovations, the configured noise as its prior (`adapt`).
+    pub estimate_noise: bool,
     /// How optical flow is fused.
     pub flow_model: FlowModel,
     /// Flow samples with a quality below this are invalid.
@@ -316,8 +324,9 @@ impl Default for FilterSettings {
             lag: 0.2,
             output_rate: 100.0,
             gate: Gates::default(),
-            estimate_range_bias: false,
-            estimate_target_velocity: false,
+            estimate_range_bias: None,
+            estimate_target_velocity: true,
+            estimate_noise: true,
             flow_model: FlowModel::Full,
             flow_min_quality: 0.0,
             flow_min_height: 0.2,
@@ -449,6 +458,9 @@ pub enum Kind {
     },
     /// `true` or `false`.
     Bool,
+    /// `true` or `false`, or absent: the engine decides from the rest of
+    /// the configuration.
+    Auto,
     /// One of these words.
     Choice(&'static [&'static str]),
     /// A non-zero 3-vector `[x, y, z]`.
@@ -466,6 +478,7 @@ impl Kind {
             Kind::Number(_) => "number",
             Kind::Count { .. } => "count",
             Kind::Bool => "bool",
+            Kind::Auto => "auto_bool",
             Kind::Choice(_) => "choice",
             Kind::Vector3 => "vector3",
             Kind::Antennas => "antennas",
@@ -479,6 +492,7 @@ impl Kind {
             Kind::Number(_) => "a number".to_string(),
             Kind::Count { .. } => "a whole number".to_string(),
             Kind::Bool => "true or false".to_string(),
+            Kind::Auto => "true or false (or leave it out)".to_string(),
             Kind::Choice(options) => options.join(" or "),
             Kind::Vector3 => "a 3-vector [x, y, z]".to_string(),
             Kind::Antennas => "a non-empty list of [x, y, z] in metres".to_string(),
@@ -496,6 +510,8 @@ pub enum Value {
     Count(u32),
     /// [`Kind::Bool`].
     Bool(bool),
+    /// [`Kind::Auto`]: None when left to the engine.
+    Auto(Option<bool>),
     /// [`Kind::Choice`].
     Choice(&'static str),
     /// [`Kind::Vector3`].
@@ -691,6 +707,19 @@ macro_rules! flag {
             required: false,
             description: $description,
             get: |c| Value::Bool(c.$first $(.$rest)*),
+        }
+    };
+}
+
+macro_rules! auto_flag {
+    ($first:ident $(. $rest:ident)*, $description:expr) => {
+        Key {
+            path: concat!(stringify!($first) $(, ".", stringify!($rest))*),
+            kind: Kind::Auto,
+            unit: "",
+            required: false,
+            description: $description,
+            get: |c| Value::Auto(c.$first $(.$rest)*),
         }
     };
 }
@@ -918,13 +947,17 @@ pub static SCHEMA: &[Key] = &[
         "",
         "χ² gate probability of the UWB time difference"
     ),
-    flag!(
+    auto_flag!(
         filter.estimate_range_bias,
-        "estimate one range bias per antenna pair online (the paper's Δ), at most 8 pairs"
+        "estimate one range bias per antenna pair online (the paper's Δ), at most 8 pairs; left out: whenever the rig gives no `range_offsets`"
     ),
     flag!(
         filter.estimate_target_velocity,
-        "estimate the target's velocity `v_wt_w`"
+        "estimate the target's velocity `v_wt_w` (with the default `noise.target_velocity_rw` a nearly constant unknown)"
+    ),
+    flag!(
+        filter.estimate_noise,
+        "learn each sensor's noise scale online from its accepted innovations, the configured noise as its prior"
     ),
     choice!(
         filter.flow_model,
@@ -1092,6 +1125,16 @@ pub fn names_in(section: &str) -> Vec<&'static str> {
 }
 
 impl Config {
+    /// Whether the per-pair range biases are estimated: as configured, or,
+    /// with `filter.estimate_range_bias` absent, whenever the rig gives no
+    /// `range_offsets` and has at most [`MAX_BIAS_PAIRS`] pairs.
+    pub fn range_biases_estimated(&self) -> bool {
+        let pairs = self.requesters_b.len() * self.responders_t.len();
+        self.filter
+            .estimate_range_bias
+            .unwrap_or(self.range_offsets.is_empty() && pairs <= MAX_BIAS_PAIRS)
+    }
+
     /// A configuration with default settings for the given antennas.
     pub fn with_antennas(requesters_b: Vec<[f64; 3]>, responders_t: Vec<[f64; 3]>) -> Self {
         Self {
@@ -1116,7 +1159,7 @@ impl Config {
         }
         let (n_req, n_resp) = (self.requesters_b.len(), self.responders_t.len());
         let pairs = n_req * n_resp;
-        if self.filter.estimate_range_bias && pairs > MAX_BIAS_PAIRS {
+        if self.filter.estimate_range_bias == Some(true) && pairs > MAX_BIAS_PAIRS {
             return Err(error(
                 "filter.estimate_range_bias",
                 format!("supports at most {MAX_BIAS_PAIRS} antenna pairs, the rig has {pairs}"),
@@ -1199,6 +1242,7 @@ mod tests {
                 (Value::Number(v), j) => j.as_f64() == Some(v),
                 (Value::Count(v), j) => j.as_u64() == Some(u64::from(v)),
                 (Value::Bool(v), j) => j.as_bool() == Some(v),
+                (Value::Auto(v), j) => j.as_bool() == v,
                 (Value::Choice(v), j) => j.as_str() == Some(v),
                 (Value::Vector3(v), j) => serde_json::to_value(v).unwrap() == *j,
                 (Value::Antennas(_), _) | (Value::PairMatrix(_), _) => true,
@@ -1213,6 +1257,7 @@ mod tests {
                 Kind::Number(_) => serde_json::json!(0.123_456),
                 Kind::Count { .. } => serde_json::json!(7),
                 Kind::Bool => serde_json::json!(!slot.as_bool().unwrap()),
+                Kind::Auto => serde_json::json!(!slot.as_bool().unwrap_or(false)),
                 Kind::Choice(options) => {
                     serde_json::json!(options.iter().find(|o| Some(**o) != slot.as_str()).unwrap())
                 }

@@ -836,7 +836,7 @@ pub fn start_filter(
     } else {
         markov_var
     };
-    if layout.range_bias {
+    if layout.range_bias && start.bias_sensitivity.iter().any(|a| *a != 0.0) {
         // Unknown per-pair biases moved the start by A Δ: its error is
         // −A Δ, correlated with the bias states (Cov = −A Σ_Δ), and its
         // variance grows by A Σ_Δ Aᵀ.
@@ -858,6 +858,18 @@ pub fn start_filter(
     for (k, &i) in StateHelper::START_STATES.iter().enumerate() {
         StateHelper::set_variance(&mut p, i, joint[(k, k)]);
     }
+    if let Some(coupling) = bias_coupling.as_mut() {
+        // The clamped variances' rows and columns scaled to match them, so
+        // that the joint covariance stays positive semi-definite.
+        crate::adapt::scale_start_block(&mut inflated, coupling, &p);
+        for r in 0..4 {
+            for c in 0..4 {
+                if r != c {
+                    joint[(r, c)] = inflated[(r, c)];
+                }
+            }
+        }
+    }
     for k in 0..3 {
         set(&mut p, idx::VEL + k, s.velocity_sigma);
         if layout.inertial {
@@ -865,7 +877,12 @@ pub fn start_filter(
             set(&mut p, idx::ACCEL_BIAS + k, s.accel_bias_sigma);
         }
         if layout.target_velocity {
-            set(&mut p, idx::TARGET_VEL + k, s.target_velocity_sigma);
+            let fraction = crate::adapt::target_velocity_prior_fraction(k);
+            set(
+                &mut p,
+                idx::TARGET_VEL + k,
+                s.target_velocity_sigma * fraction,
+            );
         }
     }
     if layout.uses_pair_slots() {

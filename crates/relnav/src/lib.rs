@@ -30,6 +30,7 @@
 
 extern crate alloc;
 
+pub mod adapt;
 pub mod batch;
 pub mod config;
 pub mod event;

@@ -47,7 +47,7 @@ impl Layout {
         Self {
             inertial: config.motion_model == MotionModel::Inertial,
             target_velocity: f.estimate_target_velocity,
-            range_bias: f.estimate_range_bias,
+            range_bias: config.range_biases_estimated(),
             range_markov: (n.uwb_range_correlated > 0.0)
                 .then_some((n.uwb_range_correlated, n.uwb_range_correlation_time)),
             tdoa_offsets: f.estimate_tdoa_offsets && rig.pair_count() <= MAX_BIAS_PAIRS,

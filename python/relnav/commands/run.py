@@ -96,11 +96,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_smoothed(args: argparse.Namespace) -> int:
     from relnav.replay import load_run, run_smoothed
-    from relnav.report import describe_log, format_counters
+    from relnav.report import describe_log, format_counters, format_learned
 
     loaded = load_run(args.log, args.out, args.config)
     print(describe_log(loaded.log))
     result = run_smoothed(loaded, args.out)
     print(format_counters(result["counters"]))
+    print(format_learned(result["counters"]["learned"]))
     print(f"wrote {args.out} ({result['rows']} rows, RTS-smoothed)")
     return 0

@@ -87,8 +87,8 @@ impl Engine {
         let (nu, jac) = attitude::innovation(&h.ekf.x, &q_ahrs);
         let n = &self.config.noise;
         let r = attitude::noise(n.attitude_roll_pitch, n.attitude_yaw);
-        h.ekf
-            .update(&nu, &jac, &r, self.gates.get(Sensor::Attitude, 3))
+        let gate = self.gates.get(Sensor::Attitude, 3);
+        self.adapted_update(Sensor::Attitude, &nu, &jac, &r, gate)
     }
 }
 

@@ -33,6 +33,7 @@ impl Engine {
         }
         let (nu, jac) = barometer::innovation(&h.ekf.x, altitude);
         let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
-        h.ekf.update(&nu, &jac, &r, self.gates.get(Sensor::Baro, 1))
+        let gate = self.gates.get(Sensor::Baro, 1);
+        self.adapted_update(Sensor::Baro, &nu, &jac, &r, gate)
     }
 }

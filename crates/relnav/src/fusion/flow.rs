@@ -33,18 +33,22 @@ impl Engine {
             min_height: self.config.filter.flow_min_height,
         };
         let sigma = self.config.noise.flow;
-        let ekf = &mut self.primary.ekf;
+        let x = &self.primary.ekf.x;
         match self.config.filter.flow_model {
-            FlowModel::Full => match optical_flow::innovation(&ekf.x, &params, flow_b) {
+            FlowModel::Full => match optical_flow::innovation(x, &params, flow_b) {
                 Some((nu, h)) => {
                     let r = SMatrix::<f64, 2, 2>::identity() * (sigma * sigma);
-                    ekf.update(&nu, &h, &r, self.gates.get(Sensor::Flow, 2))
+                    let gate = self.gates.get(Sensor::Flow, 2);
+                    self.adapted_update(Sensor::Flow, &nu, &h, &r, gate)
                 }
                 None => Outcome::Skipped,
             },
             FlowModel::Augmented => {
-                match optical_flow::augmented_velocity(&ekf.x, &params, flow_b, sigma) {
-                    Some((nu, h, r)) => ekf.update(&nu, &h, &r, self.gates.get(Sensor::Flow, 3)),
+                match optical_flow::augmented_velocity(x, &params, flow_b, sigma) {
+                    Some((nu, h, r)) => {
+                        let gate = self.gates.get(Sensor::Flow, 3);
+                        self.adapted_update(Sensor::Flow, &nu, &h, &r, gate)
+                    }
                     None => Outcome::Skipped,
                 }
             }

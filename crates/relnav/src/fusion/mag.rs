@@ -26,7 +26,7 @@ impl Engine {
                 let sigma = self.config.noise.mag;
                 let r = Matrix3::identity() * (sigma * sigma);
                 let gate = self.gates.get(Sensor::Mag, 3);
-                self.primary.ekf.update(&nu, &h, &r, gate)
+                self.adapted_update(Sensor::Mag, &nu, &h, &r, gate)
             }
             None => Outcome::Invalid,
         }

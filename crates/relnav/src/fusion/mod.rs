@@ -29,6 +29,7 @@ mod bank;
 mod baro;
 mod counters;
 mod flow;
+mod learn;
 mod mag;
 mod monitor;
 mod output;
@@ -50,6 +51,7 @@ pub use output::{
 };
 pub use range::{BIAS_LEARNING_TRAVEL, MAX_RANGE};
 
+use crate::adapt::NoiseAdapter;
 use crate::config::{Config, ConfigError, RobustKind};
 use crate::event::{Event, Measurement, Sensor};
 use crate::filter::{Ekf, Outcome, RobustLoss};
@@ -145,6 +147,8 @@ pub struct Engine {
     integrity: IntegrityCounters,
     restarts: u32,
     starts: u32,
+    /// The learned noise scales of every sensor (`adapt`).
+    noise: NoiseAdapter,
 }
 
 impl Engine {
@@ -168,6 +172,10 @@ impl Engine {
             integrity: IntegrityCounters::default(),
             restarts: 0,
             starts: 0,
+            noise: NoiseAdapter::new(
+                config.filter.estimate_noise,
+                config.noise.uwb_range_correlated > 0.0,
+            ),
             config,
         })
     }

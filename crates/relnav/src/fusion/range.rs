@@ -58,11 +58,12 @@ impl Engine {
         let outcome = match uwb_range::innovation(&ekf.x, &geometry, range) {
             Some((mut nu, h)) => {
                 let sigma = self.config.noise.uwb_range;
-                let mut r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+                let mut extra = SMatrix::<f64, 1, 1>::zeros();
                 if let Some((excess, variance)) = uwb_range::second_order(&ekf.x, &geometry, &ekf.p)
                 {
                     nu[0] -= excess;
-                    r[(0, 0)] += variance;
+                    extra[(0, 0)] = variance;
                 }
                 let gate = self.gates.get(Sensor::Uwb, 1);
                 let loss = super::robust_loss(
@@ -70,9 +71,7 @@ impl Engine {
                     self.config.filter.robust_threshold,
                 );
                 let held = self.held_biases();
-                self.primary
-                    .ekf
-                    .update_considering(&nu, &h, &r, gate, loss, held)
+                self.adapted_update_with(Sensor::Uwb, &nu, &h, &r, &extra, gate, loss, held)
             }
             None => Outcome::Invalid,
         };

@@ -30,7 +30,7 @@ impl Engine {
                 let sigma = self.config.noise.rangefinder;
                 let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
                 let gate = self.gates.get(Sensor::Rangefinder, 1);
-                self.primary.ekf.update(&nu, &h, &r, gate)
+                self.adapted_update(Sensor::Rangefinder, &nu, &h, &r, gate)
             }
             None => Outcome::Skipped,
         }

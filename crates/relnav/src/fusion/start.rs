@@ -131,6 +131,7 @@ impl Engine {
         h.uwb_gated_history = 0;
         h.weak_since = None;
         self.initialized = true;
+        self.noise.started(t);
         self.monitor = Monitor::default();
         self.new_segment();
         self.range_burst.clear();

@@ -10,7 +10,7 @@ use crate::event::Sensor;
 use crate::filter::Outcome;
 use crate::init::BurstTdoa;
 use crate::models::tdoa::{self, TdoaGeometry};
-use crate::state_helper::StateHelper;
+use crate::state_helper::{Layout, StateHelper};
 
 impl Engine {
     /// The TDoA aid: the same responder twice, an unknown antenna or an
@@ -63,14 +63,21 @@ impl Engine {
                 let f = &self.config.filter;
                 let loss = super::robust_loss(f.tdoa_robust, f.tdoa_robust_threshold);
                 let held = self.held_biases();
-                self.primary
-                    .ekf
-                    .update_considering(&nu, &h, &r, gate, loss, held)
+                let extra = SMatrix::zeros();
+                self.adapted_update_with(Sensor::Tdoa, &nu, &h, &r, &extra, gate, loss, held)
             }
             None => Outcome::Invalid,
         };
         self.count_for_restart(outcome);
         outcome
+    }
+
+    /// Time differences take the range-bias slots as their offsets only when
+    /// `filter.estimate_range_bias` is set explicitly: the automatic range
+    /// biases are the two-way ranges' (TDoA offsets learned on the UTIL
+    /// flights made the filter worse, docs/models.md).
+    fn tdoa_uses_range_biases(&self, layout: &Layout) -> bool {
+        layout.range_bias && self.config.filter.estimate_range_bias == Some(true)
     }
 
     fn tdoa_geometry(
@@ -89,7 +96,8 @@ impl Engine {
             a_b_t: self.rig.responders_t[responder_b],
             q_wt: self.target_attitude(t),
             offset: self.rig.range_offset(pair_b) - self.rig.range_offset(pair_a),
-            bias_slots: (layout.tdoa_offsets || layout.range_bias).then_some((pair_a, pair_b)),
+            bias_slots: (layout.tdoa_offsets || self.tdoa_uses_range_biases(&layout))
+                .then_some((pair_a, pair_b)),
         })
     }
 }
