@@ -492,7 +492,7 @@ impl Kind {
             Kind::Number(_) => "a number".to_string(),
             Kind::Count { .. } => "a whole number".to_string(),
             Kind::Bool => "true or false".to_string(),
-            Kind::Auto => "true or false (or leave it out)".to_string(),
+            Kind::Auto => "true or false".to_string(),
             Kind::Choice(options) => options.join(" or "),
             Kind::Vector3 => "a 3-vector [x, y, z]".to_string(),
             Kind::Antennas => "a non-empty list of [x, y, z] in metres".to_string(),
