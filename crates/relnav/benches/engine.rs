@@ -83,7 +83,11 @@ fn paper_mix() -> (Config, Vec<Event>) {
     let s = 0.275;
     let requesters_b = vec![[s, s, 0.0], [s, -s, 0.0], [-s, -s, 0.0], [-s, s, 0.0]];
     let responders_t = vec![[0.5, 0.0, 1.75], [-0.5, 0.0, 1.75]];
-    let config = Config::with_antennas(requesters_b.clone(), responders_t.clone());
+    // The paper's rig as it flew: calibrated (its offsets are known, here
+    // zero) and a static target, so no bias or target-velocity states.
+    let mut config = Config::with_antennas(requesters_b.clone(), responders_t.clone());
+    config.range_offsets = vec![vec![0.0; responders_t.len()]; requesters_b.len()];
+    config.filter.estimate_target_velocity = false;
     let mut noise = Noise(1);
     let mut events = periodic(100.0, |t| {
         let [_, _, a, w] = truth(t);
@@ -154,23 +158,34 @@ fn check_tracking(config: &Config, events: &[Event]) {
 
 fn engine_throughput(c: &mut Criterion) {
     let (config, events) = paper_mix();
-    check_tracking(&config, &events);
+    // The same flight with only the geometry given: the defaults then learn
+    // the eight per-pair range biases and estimate the target's velocity,
+    // eleven more error states.
+    let mut self_calibrating = config.clone();
+    self_calibrating.range_offsets = Vec::new();
+    self_calibrating.filter.estimate_target_velocity = true;
     let mut group = c.benchmark_group("engine");
     group.throughput(Throughput::Elements(events.len() as u64));
     group.sample_size(20);
-    group.bench_function("paper_mix_120s", |b| {
-        b.iter_batched(
-            || Engine::new(config.clone()).unwrap(),
-            |mut engine| {
-                for e in &events {
-                    engine.push(*e);
-                }
-                engine.flush();
-                engine
-            },
-            BatchSize::LargeInput,
-        )
-    });
+    for (name, config) in [
+        ("paper_mix_120s", &config),
+        ("paper_mix_120s_geometry_only", &self_calibrating),
+    ] {
+        check_tracking(config, &events);
+        group.bench_function(name, |b| {
+            b.iter_batched(
+                || Engine::new(config.clone()).unwrap(),
+                |mut engine| {
+                    for e in &events {
+                        engine.push(*e);
+                    }
+                    engine.flush();
+                    engine
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
     group.finish();
 }
 
