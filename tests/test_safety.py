@@ -130,22 +130,31 @@ def test_ctrl_c_during_simulate_is_exit_130_and_leaves_no_folder(tmp_path) -> No
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(RELNAV_ROOT), *filter(None, [env.get("PYTHONPATH")])])
     out = tmp_path / "sim"
-    process = subprocess.Popen(
-        [
-            *(sys.executable, "-m", "relnav", "simulate", "far-T", "--out", str(out)),
-            *("--camera", "--duration", "60"),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
+    # A terminal delivers Ctrl-C to a foreground command whose SIGINT has
+    # its default disposition. The test process may be ignoring SIGINT, and
+    # an ignored signal stays ignored in the child; a handled one is reset
+    # to the default at exec.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen(
+            [
+                *(sys.executable, "-m", "relnav", "simulate", "far-T", "--out", str(out)),
+                *("--camera", "--duration", "60"),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     time.sleep(2.0)
     process.send_signal(signal.SIGINT)
     started = time.monotonic()
     stdout, stderr = process.communicate(timeout=120)
     # Stopped at once, not when the engine's long call would have returned.
-    assert time.monotonic() - started < 10.0
+    assert time.monotonic() - started < 10.0, (process.returncode, stderr[-300:])
     if process.returncode == 0:
         pytest.skip("the simulation finished before the interrupt")
     assert process.returncode == 130, (stdout, stderr)
