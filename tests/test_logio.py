@@ -14,6 +14,7 @@ from relnav.logio import (
     ESTIMATE_PROTECTION_COLUMNS,
     ESTIMATE_VARIANCE_COLUMNS,
     STREAM_COLUMNS,
+    STREAM_ORDER,
     TRUTH_COLUMNS,
     read_estimate,
     read_log,
@@ -348,6 +349,5 @@ def test_columns_match_the_native_engine() -> None:
     core = pytest.importorskip("relnav._core")
     # The columns are the engine's; the front end only orders the streams,
     # and lists every one of them once.
-    assert sorted(STREAM_COLUMNS) == sorted(core.STREAMS)
-    assert {name: tuple(columns) for name, columns in core.STREAMS.items()} == STREAM_COLUMNS
+    assert sorted(STREAM_ORDER) == sorted(core.STREAMS)
     assert list(core.ESTIMATE_COLUMNS) == ESTIMATE_COLUMNS

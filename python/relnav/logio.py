@@ -42,6 +42,7 @@ __all__ = [
     "ESTIMATE_VARIANCE_COLUMNS",
     "MAX_RANGE_M",
     "STREAM_COLUMNS",
+    "STREAM_ORDER",
     "TRUTH_COLUMNS",
     "Log",
     "read_estimate",
