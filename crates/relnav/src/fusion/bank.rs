@@ -6,11 +6,10 @@
 use alloc::vec::Vec;
 use core::mem;
 
-use nalgebra::Vector3;
-
 #[cfg(not(feature = "std"))]
 use num_traits::Float;
 
+use super::range::BiasHold;
 use super::Engine;
 use crate::event::Event;
 use crate::filter::Ekf;
@@ -55,10 +54,9 @@ pub(super) struct Hypothesis {
     pub blocks: Blocks,
     /// The TDoA offsets were carried over a restart (already learned).
     pub carried_offsets: bool,
-    /// Where the MAV started while the range biases are still held (a
-    /// consider state), `None` once they are learned: see
-    /// [`super::BIAS_LEARNING_TRAVEL`].
-    pub bias_hold_from: Option<Vector3<f64>>,
+    /// The hold of the per-pair biases since the start, `None` once they
+    /// are learned.
+    pub bias_hold: Option<BiasHold>,
     /// Bit k set: the k-th latest UWB measurement offered was gated.
     pub uwb_gated_history: u64,
     /// Since when its likelihood has been [`PRUNE_LOG_RATIO`] below the best's.
@@ -74,7 +72,7 @@ impl Hypothesis {
             t_state: t,
             blocks,
             carried_offsets,
-            bias_hold_from: None,
+            bias_hold: None,
             uwb_gated_history: 0,
             weak_since: None,
             failed: false,
