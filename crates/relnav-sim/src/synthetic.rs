@@ -80,5 +80,7 @@ pub fn estimator_config(sim: &SimConfig) -> Config {
     }
     // The simulated target is static unless a scenario drives it.
     config.filter.estimate_target_velocity = false;
+    // The simulated ground is flat, at the target's ground.
+    config.filter.estimate_terrain = false;
     config
 }

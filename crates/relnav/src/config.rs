@@ -195,6 +195,9 @@ pub struct Noise {
     pub yaw_offset_rw: f64,
     /// Target velocity random walk, m/s/√s.
     pub target_velocity_rw: f64,
+    /// Roughness of the terrain under the MAV: the terrain height is a
+    /// random walk in the distance flown over the ground, m/√m.
+    pub terrain_roughness: f64,
     /// UWB time difference of arrival, m: the core of a heavy-tailed
     /// noise (the robust loss `filter.tdoa_robust` handles the tails),
     /// widened for its correlation in time (docs/models.md).
@@ -224,6 +227,7 @@ impl Default for Noise {
             range_bias_rw: 0.0005,
             yaw_offset_rw: 0.002,
             target_velocity_rw: 1.0e-4,
+            terrain_roughness: 0.005,
             tdoa: 0.5,
         }
     }
@@ -287,6 +291,10 @@ pub struct FilterSettings {
     /// Estimate each sensor's noise scale online from its accepted
     /// innovations, the configured noise as its prior (`adapt`).
     pub estimate_noise: bool,
+    /// Estimate the height of the terrain under the MAV relative to the
+    /// target's ground (the surface the rangefinder and the flow see), from
+    /// the first rangefinder reading on.
+    pub estimate_terrain: bool,
     /// How optical flow is fused.
     pub flow_model: FlowModel,
     /// Flow samples with a quality below this are invalid.
@@ -327,6 +335,7 @@ impl Default for FilterSettings {
             estimate_range_bias: None,
             estimate_target_velocity: true,
             estimate_noise: true,
+            estimate_terrain: true,
             flow_model: FlowModel::Full,
             flow_min_quality: 0.0,
             flow_min_height: 0.2,
@@ -363,6 +372,9 @@ pub struct Initial {
     pub range_bias_sigma: f64,
     /// Target velocity, m/s.
     pub target_velocity_sigma: f64,
+    /// Terrain height under the MAV at its first rangefinder reading, m: how
+    /// well `target_height` and the flatness of the ground are known.
+    pub terrain_sigma: f64,
 }
 
 impl Default for Initial {
@@ -376,6 +388,7 @@ impl Default for Initial {
             accel_bias_sigma: 0.1,
             range_bias_sigma: 0.3,
             target_velocity_sigma: 1.0,
+            terrain_sigma: 0.05,
         }
     }
 }
@@ -884,6 +897,12 @@ pub static SCHEMA: &[Key] = &[
         "target velocity random walk"
     ),
     number!(
+        noise.terrain_roughness,
+        NON_NEGATIVE,
+        "m/√m",
+        "terrain height random walk per distance flown over the ground (with `filter.estimate_terrain`)"
+    ),
+    number!(
         noise.tdoa,
         POSITIVE,
         "m",
@@ -958,6 +977,10 @@ pub static SCHEMA: &[Key] = &[
     flag!(
         filter.estimate_noise,
         "learn each sensor's noise scale online from its accepted innovations, the configured noise as its prior"
+    ),
+    flag!(
+        filter.estimate_terrain,
+        "estimate the height of the ground under the MAV relative to the target's (what the rangefinder and the flow see) from the first rangefinder reading"
     ),
     choice!(
         filter.flow_model,
@@ -1065,6 +1088,12 @@ pub static SCHEMA: &[Key] = &[
         POSITIVE,
         "m/s",
         "target velocity, 1σ (with `filter.estimate_target_velocity`)"
+    ),
+    number!(
+        initial.terrain_sigma,
+        POSITIVE,
+        "m",
+        "terrain height under the MAV at its first rangefinder reading, 1σ (with `filter.estimate_terrain`)"
     ),
 ];
 

@@ -341,6 +341,7 @@ impl Ekf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::state::idx;
 
     fn random_spd(seed: u64) -> ErrCov {
         // A deterministic SPD matrix: A Aᵀ + I.
@@ -409,13 +410,19 @@ mod tests {
     fn consider_update_is_the_joseph_form_of_the_gain_with_held_rows_zero() {
         let p0 = random_spd(3) * 0.01;
         let mut h = ErrJac::<1>::zeros();
-        for (j, v) in [(6, 0.6), (7, -0.3), (8, 0.74), (0, 0.1), (20, 1.0)] {
+        for (j, v) in [
+            (6, 0.6),
+            (7, -0.3),
+            (8, 0.74),
+            (0, 0.1),
+            (idx::RANGE_BIAS, 1.0),
+        ] {
             h[(0, j)] = v;
         }
         let r = SMatrix::<f64, 1, 1>::new(0.0009);
         let nu = SVector::<f64, 1>::new(0.05);
         let mut ekf = Ekf::new(NominalState::default(), p0);
-        let held = 20..28;
+        let held = idx::RANGE_BIAS..ERR_DIM;
         let outcome =
             ekf.update_considering(&nu, &h, &r, f64::INFINITY, RobustLoss::None, held.clone());
         assert!(matches!(outcome, Outcome::Fused(_)));
@@ -438,7 +445,11 @@ mod tests {
         // Without holding, the bias is corrected and made more certain.
         let mut free = Ekf::new(NominalState::default(), p0);
         free.update(&nu, &h, &r, f64::INFINITY);
-        assert!(free.x.range_bias[0] != 0.0 && free.p[(20, 20)] < p0[(20, 20)]);
+        assert!(
+            free.x.range_bias[0] != 0.0
+                && free.p[(idx::RANGE_BIAS, idx::RANGE_BIAS)]
+                    < p0[(idx::RANGE_BIAS, idx::RANGE_BIAS)]
+        );
     }
 
     #[test]

@@ -103,6 +103,7 @@ pub fn difference(a: &NominalState, b: &NominalState) -> ErrVec {
     d.fixed_rows_mut::<3>(idx::ACCEL_BIAS)
         .copy_from(&(a.b_a - b.b_a));
     d[idx::BARO_OFFSET] = a.b0 - b.b0;
+    d[idx::TERRAIN] = a.terrain - b.terrain;
     d.fixed_rows_mut::<3>(idx::TARGET_VEL)
         .copy_from(&(a.v_wt_w - b.v_wt_w));
     d[idx::YAW_OFFSET] = a.yaw_offset - b.yaw_offset;

@@ -1,7 +1,7 @@
 //! The nominal state and the error-state layout, defined once.
 //!
 //! The error state is a fixed-size vector (no allocation per event). Optional
-//! blocks (target velocity, yaw offset, range biases) always have their slots;
+//! blocks (terrain height, target velocity, yaw offset, range biases) always have their slots;
 //! when switched off their covariance rows and columns are zero, so they take
 //! no part in any update. Attitude error is a local (body-frame) rotation
 //! vector, right-multiplied: `q_wb = q̂_wb ⊗ Exp(δθ)`, `R_wb = R̂_wb (I + [δθ]×)`.
@@ -27,12 +27,14 @@ pub mod idx {
     pub const ACCEL_BIAS: usize = 12;
     /// δb0, barometer offset error, m (1).
     pub const BARO_OFFSET: usize = 15;
+    /// δg, terrain height error, m (1, optional).
+    pub const TERRAIN: usize = 16;
     /// δv_wt_w, target velocity error, m/s, world frame (3, optional).
-    pub const TARGET_VEL: usize = 16;
+    pub const TARGET_VEL: usize = 17;
     /// δψ_off, yaw offset of the external attitude source, rad (1).
-    pub const YAW_OFFSET: usize = 19;
+    pub const YAW_OFFSET: usize = 20;
     /// δΔ_k, online range bias of antenna pair k, m ([`super::MAX_BIAS_PAIRS`], optional).
-    pub const RANGE_BIAS: usize = 20;
+    pub const RANGE_BIAS: usize = 21;
 }
 
 /// Dimension of the error state.
@@ -60,6 +62,11 @@ pub struct NominalState {
     pub b_a: Vector3<f64>,
     /// Barometer offset `b0` of (10), m.
     pub b0: f64,
+    /// Height of the ground under the MAV above the target's ground (the
+    /// plane `target_height` below the target frame's origin), m: what the
+    /// rangefinder and the flow see is `p_tb_w.z + target_height − terrain`
+    /// above them.
+    pub terrain: f64,
     /// Target velocity over ground, in w, m/s (zero unless estimated).
     pub v_wt_w: Vector3<f64>,
     /// Yaw of the external attitude source's frame relative to w, rad.
@@ -77,6 +84,7 @@ impl Default for NominalState {
             b_g: Vector3::zeros(),
             b_a: Vector3::zeros(),
             b0: 0.0,
+            terrain: 0.0,
             v_wt_w: Vector3::zeros(),
             yaw_offset: 0.0,
             range_bias: [0.0; MAX_BIAS_PAIRS],
@@ -94,6 +102,7 @@ impl NominalState {
         self.b_g += dx.fixed_rows::<3>(idx::GYRO_BIAS);
         self.b_a += dx.fixed_rows::<3>(idx::ACCEL_BIAS);
         self.b0 += dx[idx::BARO_OFFSET];
+        self.terrain += dx[idx::TERRAIN];
         self.v_wt_w += dx.fixed_rows::<3>(idx::TARGET_VEL);
         self.yaw_offset += dx[idx::YAW_OFFSET];
         for (k, bias) in self.range_bias.iter_mut().enumerate() {
@@ -109,6 +118,7 @@ impl NominalState {
             && self.b_g.iter().all(|c| c.is_finite())
             && self.b_a.iter().all(|c| c.is_finite())
             && self.b0.is_finite()
+            && self.terrain.is_finite()
             && self.v_wt_w.iter().all(|c| c.is_finite())
             && self.yaw_offset.is_finite()
             && self.range_bias.iter().all(|c| c.is_finite())

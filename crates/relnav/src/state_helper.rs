@@ -27,6 +27,9 @@ pub struct Layout {
     pub inertial: bool,
     /// The target's velocity over ground is a state.
     pub target_velocity: bool,
+    /// The terrain height may become a state (at the first rangefinder
+    /// reading).
+    pub terrain: bool,
     /// The per-pair range biases are learned (`filter.estimate_range_bias`).
     pub range_bias: bool,
     /// Time-correlated range errors `(σ, τ)` per pair, when modelled
@@ -47,6 +50,7 @@ impl Layout {
         Self {
             inertial: config.motion_model == MotionModel::Inertial,
             target_velocity: f.estimate_target_velocity,
+            terrain: f.estimate_terrain,
             range_bias: config.range_biases_estimated(),
             range_markov: (n.uwb_range_correlated > 0.0)
                 .then_some((n.uwb_range_correlated, n.uwb_range_correlation_time)),
@@ -80,6 +84,9 @@ impl Layout {
 pub struct Blocks {
     /// The barometer offset has its prior (since the first reading).
     pub baro_offset: bool,
+    /// The terrain height is a state (since the first rangefinder reading
+    /// after a start).
+    pub terrain: bool,
     /// The attitude source's yaw offset is a state (since its first message
     /// after a start, or from the start with an AHRS and the kinematic model).
     pub yaw_offset: bool,
@@ -102,6 +109,8 @@ impl StateHelper {
             idx::YAW_OFFSET + 1
         } else if layout.target_velocity {
             idx::TARGET_VEL + 3
+        } else if blocks.terrain {
+            idx::TERRAIN + 1
         } else {
             idx::BARO_OFFSET + 1
         }
@@ -151,11 +160,9 @@ impl StateHelper {
         ekf.x.b_g = previous.x.b_g;
         ekf.x.b_a = previous.x.b_a;
         ekf.x.b0 = previous.x.b0;
+        ekf.x.terrain = previous.x.terrain;
         ekf.x.range_bias = previous.x.range_bias;
-        let slow = [
-            idx::GYRO_BIAS..idx::BARO_OFFSET + 1,
-            idx::RANGE_BIAS..ERR_DIM,
-        ];
+        let slow = [idx::GYRO_BIAS..idx::TERRAIN + 1, idx::RANGE_BIAS..ERR_DIM];
         for range in slow {
             for k in range {
                 ekf.p[(k, k)] = previous.p[(k, k)];
@@ -174,6 +181,19 @@ impl StateHelper {
         ekf.p[(idx::BARO_OFFSET, idx::BARO_OFFSET)] = p_zz + r;
         ekf.p[(idx::BARO_OFFSET, idx::POS + 2)] = -p_zz;
         ekf.p[(idx::POS + 2, idx::BARO_OFFSET)] = -p_zz;
+    }
+
+    /// Switches the terrain height on at zero (the ground under the MAV is
+    /// the target's until the measurements say otherwise) with variance
+    /// `variance`, uncorrelated with the rest; a value carried over a
+    /// restart keeps its own.
+    pub fn switch_on_terrain(ekf: &mut Ekf, layout: &Layout, blocks: &mut Blocks, variance: f64) {
+        blocks.terrain = true;
+        if ekf.p[(idx::TERRAIN, idx::TERRAIN)] <= 0.0 {
+            ekf.x.terrain = 0.0;
+            ekf.p[(idx::TERRAIN, idx::TERRAIN)] = variance;
+        }
+        Self::update_active_dim(ekf, layout, blocks);
     }
 
     /// Switches the attitude source's yaw offset on at `offset` (rad) with
@@ -234,6 +254,7 @@ mod tests {
         Layout {
             inertial: true,
             target_velocity: false,
+            terrain: false,
             range_bias: false,
             range_markov: None,
             tdoa_offsets: true,

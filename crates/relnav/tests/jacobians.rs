@@ -49,6 +49,7 @@ fn random_state(rng: &mut impl Rng) -> NominalState {
         b_g: random_vec(rng, 0.05),
         b_a: random_vec(rng, 0.3),
         b0: rng.gen_range(-5.0..5.0),
+        terrain: rng.gen_range(-0.3..0.3),
         v_wt_w: random_vec(rng, 0.5),
         yaw_offset: rng.gen_range(-3.0..3.0),
         range_bias,
@@ -431,7 +432,7 @@ fn imu_covariance_propagation_is_the_dense_f_p_ft() {
     // and target states active so the identity rows are covered too.
     let mut rng = rand::rngs::StdRng::seed_from_u64(9);
     let noise = NO_IMU_NOISE;
-    for dim in [16, 19, ERR_DIM] {
+    for dim in [idx::TERRAIN + 1, idx::TARGET_VEL + 3, ERR_DIM] {
         for _ in 0..8 {
             let x = random_state(&mut rng);
             let gyro_b = random_vec(&mut rng, 1.0);

@@ -79,6 +79,15 @@ impl Engine {
             } else {
                 0.0
             },
+            // The ground changes under the MAV as it moves over it: a
+            // random walk in the distance flown over the ground.
+            terrain: if blocks.terrain {
+                let x = &self.primary.ekf.x;
+                let v_w = x.v_tb_w + x.v_wt_w;
+                n.terrain_roughness * v_w.xy().norm().sqrt()
+            } else {
+                0.0
+            },
             target_velocity: if layout.target_velocity {
                 n.target_velocity_rw
             } else {

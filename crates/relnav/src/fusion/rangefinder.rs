@@ -1,6 +1,7 @@
 //! The rangefinder aid source: every valid reading is kept for the start's
 //! height prior; after the start it is fused with [`rangefinder`]'s model,
-//! skipped where the model does not hold (too much tilt).
+//! skipped where the model does not hold (too much tilt). The first reading
+//! after a start switches the terrain height on (`filter.estimate_terrain`).
 
 use nalgebra::SMatrix;
 
@@ -8,6 +9,8 @@ use super::Engine;
 use crate::event::Sensor;
 use crate::filter::Outcome;
 use crate::models::rangefinder::{self, RangefinderParams};
+use crate::state::idx;
+use crate::state_helper::StateHelper;
 
 impl Engine {
     /// The rangefinder aid.
@@ -21,6 +24,12 @@ impl Engine {
             return Outcome::Skipped;
         }
         self.predict_to(t);
+        let layout = self.layout();
+        let h = &mut self.primary;
+        if layout.terrain && !(h.blocks.terrain && h.ekf.p[(idx::TERRAIN, idx::TERRAIN)] > 0.0) {
+            let sigma = self.config.initial.terrain_sigma;
+            StateHelper::switch_on_terrain(&mut h.ekf, &layout, &mut h.blocks, sigma * sigma);
+        }
         let params = RangefinderParams {
             target_height: self.config.target_height,
             max_tilt: self.config.filter.rangefinder_max_tilt,

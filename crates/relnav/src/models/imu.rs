@@ -41,6 +41,8 @@ pub struct ImuNoise {
 pub struct RandomWalks {
     /// Barometer offset, m/√s (0 when the state is off).
     pub baro_offset: f64,
+    /// Terrain height, m/√s (0 when the state is off).
+    pub terrain: f64,
     /// Target velocity, m/s/√s (0 when off).
     pub target_velocity: f64,
     /// Yaw offset, rad/√s (0 when off).

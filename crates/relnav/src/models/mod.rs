@@ -16,9 +16,11 @@ pub mod rangefinder;
 pub mod tdoa;
 pub mod uwb_range;
 
-/// Height of the MAV above the ground, m: `p_tb_w.z` plus the height of the
-/// target frame's origin (the log format's convention: the target's origin lies on the ground
-/// unless the rig gives its height).
+/// Height of the MAV above the ground under it, m: `p_tb_w.z` plus the
+/// height of the target frame's origin (the log format's convention: the
+/// target's origin lies on the ground unless the rig gives its height),
+/// less the terrain's height there ([`crate::state::NominalState::terrain`]).
+/// Its error-state derivatives are `+1` on `δp_z` and `−1` on `δg`.
 pub fn height_above_ground(x: &crate::state::NominalState, target_height: f64) -> f64 {
-    x.p_tb_w.z + target_height
+    x.p_tb_w.z + target_height - x.terrain
 }

@@ -59,6 +59,8 @@ pub fn innovation(
     h.fixed_view_mut::<2, 3>(0, idx::TARGET_VEL).copy_from(&d_v);
     h[(0, idx::POS + 2)] = -predicted.x / height;
     h[(1, idx::POS + 2)] = -predicted.y / height;
+    h[(0, idx::TERRAIN)] = predicted.x / height;
+    h[(1, idx::TERRAIN)] = predicted.y / height;
     let measured = Vector2::new(flow_b[0], flow_b[1]);
     Some((measured - predicted, h))
 }

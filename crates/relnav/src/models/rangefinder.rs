@@ -1,10 +1,12 @@
 //! Laser rangefinder, the paper's (9), with the target's height:
 //!
-//! `l = h / cos(tilt)`, `h = p_tb_w.z + target_height` (m),
+//! `l = h / cos(tilt)`, `h = p_tb_w.z + target_height − g` (m, `g` the
+//! terrain's height under the MAV),
 //! `cos(tilt) = e_zᵀ R_wb e_z = qw² − qx² − qy² + qz²`.
 //!
 //! With `c = cos(tilt)`, `r₃ = R_wbᵀ e_z` and `R_wb ← R_wb (I + [δθ]×)`:
-//! `∂c/∂δθ = −(r₃ × e_z)ᵀ`, so `∂l/∂δθ = (h/c²)(r₃ × e_z)ᵀ`, `∂l/∂δp_z = 1/c`.
+//! `∂c/∂δθ = −(r₃ × e_z)ᵀ`, so `∂l/∂δθ = (h/c²)(r₃ × e_z)ᵀ`, `∂l/∂δp_z = 1/c`,
+//! `∂l/∂δg = −1/c`.
 //! Singular cases: tilt beyond `max_tilt` (skipped, also guards c → 0) and
 //! a non-positive height.
 
@@ -50,5 +52,6 @@ pub fn innovation(
     h.fixed_view_mut::<1, 3>(0, idx::ATT)
         .copy_from(&d_theta.transpose());
     h[(0, idx::POS + 2)] = 1.0 / cos_tilt;
+    h[(0, idx::TERRAIN)] = -1.0 / cos_tilt;
     Some((SVector::<f64, 1>::new(range - predicted), h))
 }
