@@ -6,10 +6,11 @@
 use alloc::vec::Vec;
 use core::mem;
 
+use nalgebra::Vector3;
+
 #[cfg(not(feature = "std"))]
 use num_traits::Float;
 
-use super::range::BiasHold;
 use super::Engine;
 use crate::event::Event;
 use crate::filter::Ekf;
@@ -54,9 +55,10 @@ pub(super) struct Hypothesis {
     pub blocks: Blocks,
     /// The TDoA offsets were carried over a restart (already learned).
     pub carried_offsets: bool,
-    /// The hold of the per-pair biases since the start, `None` once they
-    /// are learned.
-    pub bias_hold: Option<BiasHold>,
+    /// Where the MAV started while the range biases are still held (a
+    /// consider state), `None` once they are learned: see
+    /// [`super::BIAS_LEARNING_TRAVEL`].
+    pub bias_hold_from: Option<Vector3<f64>>,
     /// Bit k set: the k-th latest UWB measurement offered was gated.
     pub uwb_gated_history: u64,
     /// Since when its likelihood has been [`PRUNE_LOG_RATIO`] below the best's.
@@ -72,7 +74,7 @@ impl Hypothesis {
             t_state: t,
             blocks,
             carried_offsets,
-            bias_hold: None,
+            bias_hold_from: None,
             uwb_gated_history: 0,
             weak_since: None,
             failed: false,

@@ -94,7 +94,7 @@ impl Engine {
         let pairs = self.rig.pair_count();
         let ranged = self.counters.get(Sensor::Uwb).fused > 0;
         let bias_mode = if layout.range_bias && ranged {
-            if self.primary.bias_hold.is_some() {
+            if self.primary.bias_hold_from.is_some() {
                 BiasMode::Held
             } else {
                 BiasMode::Learned

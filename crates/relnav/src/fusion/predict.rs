@@ -131,7 +131,6 @@ impl Engine {
             attitude: n.kinematic_attitude,
         };
         let t_state = self.primary.t_state;
-        let p_before = self.primary.ekf.x.p_tb_w;
         match self.config.motion_model {
             MotionModel::Kinematic => {
                 self.record_kinematic_transition(t - t_state);
@@ -169,11 +168,6 @@ impl Engine {
             }
         }
         self.primary.t_state = t;
-        if let Some(hold) = &mut self.primary.bias_hold {
-            let x = &self.primary.ekf.x;
-            hold.travel += x.p_tb_w - p_before;
-            hold.ground += x.p_tb_w - p_before + x.v_wt_w * (t - t_state);
-        }
         if self.record.on {
             self.record.last_prior = Some((t, self.primary.ekf.clone()));
         }

@@ -5,7 +5,7 @@
 
 use core::ops::Range;
 
-use nalgebra::{SMatrix, Vector3};
+use nalgebra::SMatrix;
 
 use super::Engine;
 use crate::event::Sensor;
@@ -15,47 +15,15 @@ use crate::models::uwb_range::{self, PairGeometry};
 
 /// Ranges longer than this are invalid, m.
 pub const MAX_RANGE: f64 = 1000.0;
-/// Least distance the MAV must travel from its start before the per-pair
-/// range biases are learned, m (see [`BiasHold`]).
+/// Distance the MAV must travel from its start before the per-pair range
+/// biases are learned, m. Until then they are consider states (their
+/// uncertainty is in every range update, the gain on them is zero): in a
+/// hover the pairs' geometry does not change, so biases and position are
+/// not separable — with two responders and the MAV near their axis the
+/// crossing position is only bounded through the biases' prior — and an
+/// EKF that estimates them there linearises its way to an overconfident,
+/// wrong split between the two.
 pub const BIAS_LEARNING_TRAVEL: f64 = 1.0;
-
-/// The per-pair biases (range biases, TDoA offsets) held as consider
-/// states from a start until the MAV has moved far enough for them to
-/// separate from its position: their uncertainty is in every update, the
-/// gain on them is zero. In a hover the pairs' geometry does not change,
-/// so biases and position are not separable (with two responders and the
-/// MAV near their axis the crossing position is only bounded through the
-/// biases' prior), and an EKF that estimates them there linearises its
-/// way to an overconfident, wrong split between the two.
-///
-/// They separate as the MAV's motion changes the ranges differently from
-/// a bias: a move of the MAV's distance `d` from the responders' centroid
-/// turns their bearings by up to a radian, or changes every range by `d`.
-/// So the hold lasts until the MAV has moved `d` from where it started
-/// (at least [`BIAS_LEARNING_TRAVEL`]), relative to the target and over
-/// the ground alike: 2 m for a target's cluster of responders 2 m away,
-/// the floor in a room of anchors around the MAV. Over the ground too,
-/// because in a hover with unknown biases a drift of the relative
-/// position along its poorly determined direction is explained as well
-/// by a slowly moving target as by a moving MAV; the flow and the IMU
-/// say the MAV has not moved.
-/// Simulated flights with per-pair biases of ±0.3 m on the paper's rig
-/// (`relnav-sim`'s self-calibration tests), twenty seeds: held for 1 m of
-/// the estimate's movement, three scored 3–5 cm RMSE with NEES 9–26;
-/// held as here, none.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct BiasHold {
-    /// The MAV's displacement relative to the target by the motion model
-    /// since the start, w, m. The filter's corrections are not travel: a
-    /// start that converges along a poorly determined direction has not
-    /// moved.
-    pub travel: Vector3<f64>,
-    /// The same over the ground: with the target's estimated velocity
-    /// added back, w, m.
-    pub ground: Vector3<f64>,
-    /// How far the MAV must move before the biases are learned, m.
-    pub needed: f64,
-}
 
 impl Engine {
     /// The UWB range aid: an unknown pair or an impossible range is
@@ -127,32 +95,19 @@ impl Engine {
         }
     }
 
-    /// A hold of the per-pair biases starting at `t` from the primary's
-    /// position ([`BiasHold`]).
-    pub(super) fn bias_hold(&self, t: f64) -> BiasHold {
-        let responders = &self.rig.responders_t;
-        let centroid_t = responders.iter().sum::<Vector3<f64>>() / responders.len().max(1) as f64;
-        let p_cb_w = self.primary.ekf.x.p_tb_w - self.target_attitude(t) * centroid_t;
-        BiasHold {
-            travel: Vector3::zeros(),
-            ground: Vector3::zeros(),
-            needed: p_cb_w.norm().max(BIAS_LEARNING_TRAVEL),
-        }
-    }
-
     /// The bias slots held as consider states (the MAV has not yet moved
-    /// as far as its [`BiasHold`] asks), or an empty range.
+    /// [`BIAS_LEARNING_TRAVEL`] from its start), or an empty range.
     pub(super) fn held_biases(&mut self) -> Range<usize> {
         let layout = self.layout();
-        match self.primary.bias_hold {
+        match self.primary.bias_hold_from {
             // Correlated range errors are never learned: a consider state
             // keeps their uncertainty in every update.
             _ if layout.range_markov_considered().is_some() => layout.pair_slots(),
-            Some(hold) if hold.travel.norm().min(hold.ground.norm()) < hold.needed => {
+            Some(from) if (self.primary.ekf.x.p_tb_w - from).norm() < BIAS_LEARNING_TRAVEL => {
                 layout.pair_slots()
             }
             _ => {
-                self.primary.bias_hold = None;
+                self.primary.bias_hold_from = None;
                 0..0
             }
         }

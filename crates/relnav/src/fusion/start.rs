@@ -106,9 +106,8 @@ impl Engine {
     fn begin(&mut self, t: f64, start: &Start, q_ref: UnitQuaternion<f64>) {
         let layout = self.layout();
         let carried = self.carried.take();
-        self.primary.ekf = start_filter(&self.config, &layout, start, &q_ref, carried.as_ref());
-        let hold = (layout.range_bias && carried.is_none()).then(|| self.bias_hold(t));
         let h = &mut self.primary;
+        h.ekf = start_filter(&self.config, &layout, start, &q_ref, carried.as_ref());
         if self.config.motion_model == MotionModel::Kinematic && self.inputs.attitude.is_some() {
             // q_ahrs = Rz(ψ_off) q_wb and q_wb = Rz(yaw) q_ahrs give ψ_off = −yaw.
             let sigma = self.config.initial.yaw_sigma;
@@ -122,7 +121,7 @@ impl Engine {
         }
         // Biases learned before a restart stay learned; fresh ones are held
         // until the MAV has moved.
-        h.bias_hold = hold;
+        h.bias_hold_from = (layout.range_bias && carried.is_none()).then_some(start.p_tb_w);
         h.carried_offsets = carried.is_some() && h.blocks.tdoa_offsets;
         if !h.carried_offsets {
             h.blocks.tdoa_offsets = false;

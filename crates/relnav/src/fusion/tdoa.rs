@@ -49,11 +49,10 @@ impl Engine {
             // difference; they are held (consider states) until the MAV has
             // moved, as the range biases are.
             let sigma = self.config.initial.range_bias_sigma;
-            let hold = self.bias_hold(t);
             let h = &mut self.primary;
             StateHelper::switch_on_tdoa_offsets(&mut h.ekf, &layout, &mut h.blocks, sigma * sigma);
-            if h.bias_hold.is_none() && !h.carried_offsets {
-                h.bias_hold = Some(hold);
+            if h.bias_hold_from.is_none() && !h.carried_offsets {
+                h.bias_hold_from = Some(h.ekf.x.p_tb_w);
             }
         }
         let outcome = match tdoa::innovation(&self.primary.ekf.x, &geometry, diff) {
