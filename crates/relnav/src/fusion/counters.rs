@@ -15,8 +15,9 @@ pub struct SensorCounters {
     /// Unusable values (non-finite, unknown antenna, impossible range) or a
     /// singular model.
     pub invalid: u64,
-    /// Not used by design: validity condition of the model, or before the
-    /// filter was initialised.
+    /// Not used by design: validity condition of the model, before the
+    /// filter was initialised, or a UWB pair the integrity monitor has
+    /// excluded.
     pub skipped: u64,
 }
 
@@ -50,4 +51,10 @@ pub struct IntegrityCounters {
     pub monitor_inflations: u64,
     /// Restarts ordered by the monitor.
     pub monitor_restarts: u64,
+    /// Alarms that one UWB pair explained: the pair was excluded (for
+    /// [`super::MONITOR_EXCLUSION`]) instead of the covariance inflated.
+    pub monitor_exclusions: u64,
+    /// Measurements skipped because their pair was excluded (also counted
+    /// as their sensor's `skipped`).
+    pub monitor_excluded: u64,
 }

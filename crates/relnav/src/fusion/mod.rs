@@ -9,7 +9,8 @@
 //! older than the last fused one are dropped and counted late. Every event
 //! ends in exactly one counter per sensor: fused, gated (χ²), late, invalid
 //! (unusable value or singular model) or skipped (a model's validity
-//! condition, or waiting for initialisation).
+//! condition, waiting for initialisation, or a UWB pair the integrity
+//! monitor has excluded).
 //!
 //! One file per aid source decides when its sensor's measurements are
 //! fused, skipped or start something, and calls the model's maths in
@@ -44,7 +45,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 pub use bank::{PRUNE_HOLD, PRUNE_LOG_RATIO};
 pub use counters::{Counters, IntegrityCounters, SensorCounters};
-pub use monitor::{MONITOR_FALSE_ALARM, MONITOR_MAX_INFLATION, MONITOR_WINDOW};
+pub use monitor::{
+    isolate, UwbPair, MONITOR_EXCLUSION, MONITOR_FALSE_ALARM, MONITOR_MAX_EXCLUDED,
+    MONITOR_MAX_INFLATION, MONITOR_PAIRS, MONITOR_WINDOW,
+};
 pub use output::{
     estimate_row, protection_levels, protection_levels_of, EstimateRow, ESTIMATE_COLUMNS,
     HPL_SIGMAS, INTEGRITY_RISK, VPL_SIGMAS,
@@ -375,7 +379,8 @@ impl Engine {
         }
         if self.initialized {
             if let Outcome::Fused(nis) = outcome {
-                self.monitor_add(sensor, nis);
+                let pair = self.uwb_pair(&event.measurement);
+                self.monitor_add(sensor, pair, nis);
             }
             if !self.bank.alternatives.is_empty() {
                 self.review_bank();

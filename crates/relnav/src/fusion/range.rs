@@ -7,6 +7,7 @@ use core::ops::Range;
 
 use nalgebra::{SMatrix, Vector3};
 
+use super::monitor::UwbPair;
 use super::Engine;
 use crate::event::Sensor;
 use crate::filter::Outcome;
@@ -83,6 +84,9 @@ impl Engine {
             };
             self.range_burst.push(t, burst_range);
             self.try_range_start(t);
+            return Outcome::Skipped;
+        }
+        if self.monitor_excludes(UwbPair::Range(pair), t) {
             return Outcome::Skipped;
         }
         self.predict_to(t);

@@ -6,7 +6,6 @@
 use nalgebra::UnitQuaternion;
 
 use super::bank::Hypothesis;
-use super::monitor::Monitor;
 use super::Engine;
 use crate::config::MotionModel;
 use crate::init::{
@@ -133,7 +132,7 @@ impl Engine {
         h.weak_since = None;
         self.initialized = true;
         self.noise.started(t);
-        self.monitor = Monitor::default();
+        self.monitor.reset();
         self.new_segment();
         self.range_burst.clear();
         if let Some((_, gyro_b, accel_b)) = self.inputs.last_imu {
@@ -152,7 +151,7 @@ impl Engine {
         }
         self.bank.alternatives.clear();
         self.primary.weak_since = None;
-        self.monitor = Monitor::default();
+        self.monitor.reset();
         self.restarts += 1;
         self.primary.uwb_gated_history = 0;
         self.carried = Some(self.primary.ekf.clone());

@@ -5,6 +5,7 @@
 
 use nalgebra::SMatrix;
 
+use super::monitor::UwbPair;
 use super::{Engine, MAX_RANGE};
 use crate::event::Sensor;
 use crate::filter::Outcome;
@@ -40,6 +41,14 @@ impl Engine {
             self.tdoa_burst.push(t, burst_diff);
             self.try_tdoa_start(t);
             return Outcome::Skipped;
+        }
+        if let (Some(a), Some(b)) = (
+            self.rig.pair(requester, responder_a),
+            self.rig.pair(requester, responder_b),
+        ) {
+            if self.monitor_excludes(UwbPair::Tdoa(a.min(b), a.max(b)), t) {
+                return Outcome::Skipped;
+            }
         }
         self.predict_to(t);
         let layout = self.layout();
