@@ -40,6 +40,8 @@ fn counters_dict<'py>(
     i.set_item("monitor_alarms", integrity.monitor_alarms)?;
     i.set_item("monitor_inflations", integrity.monitor_inflations)?;
     i.set_item("monitor_restarts", integrity.monitor_restarts)?;
+    i.set_item("monitor_exclusions", integrity.monitor_exclusions)?;
+    i.set_item("monitor_excluded", integrity.monitor_excluded)?;
     for sensor in Sensor::ALL {
         let c = counters.get(sensor);
         let d = PyDict::new_bound(py);
