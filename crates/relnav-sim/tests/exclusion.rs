@@ -1,18 +1,26 @@
 //! The fault monitor's pair exclusion against simulated truth: a flight in
-//! which one antenna pair's ranges go wrong mid-flight (an NLOS-like step
-//! or a drifting bias) has that pair, and only that pair, excluded, with
-//! an estimate as accurate and as honest as without the fault; with the
-//! exclusion switched off the monitor can only inflate, and the estimate
-//! is worse. Clean flights exclude nothing.
+//! which one antenna pair's ranges (or one anchor pair's time differences)
+//! go wrong mid-flight, by an NLOS-like step or a drifting bias, has that
+//! pair, and only that pair, excluded, with an estimate close to the clean
+//! flight's in error and NEES; with the exclusion switched off the monitor
+//! can only inflate, and the estimate follows the faulty pair part of the
+//! way, overconfident. Clean flights exclude nothing.
 //!
 //! The UWB gate is off (`filter.gate.uwb: 1`) in the faulty flights: with
 //! the simulator's 3 cm range noise the default gate rejects a +0.7 m step
 //! outright, and a fault that slips under it is too small to trip the
 //! window's test; the exclusion is for the faults the gate lets through.
 
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use relnav::config::Config;
+use relnav::event::{Event, Measurement};
 use relnav::fusion::{estimate_row, Engine, IntegrityCounters, UwbPair};
 use relnav::metrics::{score, Scores};
-use relnav_sim::{simulate, synthetic, SimConfig, SimLog};
+use relnav_sim::{
+    simulate, simulate_trajectory, synthetic, HarmonicTrajectory, SimConfig, SimLog, Trajectory,
+};
 
 const SEEDS: u64 = 3;
 /// The faulty pair's antennas (pair index 2 · 2 + 1 on the paper's rig of
@@ -43,12 +51,17 @@ fn run(log: &SimLog, gate: bool, exclusion: bool) -> Run {
     if !gate {
         config.filter.gate.uwb = 1.0;
     }
+    run_events(log, synthetic::events(log), config, exclusion)
+}
+
+fn run_events(log: &SimLog, events: Vec<Event>, config: Config, exclusion: bool) -> Run {
+    let duration = log.truth.last().map_or(0.0, |r| r[0]);
     let period = 1.0 / config.filter.output_rate;
     let mut engine = Engine::new(config).unwrap();
     engine.set_monitor_exclusion(exclusion);
     let (mut rows, mut excluded) = (Vec::new(), Vec::new());
     let mut next = f64::NEG_INFINITY;
-    for event in synthetic::events(log) {
+    for event in events {
         engine.push_observed(event, |t, ekf| {
             if t >= next {
                 rows.push(estimate_row(t, ekf));
@@ -62,7 +75,7 @@ fn run(log: &SimLog, gate: bool, exclusion: bool) -> Run {
         }
     }
     Run {
-        scores: score(&rows, &log.truth, FROM, sim().duration).unwrap(),
+        scores: score(&rows, &log.truth, FROM, duration).unwrap(),
         integrity: *engine.integrity(),
         excluded,
     }
@@ -125,7 +138,7 @@ fn a_faulty_pair_is_excluded_and_the_estimate_stays_right() {
             );
             let (rmse, nees) = (on.scores.rmse_3d, on.scores.nees_mean);
             assert!(
-                rmse < 1.5 * reference.rmse_3d && nees < 5.5,
+                rmse < 1.35 * reference.rmse_3d && nees < 5.0,
                 "{what}: RMSE {rmse:.4} (clean {:.4}), NEES {nees:.2}",
                 reference.rmse_3d
             );
@@ -138,7 +151,7 @@ fn a_faulty_pair_is_excluded_and_the_estimate_stays_right() {
             );
             assert!(off.excluded.is_empty());
             assert!(
-                off.scores.rmse_3d > 1.8 * rmse && off.scores.nees_mean > 2.0 * nees,
+                off.scores.rmse_3d > 1.7 * rmse && off.scores.nees_mean > 2.0 * nees,
                 "{what}: without exclusion RMSE {:.4}, NEES {:.2}",
                 off.scores.rmse_3d,
                 off.scores.nees_mean
@@ -159,5 +172,120 @@ fn clean_flights_exclude_nothing() {
                 "seed {seed}, gate {gate}: {i:?}"
             );
         }
+    }
+}
+
+/// σ of the simulated time differences, m.
+const TDOA_SIGMA: f64 = 0.1;
+/// Time differences per second, all pairs together.
+const TDOA_RATE: f64 = 200.0;
+/// The faulty difference's anchors: the ring's pair 2–3.
+const TDOA_FAULTY: (usize, usize) = (2, 3);
+/// When the faulty difference is wrong, s.
+const TDOA_FAULT: std::ops::Range<f64> = 25.0..40.0;
+
+/// Eight anchors around the flight, alternately low and high.
+fn anchors() -> Vec<[f64; 3]> {
+    vec![
+        [-3.0, -4.0, 0.2],
+        [-3.2, 3.8, 2.9],
+        [3.7, 3.7, 0.2],
+        [4.1, -4.3, 3.2],
+        [-3.0, -4.4, 3.0],
+        [3.9, -3.8, 0.2],
+        [4.1, 3.9, 3.1],
+        [-3.2, 3.3, 0.2],
+    ]
+}
+
+/// The time differences of a TDoA2 ring (7-0, 0-1, …, 6-7) in turn along
+/// the truth, white noise of σ, the [`TDOA_FAULTY`] pair's given `step`
+/// during [`TDOA_FAULT`].
+fn ring_events(
+    sim: &SimConfig,
+    trajectory: &HarmonicTrajectory,
+    step: f64,
+    seed: u64,
+) -> Vec<Event> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x7d0a);
+    let noise = Normal::new(0.0, TDOA_SIGMA).unwrap();
+    let tag = Vector3::from(sim.rig.requesters_b[0]);
+    let r: Vec<Vector3<f64>> = anchors().into_iter().map(Vector3::from).collect();
+    let n = r.len();
+    let mut out = Vec::new();
+    let (mut k, mut t) = (0usize, 0.01);
+    while t < sim.duration {
+        let state = trajectory.state(t);
+        let p_a = state.p_tb_w + state.q_wb * tag;
+        let (a, b) = ((k + n - 1) % n, k % n);
+        let mut diff = (p_a - r[b]).norm() - (p_a - r[a]).norm() + noise.sample(&mut rng);
+        if (a, b) == TDOA_FAULTY && TDOA_FAULT.contains(&t) {
+            diff += step;
+        }
+        let measurement = Measurement::Tdoa {
+            requester: 0,
+            responder_a: a,
+            responder_b: b,
+            diff,
+        };
+        out.push(Event::new(t, measurement));
+        k += 1;
+        t += 1.0 / TDOA_RATE;
+    }
+    out
+}
+
+#[test]
+fn a_faulty_time_difference_pair_is_excluded() {
+    // The anchors as a static target's responders, one tag, every sensor
+    // but UWB ranging; the TDoA gate off, as the range gate above.
+    let mut sim = SimConfig {
+        duration: 60.0,
+        ..SimConfig::default()
+    };
+    sim.rig.requesters_b = vec![[-0.0124, 0.0013, 0.0908]];
+    sim.rig.responders_t = anchors();
+    sim.sensors.uwb = false;
+    let trajectory = HarmonicTrajectory::from_config(&sim.trajectory);
+    let pair = UwbPair::Tdoa(TDOA_FAULTY.0, TDOA_FAULTY.1);
+    for seed in 1..=2u64 {
+        let log = simulate_trajectory(&sim, &trajectory, seed);
+        let mut config = synthetic::estimator_config(&sim);
+        config.noise.tdoa = TDOA_SIGMA;
+        config.filter.gate.tdoa = 1.0;
+        let flight = |step: f64, exclusion: bool| {
+            let mut events = synthetic::events(&log);
+            events.extend(ring_events(&sim, &trajectory, step, seed));
+            events.sort_by(|a, b| a.order_key().partial_cmp(&b.order_key()).unwrap());
+            run_events(&log, events, config.clone(), exclusion)
+        };
+        let clean = flight(0.0, true);
+        assert_eq!(
+            clean.integrity.monitor_exclusions, 0,
+            "seed {seed}: {:?}",
+            clean.integrity
+        );
+        let on = flight(0.5, true);
+        let off = flight(0.5, false);
+        assert_eq!(
+            on.excluded,
+            vec![pair],
+            "seed {seed}: excluded {:?}",
+            on.excluded
+        );
+        assert!(on.integrity.monitor_excluded > 0);
+        let (rmse, clean_rmse) = (on.scores.rmse_3d, clean.scores.rmse_3d);
+        assert!(
+            rmse < 1.7 * clean_rmse && on.scores.nees_mean < 7.0,
+            "seed {seed}: RMSE {rmse:.4} (clean {clean_rmse:.4}), NEES {:.2}",
+            on.scores.nees_mean
+        );
+        assert!(off.excluded.is_empty() && off.integrity.monitor_inflations >= 5);
+        assert!(
+            off.scores.rmse_3d > 1.9 * rmse && off.scores.nees_mean > 3.5 * on.scores.nees_mean,
+            "seed {seed}: without exclusion RMSE {:.4}, NEES {:.2}",
+            off.scores.rmse_3d,
+            off.scores.nees_mean
+        );
     }
 }

@@ -47,7 +47,7 @@ pub use bank::{PRUNE_HOLD, PRUNE_LOG_RATIO};
 pub use counters::{Counters, IntegrityCounters, SensorCounters};
 pub use monitor::{
     isolate, UwbPair, MONITOR_EXCLUSION, MONITOR_FALSE_ALARM, MONITOR_MAX_EXCLUDED,
-    MONITOR_MAX_INFLATION, MONITOR_PAIRS, MONITOR_WINDOW,
+    MONITOR_MAX_EXCLUSION, MONITOR_MAX_INFLATION, MONITOR_PAIRS, MONITOR_WINDOW,
 };
 pub use output::{
     estimate_row, protection_levels, protection_levels_of, EstimateRow, ESTIMATE_COLUMNS,

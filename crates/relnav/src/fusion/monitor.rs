@@ -24,8 +24,12 @@ const MONITOR_MIN_DOF: f64 = 10.0;
 pub const MONITOR_MAX_INFLATION: f64 = 100.0;
 /// How long the measurements of an excluded UWB pair are skipped, s (five
 /// windows). Then the pair is readmitted, and excluded again when it
-/// explains another alarm.
+/// explains another alarm: for twice as long when that comes within this
+/// time of its readmission, up to [`MONITOR_MAX_EXCLUSION`] (a pair that
+/// stays faulty costs one window of its measurements per readmission).
 pub const MONITOR_EXCLUSION: f64 = 5.0 * MONITOR_WINDOW;
+/// The longest exclusion, s: eight times [`MONITOR_EXCLUSION`].
+pub const MONITOR_MAX_EXCLUSION: f64 = 8.0 * MONITOR_EXCLUSION;
 /// UWB pairs whose sums a window keeps; a window with more pairs than
 /// this keeps the others in its total only, and cannot exclude them.
 pub const MONITOR_PAIRS: usize = 16;
@@ -45,6 +49,16 @@ pub enum UwbPair {
     Tdoa(usize, usize),
 }
 
+/// A pair excluded until `until`, or readmitted then (on probation for
+/// [`MONITOR_EXCLUSION`] after it: excluded again in that time, for twice
+/// as long as the last time, `length`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Exclusion {
+    pair: UwbPair,
+    until: f64,
+    length: f64,
+}
+
 /// One pair's sums over a window.
 #[derive(Clone, Copy, Debug)]
 struct PairSums {
@@ -62,7 +76,7 @@ const NO_PAIR: PairSums = PairSums {
 /// The monitor's running window: sums of the normalised innovations
 /// squared of every fused measurement and of their degrees of freedom,
 /// the same per UWB pair (the first [`MONITOR_PAIRS`] seen in the window),
-/// and the pairs excluded with the time they are readmitted.
+/// and the pairs excluded (or recently readmitted).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Monitor {
     from: f64,
@@ -70,7 +84,7 @@ pub(super) struct Monitor {
     dof: f64,
     pairs: [PairSums; MONITOR_PAIRS],
     n_pairs: usize,
-    excluded: [Option<(UwbPair, f64)>; MONITOR_MAX_EXCLUDED],
+    excluded: [Option<Exclusion>; MONITOR_MAX_EXCLUDED],
     /// Exclusion is tried on an alarm (a switch for tests only).
     pub(super) excluding: bool,
 }
@@ -122,32 +136,64 @@ impl Monitor {
         }
     }
 
-    /// True while `pair` is excluded at `t`; an exclusion that has run out
-    /// is dropped (the pair is readmitted).
+    /// True while `pair` is excluded at `t`; a pair readmitted longer
+    /// than its probation ago is forgotten.
     pub(super) fn excludes(&mut self, pair: UwbPair, t: f64) -> bool {
         for slot in self.excluded.iter_mut() {
-            if let Some((excluded, until)) = *slot {
-                if excluded == pair {
-                    if t < until {
+            if let Some(e) = *slot {
+                if e.pair == pair {
+                    if t < e.until {
                         return true;
                     }
-                    *slot = None;
+                    if t >= e.until + MONITOR_EXCLUSION {
+                        *slot = None;
+                    }
                 }
             }
         }
         false
     }
 
-    /// The pairs excluded now, with the time each is readmitted, s.
-    fn exclusions(&self) -> impl Iterator<Item = (UwbPair, f64)> + '_ {
-        self.excluded.iter().flatten().copied()
+    /// The pairs excluded at `t`, with the time each is readmitted, s.
+    fn exclusions(&self, t: f64) -> impl Iterator<Item = (UwbPair, f64)> + '_ {
+        self.excluded
+            .iter()
+            .flatten()
+            .filter(move |e| t < e.until)
+            .map(|e| (e.pair, e.until))
     }
 
-    /// Excludes `pair` until `until`, if there is room.
-    fn exclude(&mut self, pair: UwbPair, until: f64) -> bool {
-        match self.excluded.iter_mut().find(|s| s.is_none()) {
-            Some(slot) => {
-                *slot = Some((pair, until));
+    /// Excludes `pair` from `t`: for [`MONITOR_EXCLUSION`], or for twice
+    /// its last exclusion while it is on probation (at most
+    /// [`MONITOR_MAX_EXCLUSION`]). A new pair takes a free slot, or one
+    /// whose pair is readmitted; false when every slot's pair is excluded.
+    fn exclude(&mut self, pair: UwbPair, t: f64) -> bool {
+        let probation = |e: &Exclusion| t >= e.until && t < e.until + MONITOR_EXCLUSION;
+        if let Some(e) = self.excluded.iter_mut().flatten().find(|e| e.pair == pair) {
+            let length = if probation(e) {
+                (2.0 * e.length).min(MONITOR_MAX_EXCLUSION)
+            } else {
+                MONITOR_EXCLUSION
+            };
+            *e = Exclusion {
+                pair,
+                until: t + length,
+                length,
+            };
+            return true;
+        }
+        let free = self.excluded.iter().position(|s| s.is_none()).or_else(|| {
+            self.excluded
+                .iter()
+                .position(|s| s.is_some_and(|e| t >= e.until))
+        });
+        match free {
+            Some(k) => {
+                self.excluded[k] = Some(Exclusion {
+                    pair,
+                    until: t + MONITOR_EXCLUSION,
+                    length: MONITOR_EXCLUSION,
+                });
                 true
             }
             None => false,
@@ -226,7 +272,7 @@ impl Engine {
     /// The UWB pairs the fault monitor has excluded now, each with the
     /// time it is readmitted, s.
     pub fn monitor_exclusions(&self) -> impl Iterator<Item = (UwbPair, f64)> + '_ {
-        self.monitor.exclusions()
+        self.monitor.exclusions(self.primary.t_state)
     }
 
     /// Switches the monitor's pair exclusion off (or on again): an alarm
@@ -241,11 +287,13 @@ impl Engine {
     /// tests the window's sum against the χ² quantile of its degrees of
     /// freedom at [`MONITOR_FALSE_ALARM`]. On an alarm that one UWB pair
     /// explains ([`isolate`]) the pair is excluded for
-    /// [`MONITOR_EXCLUSION`]: the rest of the window is consistent, so the
-    /// covariance stays. Otherwise the covariance is inflated by the
-    /// window's ratio of the sum to its degrees of freedom (the factor
-    /// that would have made it consistent); a ratio beyond
-    /// [`MONITOR_MAX_INFLATION`] restarts the filter instead.
+    /// [`MONITOR_EXCLUSION`] (longer when it fails again soon after its
+    /// readmission), and the covariance inflated by the window's ratio of
+    /// the sum to its degrees of freedom (the factor that would have made
+    /// it consistent), at most [`MONITOR_MAX_INFLATION`], never a restart:
+    /// the rest of the window is consistent. Otherwise the covariance is
+    /// inflated by that ratio; a ratio beyond [`MONITOR_MAX_INFLATION`]
+    /// restarts the filter instead.
     pub(super) fn monitor_add(&mut self, sensor: Sensor, pair: Option<UwbPair>, nis: f64) {
         let dof = match sensor {
             Sensor::Uwb | Sensor::Tdoa | Sensor::Rangefinder | Sensor::Baro => 1.0,
@@ -271,8 +319,13 @@ impl Engine {
             self.integrity.monitor_alarms += 1;
             if self.monitor.excluding {
                 if let Some(pair) = self.monitor.isolate() {
-                    if self.monitor.exclude(pair, t + MONITOR_EXCLUSION) {
+                    if self.monitor.exclude(pair, t) {
                         self.integrity.monitor_exclusions += 1;
+                        // The window fused the pair's measurements before
+                        // it was found out: the state has absorbed part of
+                        // their pull, which the covariance does not hold.
+                        let factor = (sum / dof).min(MONITOR_MAX_INFLATION);
+                        StateHelper::inflate(&mut self.primary.ekf, factor);
                         self.monitor.next_window(t);
                         return;
                     }
@@ -341,18 +394,52 @@ mod tests {
     }
 
     #[test]
-    fn exclusions_run_out_and_the_window_keeps_a_bounded_table() {
+    fn exclusions_run_out_and_a_pair_that_fails_again_is_excluded_longer() {
+        let x = MONITOR_EXCLUSION;
         let mut m = Monitor::default();
-        assert!(m.exclude(UwbPair::Range(3), 10.0));
-        assert!(m.exclude(UwbPair::Tdoa(0, 2), 12.0));
-        assert!(!m.exclude(UwbPair::Range(1), 12.0), "room for two only");
-        assert!(m.excludes(UwbPair::Range(3), 9.9));
-        assert!(!m.excludes(UwbPair::Range(1), 9.9));
-        assert!(!m.excludes(UwbPair::Range(3), 10.0), "readmitted");
-        assert!(!m.excludes(UwbPair::Range(3), 9.0), "dropped once run out");
-        assert_eq!(m.exclusions().count(), 1);
-        m.next_window(0.0);
-        assert_eq!(m.exclusions().count(), 1, "a window keeps the exclusions");
+        assert!(m.exclude(UwbPair::Range(3), 0.0));
+        assert!(m.exclude(UwbPair::Tdoa(0, 2), 2.0));
+        assert!(!m.exclude(UwbPair::Range(1), 2.0), "room for two only");
+        assert!(m.excludes(UwbPair::Range(3), x - 0.1));
+        assert!(!m.excludes(UwbPair::Range(1), x - 0.1));
+        assert_eq!(m.exclusions(x - 0.1).count(), 2);
+        assert!(!m.excludes(UwbPair::Range(3), x), "readmitted");
+        assert_eq!(m.exclusions(x).count(), 1);
+        // Failing again on probation: twice as long, then four times.
+        assert!(m.exclude(UwbPair::Range(3), x + 1.0));
+        assert!(m.excludes(UwbPair::Range(3), 3.0 * x));
+        assert!(!m.excludes(UwbPair::Range(3), 3.0 * x + 1.0));
+        assert!(m.exclude(UwbPair::Range(3), 3.0 * x + 2.0));
+        assert!(m.excludes(UwbPair::Range(3), 7.0 * x + 1.9));
+        assert!(!m.excludes(UwbPair::Range(3), 7.0 * x + 2.0));
+        // Past its probation a pair is forgotten: the next exclusion is
+        // the shortest again, and a readmitted pair's slot can be taken.
+        assert!(!m.excludes(UwbPair::Range(3), 8.0 * x + 2.0));
+        assert!(m.exclude(UwbPair::Range(3), 9.0 * x));
+        assert!(!m.excludes(UwbPair::Range(3), 10.0 * x));
+        assert!(
+            m.exclude(UwbPair::Range(1), 10.0 * x),
+            "the readmitted pair's slot"
+        );
+        assert!(m.excludes(UwbPair::Range(1), 10.0 * x));
+        // Each failure on probation doubles, up to the longest exclusion.
+        let mut m = Monitor::default();
+        let mut t = 0.0;
+        let mut lengths = [0.0; 6];
+        for length in lengths.iter_mut() {
+            assert!(m.exclude(UwbPair::Range(0), t));
+            let until = m.exclusions(t).next().unwrap().1;
+            *length = until - t;
+            t = until + 0.5;
+        }
+        assert_eq!(lengths, [x, 2.0 * x, 4.0 * x, 8.0 * x, 8.0 * x, 8.0 * x]);
+        assert_eq!(MONITOR_MAX_EXCLUSION, 8.0 * x);
+        m.next_window(t);
+        assert_eq!(
+            m.exclusions(t - 1.0).count(),
+            1,
+            "a window keeps the exclusions"
+        );
         for k in 0..MONITOR_PAIRS + 4 {
             m.add(Some(UwbPair::Range(k)), 2.0, 1.0);
             m.add(Some(UwbPair::Range(k)), 2.0, 1.0);
@@ -361,6 +448,6 @@ mod tests {
         assert_eq!(m.dof, 2.0 * (MONITOR_PAIRS + 4) as f64);
         assert!(m.pairs.iter().all(|s| s.dof == 2.0 && s.nis == 4.0));
         m.reset();
-        assert_eq!(m.exclusions().count(), 0);
+        assert_eq!(m.exclusions(t - 1.0).count(), 0);
     }
 }
