@@ -41,7 +41,10 @@ fn counters_dict<'py>(
     i.set_item("monitor_inflations", integrity.monitor_inflations)?;
     i.set_item("monitor_restarts", integrity.monitor_restarts)?;
     i.set_item("monitor_exclusions", integrity.monitor_exclusions)?;
-    i.set_item("monitor_excluded", integrity.monitor_excluded)?;
+    i.set_item(
+        "monitor_excluded_measurements",
+        integrity.monitor_excluded_measurements,
+    )?;
     for sensor in Sensor::ALL {
         let c = counters.get(sensor);
         let d = PyDict::new_bound(py);

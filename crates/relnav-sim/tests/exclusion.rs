@@ -115,7 +115,7 @@ fn a_faulty_pair_is_excluded_and_the_estimate_stays_right() {
             );
             let i = &on.integrity;
             assert!(
-                i.monitor_exclusions >= 1 && i.monitor_excluded > 0,
+                i.monitor_exclusions >= 1 && i.monitor_excluded_measurements > 0,
                 "{what}: {i:?}"
             );
             assert_eq!(
@@ -131,7 +131,7 @@ fn a_faulty_pair_is_excluded_and_the_estimate_stays_right() {
                 .filter(|r| r[1] == REQUESTER as f64 && r[2] == RESPONDER as f64)
                 .filter(|r| FAULT.contains(&r[0]))
                 .count();
-            let skipped = i.monitor_excluded as f64 / faulty_ranges as f64;
+            let skipped = i.monitor_excluded_measurements as f64 / faulty_ranges as f64;
             assert!(
                 skipped > 0.7,
                 "{what}: {skipped:.2} of the faulty ranges skipped"
@@ -167,7 +167,11 @@ fn clean_flights_exclude_nothing() {
         for gate in [true, false] {
             let i = run(&log, gate, true).integrity;
             assert_eq!(
-                (i.monitor_exclusions, i.monitor_excluded, i.monitor_alarms),
+                (
+                    i.monitor_exclusions,
+                    i.monitor_excluded_measurements,
+                    i.monitor_alarms
+                ),
                 (0, 0, 0),
                 "seed {seed}, gate {gate}: {i:?}"
             );
@@ -273,7 +277,7 @@ fn a_faulty_time_difference_pair_is_excluded() {
             "seed {seed}: excluded {:?}",
             on.excluded
         );
-        assert!(on.integrity.monitor_excluded > 0);
+        assert!(on.integrity.monitor_excluded_measurements > 0);
         let (rmse, clean_rmse) = (on.scores.rmse_3d, clean.scores.rmse_3d);
         assert!(
             rmse < 1.7 * clean_rmse && on.scores.nees_mean < 7.0,

@@ -56,5 +56,5 @@ pub struct IntegrityCounters {
     pub monitor_exclusions: u64,
     /// Measurements skipped because their pair was excluded (also counted
     /// as their sensor's `skipped`).
-    pub monitor_excluded: u64,
+    pub monitor_excluded_measurements: u64,
 }

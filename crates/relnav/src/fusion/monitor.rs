@@ -1,8 +1,10 @@
 //! The integrity monitor: a χ² test of the normalised innovations over
 //! windows of [`MONITOR_WINDOW`]. On an alarm it first asks whether one UWB
 //! pair explains it, as RAIM's fault exclusion does, and excludes that pair
-//! for [`MONITOR_EXCLUSION`]; otherwise it inflates a covariance that the
-//! innovations say is too small, or restarts a filter that is lost.
+//! for [`MONITOR_EXCLUSION`] (inflating the covariance once for what the
+//! pair's measurements in the window did to the state); otherwise it
+//! inflates a covariance that the innovations say is too small, or
+//! restarts a filter that is lost.
 
 use super::Engine;
 use crate::config::FlowModel;
@@ -260,11 +262,11 @@ impl Engine {
 
     /// True when the monitor has excluded `pair` at `t`: its measurement
     /// is skipped (and counted as such, and in
-    /// [`super::IntegrityCounters::monitor_excluded`]).
+    /// [`super::IntegrityCounters::monitor_excluded_measurements`]).
     pub(super) fn monitor_excludes(&mut self, pair: UwbPair, t: f64) -> bool {
         let excluded = self.monitor.excludes(pair, t);
         if excluded && !self.bank.running_alternative {
-            self.integrity.monitor_excluded += 1;
+            self.integrity.monitor_excluded_measurements += 1;
         }
         excluded
     }
