@@ -165,9 +165,9 @@ fn per_pair_biases_are_learned_when_the_rig_gives_no_offsets() {
     let mut sim = flight();
     sim.systematic.range_bias =
         pair_biases(sim.rig.requesters_b.len(), sim.rig.responders_t.len(), 7);
-    // The aim is 1.2; measured 1.33 (from 20 s: 1.45): with two responders
-    // 1 m apart the biases of the pairs and the position along the
-    // baseline separate only slowly. Held at this, any loss shows.
+    // Measured 1.17 (1.20 over twenty seeds): with two responders 1 m
+    // apart the biases of the pairs and the position along the baseline
+    // separate only slowly, as the MAV circles.
     compare(
         "biases ±0.3 m",
         &sim,
@@ -175,7 +175,7 @@ fn per_pair_biases_are_learned_when_the_rig_gives_no_offsets() {
         with_true_offsets,
         geometry_only,
         BIAS_SETTLE,
-        1.4,
+        1.2,
     );
 }
 
