@@ -137,6 +137,11 @@ fn a_faulty_pair_is_excluded_and_the_estimate_stays_right() {
                 "{what}: {skipped:.2} of the faulty ranges skipped"
             );
             let (rmse, nees) = (on.scores.rmse_3d, on.scores.nees_mean);
+            eprintln!(
+                "{what}: excluded RMSE {rmse:.4} m NEES {nees:.2}; \
+                 not excluded {:.4} m NEES {:.2}; clean {:.4} m NEES {:.2}",
+                off.scores.rmse_3d, off.scores.nees_mean, reference.rmse_3d, reference.nees_mean
+            );
             assert!(
                 rmse < 1.35 * reference.rmse_3d && nees < 5.0,
                 "{what}: RMSE {rmse:.4} (clean {:.4}), NEES {nees:.2}",
@@ -279,6 +284,11 @@ fn a_faulty_time_difference_pair_is_excluded() {
         );
         assert!(on.integrity.monitor_excluded_measurements > 0);
         let (rmse, clean_rmse) = (on.scores.rmse_3d, clean.scores.rmse_3d);
+        eprintln!(
+            "seed {seed}, TDoA pair +0.5 m: excluded RMSE {rmse:.4} m NEES {:.2}; \
+             not excluded {:.4} m NEES {:.2}; clean {clean_rmse:.4} m NEES {:.2}",
+            on.scores.nees_mean, off.scores.rmse_3d, off.scores.nees_mean, clean.scores.nees_mean
+        );
         assert!(
             rmse < 1.7 * clean_rmse && on.scores.nees_mean < 7.0,
             "seed {seed}: RMSE {rmse:.4} (clean {clean_rmse:.4}), NEES {:.2}",
