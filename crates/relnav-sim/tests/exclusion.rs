@@ -11,16 +11,14 @@
 //! outright, and a fault that slips under it is too small to trip the
 //! window's test; the exclusion is for the faults the gate lets through.
 
-use nalgebra::Vector3;
-use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
+mod common;
+
+use common::{room_flight, tdoa_events, TdoaFault, TDOA_SIGMA};
 use relnav::config::Config;
-use relnav::event::{Event, Measurement};
+use relnav::event::Event;
 use relnav::fusion::{estimate_row, Engine, IntegrityCounters, UwbPair};
 use relnav::metrics::{score, Scores};
-use relnav_sim::{
-    simulate, simulate_trajectory, synthetic, HarmonicTrajectory, SimConfig, SimLog, Trajectory,
-};
+use relnav_sim::{simulate, simulate_trajectory, synthetic, HarmonicTrajectory, SimConfig, SimLog};
 
 const SEEDS: u64 = 3;
 /// The faulty pair's antennas (pair index 2 · 2 + 1 on the paper's rig of
@@ -184,77 +182,16 @@ fn clean_flights_exclude_nothing() {
     }
 }
 
-/// σ of the simulated time differences, m.
-const TDOA_SIGMA: f64 = 0.1;
-/// Time differences per second, all pairs together.
-const TDOA_RATE: f64 = 200.0;
 /// The faulty difference's anchors: the ring's pair 2–3.
 const TDOA_FAULTY: (usize, usize) = (2, 3);
 /// When the faulty difference is wrong, s.
 const TDOA_FAULT: std::ops::Range<f64> = 25.0..40.0;
 
-/// Eight anchors around the flight, alternately low and high.
-fn anchors() -> Vec<[f64; 3]> {
-    vec![
-        [-3.0, -4.0, 0.2],
-        [-3.2, 3.8, 2.9],
-        [3.7, 3.7, 0.2],
-        [4.1, -4.3, 3.2],
-        [-3.0, -4.4, 3.0],
-        [3.9, -3.8, 0.2],
-        [4.1, 3.9, 3.1],
-        [-3.2, 3.3, 0.2],
-    ]
-}
-
-/// The time differences of a TDoA2 ring (7-0, 0-1, …, 6-7) in turn along
-/// the truth, white noise of σ, the [`TDOA_FAULTY`] pair's given `step`
-/// during [`TDOA_FAULT`].
-fn ring_events(
-    sim: &SimConfig,
-    trajectory: &HarmonicTrajectory,
-    step: f64,
-    seed: u64,
-) -> Vec<Event> {
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x7d0a);
-    let noise = Normal::new(0.0, TDOA_SIGMA).unwrap();
-    let tag = Vector3::from(sim.rig.requesters_b[0]);
-    let r: Vec<Vector3<f64>> = anchors().into_iter().map(Vector3::from).collect();
-    let n = r.len();
-    let mut out = Vec::new();
-    let (mut k, mut t) = (0usize, 0.01);
-    while t < sim.duration {
-        let state = trajectory.state(t);
-        let p_a = state.p_tb_w + state.q_wb * tag;
-        let (a, b) = ((k + n - 1) % n, k % n);
-        let mut diff = (p_a - r[b]).norm() - (p_a - r[a]).norm() + noise.sample(&mut rng);
-        if (a, b) == TDOA_FAULTY && TDOA_FAULT.contains(&t) {
-            diff += step;
-        }
-        let measurement = Measurement::Tdoa {
-            requester: 0,
-            responder_a: a,
-            responder_b: b,
-            diff,
-        };
-        out.push(Event::new(t, measurement));
-        k += 1;
-        t += 1.0 / TDOA_RATE;
-    }
-    out
-}
-
 #[test]
 fn a_faulty_time_difference_pair_is_excluded() {
     // The anchors as a static target's responders, one tag, every sensor
     // but UWB ranging; the TDoA gate off, as the range gate above.
-    let mut sim = SimConfig {
-        duration: 60.0,
-        ..SimConfig::default()
-    };
-    sim.rig.requesters_b = vec![[-0.0124, 0.0013, 0.0908]];
-    sim.rig.responders_t = anchors();
-    sim.sensors.uwb = false;
+    let sim = room_flight(60.0);
     let trajectory = HarmonicTrajectory::from_config(&sim.trajectory);
     let pair = UwbPair::Tdoa(TDOA_FAULTY.0, TDOA_FAULTY.1);
     for seed in 1..=2u64 {
@@ -264,7 +201,12 @@ fn a_faulty_time_difference_pair_is_excluded() {
         config.filter.gate.tdoa = 1.0;
         let flight = |step: f64, exclusion: bool| {
             let mut events = synthetic::events(&log);
-            events.extend(ring_events(&sim, &trajectory, step, seed));
+            let fault = TdoaFault {
+                pair: TDOA_FAULTY,
+                during: TDOA_FAULT,
+                step,
+            };
+            events.extend(tdoa_events(&sim, &trajectory, true, Some(&fault), seed));
             events.sort_by(|a, b| a.order_key().partial_cmp(&b.order_key()).unwrap());
             run_events(&log, events, config.clone(), exclusion)
         };

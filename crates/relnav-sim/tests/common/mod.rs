@@ -1,0 +1,97 @@
+//! A fixed-anchor room for the integration tests that fly time differences:
+//! eight anchors around the flight (the UTIL room's layout), one tag near
+//! the body origin, and the time differences of a TDoA2 ring or TDoA3
+//! pairs along the truth.
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+use relnav::event::{Event, Measurement};
+use relnav_sim::{HarmonicTrajectory, SimConfig, Trajectory};
+
+/// σ of the simulated time differences, m.
+pub const TDOA_SIGMA: f64 = 0.1;
+/// Time differences per second, all pairs together (the Loco ring's rate).
+pub const TDOA_RATE: f64 = 200.0;
+
+/// Eight anchors around the flight, alternately low and high (the UTIL room).
+pub fn anchors() -> Vec<[f64; 3]> {
+    vec![
+        [-3.0, -4.0, 0.2],
+        [-3.2, 3.8, 2.9],
+        [3.7, 3.7, 0.2],
+        [4.1, -4.3, 3.2],
+        [-3.0, -4.4, 3.0],
+        [3.9, -3.8, 0.2],
+        [4.1, 3.9, 3.1],
+        [-3.2, 3.3, 0.2],
+    ]
+}
+
+/// The flight: the paper's square, one tag near the body origin, the anchors
+/// as a static target's responders, every sensor but UWB ranging.
+pub fn room_flight(seconds: f64) -> SimConfig {
+    let mut sim = SimConfig {
+        duration: seconds,
+        ..SimConfig::default()
+    };
+    sim.rig.requesters_b = vec![[-0.0124, 0.0013, 0.0908]];
+    sim.rig.responders_t = anchors();
+    sim.sensors.uwb = false;
+    sim
+}
+
+/// A step added to one anchor pair's differences over a time interval.
+pub struct TdoaFault {
+    /// The pair `(responder_a, responder_b)` as the ring orders it.
+    pub pair: (usize, usize),
+    /// When the step applies, s.
+    pub during: std::ops::Range<f64>,
+    /// The step, m.
+    pub step: f64,
+}
+
+/// Time differences `‖p_a − r_b‖ − ‖p_a − r_a‖` along the truth: the TDoA2
+/// ring (7-0, 0-1, …, 6-7) in turn, or (TDoA3) a random pair each time,
+/// with white noise of [`TDOA_SIGMA`] and the `fault`'s step, if any.
+pub fn tdoa_events(
+    sim: &SimConfig,
+    trajectory: &HarmonicTrajectory,
+    ring: bool,
+    fault: Option<&TdoaFault>,
+    seed: u64,
+) -> Vec<Event> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x7d0a);
+    let noise = Normal::new(0.0, TDOA_SIGMA).unwrap();
+    let tag = Vector3::from(sim.rig.requesters_b[0]);
+    let r: Vec<Vector3<f64>> = anchors().into_iter().map(Vector3::from).collect();
+    let n = r.len();
+    let mut out = Vec::new();
+    let (mut k, mut t) = (0usize, 0.01);
+    while t < sim.duration {
+        let state = trajectory.state(t);
+        let p_a = state.p_tb_w + state.q_wb * tag;
+        let (a, b) = if ring {
+            ((k + n - 1) % n, k % n)
+        } else {
+            let a = rng.gen_range(0..n);
+            (a, (a + rng.gen_range(1..n)) % n)
+        };
+        let mut diff = (p_a - r[b]).norm() - (p_a - r[a]).norm() + noise.sample(&mut rng);
+        if let Some(f) = fault {
+            if (a, b) == f.pair && f.during.contains(&t) {
+                diff += f.step;
+            }
+        }
+        let measurement = Measurement::Tdoa {
+            requester: 0,
+            responder_a: a,
+            responder_b: b,
+            diff,
+        };
+        out.push(Event::new(t, measurement));
+        k += 1;
+        t += 1.0 / TDOA_RATE;
+    }
+    out
+}
