@@ -25,10 +25,17 @@ impl Engine {
         }
         self.predict_to(t);
         let layout = self.layout();
-        let h = &mut self.primary;
-        if layout.terrain && !(h.blocks.terrain && h.ekf.p[(idx::TERRAIN, idx::TERRAIN)] > 0.0) {
+        let primary = &mut self.primary;
+        let terrain_on =
+            primary.blocks.terrain && primary.ekf.p[(idx::TERRAIN, idx::TERRAIN)] > 0.0;
+        if layout.terrain && !terrain_on {
             let sigma = self.config.initial.terrain_sigma;
-            StateHelper::switch_on_terrain(&mut h.ekf, &layout, &mut h.blocks, sigma * sigma);
+            StateHelper::switch_on_terrain(
+                &mut primary.ekf,
+                &layout,
+                &mut primary.blocks,
+                sigma * sigma,
+            );
         }
         let params = RangefinderParams {
             target_height: self.config.target_height,
