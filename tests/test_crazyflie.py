@@ -281,3 +281,27 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
             axis=1,
         )
         assert np.linalg.norm(error, axis=1).max() < 1.0, key
+
+
+@needs_data
+def test_reproduce_util_scores_every_start(tmp_path: Path) -> None:
+    # One log, cut to begin 0 and 10 s in: each start is scored from 20 s
+    # after its first estimate, into results and the report.
+    from relnav.reproduce_util import reproduce_util
+
+    name = "0425-traj16"
+    entry = MANIFEST["logs"][name]
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / entry["file"]).symlink_to(DATA / entry["file"])
+    manifest = {**MANIFEST, "logs": {name: entry}}
+    (data / "MANIFEST.yaml").write_text(yaml.safe_dump(manifest))
+    out = tmp_path / "out"
+    document = reproduce_util(data, out, figures=False, progress=False, starts=(0.0, 10.0))
+    result = document["start_anywhere"][name]
+    first, second = result["starts"]
+    assert (first["start"], second["start"]) == (0.0, 10.0)
+    assert first["n"] > second["n"] >= 0 and result["n"] == first["n"] + second["n"]
+    assert 0 <= result["wrong"] <= result["n"] and "pl_exceeded" in result
+    report = (out / "report.md").read_text()
+    assert "## Started anywhere" in report and "--starts 0 10" in report

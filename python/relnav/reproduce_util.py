@@ -21,8 +21,9 @@ For every log of the manifest:
 
 from __future__ import annotations
 
+import functools
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,16 +52,24 @@ def reproduce_util(
     settings_path: str | os.PathLike[str] | None = None,
     figures: bool = True,
     progress: bool = True,
+    starts: Sequence[float] | None = None,
 ) -> dict[str, Any]:
-    """Run the replay (module docstring); returns ``results.json``'s content."""
+    """Run the replay (module docstring); returns ``results.json``'s content.
+
+    With ``starts`` (s), each log is also run by the filter cut to begin at
+    every one of them and scored by :func:`relnav.integrity.start_anywhere`;
+    the results go to ``results.json``'s ``"start_anywhere"`` and to
+    ``report.md``."""
     from tqdm import tqdm
 
     from relnav import config as _config
     from relnav.config import load_yaml
     from relnav.evaluate import evaluate
     from relnav.importers import crazyflie
+    from relnav.integrity import start_anywhere
     from relnav.logio import read_log, write_estimate
     from relnav.native import core as _core
+    from relnav.safeio import write_text
 
     data, out = Path(data), Path(out)
     manifest_path = data / "MANIFEST.yaml"
@@ -70,6 +79,7 @@ def reproduce_util(
     core = _core()
     document: dict[str, Any] = {"logs": {}, "baseline": {}, "scenarios": {}}
     rows: list[tuple[str, Mapping[str, Any], dict[str, Any], tuple[float, float] | None]] = []
+    anywhere: dict[str, Any] = {}
     bar = tqdm(total=len(logs), desc="reproduce", unit="log", disable=not progress)
     for name, entry in logs.items():
         bar.set_postfix_str(name)
@@ -96,13 +106,30 @@ def reproduce_util(
                 "rmse": entry.get("util_eskf_rmse"),
             }
         rows.append((name, entry, evals, window))
+        if starts:
+            bar.set_postfix_str(f"start anywhere {name}")
+            anywhere[name] = start_anywhere(
+                functools.partial(_filter_only, config_json), log.streams, log.truth, starts
+            )
         if figures:
             _figures(name, log.truth, estimates, evals, window, out / "figures")
         bar.update()
     bar.close()
+    if starts:
+        document["start_anywhere"] = anywhere
     out.mkdir(parents=True, exist_ok=True)
-    (out / "report.md").write_text(_report(rows, document["baseline"], data, out), encoding="utf-8")
+    write_text(out / "report.md", _report(rows, document["baseline"], data, out, anywhere))
     return document
+
+
+def _filter_only(
+    config_json: str, streams: Mapping[str, np.ndarray]
+) -> tuple[np.ndarray, list[str]]:
+    from relnav.native import core as _core
+
+    core = _core()
+    est, _ = core.run_batch(config_json, dict(streams))
+    return np.asarray(est), list(core.ESTIMATE_COLUMNS)
 
 
 def _axes(values: Any) -> str:
@@ -114,7 +141,10 @@ def _report(
     baseline: Mapping[str, Any],
     data: Path,
     out: Path,
+    anywhere: Mapping[str, Any] | None = None,
 ) -> str:
+    from relnav.integrity import format_start_anywhere
+
     lines = [
         "# UTIL Crazyflie flights: relnav against the dataset's ESKF",
         "",
@@ -153,9 +183,25 @@ def _report(
             "(error per axis over time). Estimates: `estimates/NAME/{filter,smoother}.csv`."
         ),
         "",
-        f"Rerun: `relnav reproduce --data {data} --no-scenarios --out {out}`",
-        "",
     ]
+    rerun = f"relnav reproduce --data {data} --no-scenarios --out {out}"
+    if anywhere:
+        starts = sorted({s["start"] for r in anywhere.values() for s in r["starts"]})
+        rerun += " --starts " + " ".join(f"{s:g}" for s in starts)
+        lines += [
+            "## Started anywhere",
+            "",
+            (
+                "The filter run on each log cut to begin at each start, scored from 20 s after "
+                "its first estimate: rows more than 0.3 m off and outside the estimate's own "
+                "99.9% ellipsoid (confidently wrong), and rows whose error exceeds the "
+                "protection level."
+            ),
+            "",
+            format_start_anywhere(anywhere),
+            "",
+        ]
+    lines += [f"Rerun: `{rerun}`", ""]
     return "\n".join(lines)
 
 

@@ -99,10 +99,16 @@ def run(args: argparse.Namespace) -> int:
         from relnav.reproduce_util import reproduce_util
 
         util_document = reproduce_util(
-            args.data, args.out, settings_path=args.config, figures=not args.no_figures
+            args.data,
+            args.out,
+            settings_path=args.config,
+            figures=not args.no_figures,
+            starts=args.starts,
         )
         document["logs"] = util_document["logs"]
         document["baseline"] = util_document["baseline"]
+        if "start_anywhere" in util_document:
+            document["start_anywhere"] = util_document["start_anywhere"]
         print(
             f"{'log':<18}  {'ESKF':>6}  {'filter':>7}  {'smoother':>8}   ratios (filter, smoother)"
         )
