@@ -157,7 +157,9 @@ pub struct Noise {
     pub uwb_range: f64,
     /// UWB range, the time-correlated part of the error (multipath, antenna
     /// pattern), m: one first-order Gauss–Markov error per antenna pair,
-    /// held as a consider state (0 = none).
+    /// held as a consider state (0 = none). A time difference of anchors
+    /// (a, b) carries the error of link b minus that of link a, when the
+    /// pair slots are not learned biases.
     pub uwb_range_correlated: f64,
     /// Correlation time of [`Noise::uwb_range_correlated`], s.
     pub uwb_range_correlation_time: f64,
@@ -811,7 +813,7 @@ pub static SCHEMA: &[Key] = &[
         noise.uwb_range_correlated,
         NON_NEGATIVE,
         "m",
-        "UWB range, 1σ of its time-correlated part per antenna pair (multipath, antenna pattern), held as Gauss–Markov consider states; at most 8 pairs; 0 = none"
+        "UWB range, 1σ of its time-correlated part per antenna pair (multipath, antenna pattern), held as Gauss–Markov consider states; a time difference takes the difference of its two links' (unless the pair slots are learned biases); at most 8 pairs; 0 = none"
     ),
     number!(
         noise.uwb_range_correlation_time,

@@ -54,6 +54,8 @@ pub struct TdoaFault {
 /// Time differences `‖p_a − r_b‖ − ‖p_a − r_a‖` along the truth: the TDoA2
 /// ring (7-0, 0-1, …, 6-7) in turn, or (TDoA3) a random pair each time,
 /// with white noise of [`TDOA_SIGMA`] and the `fault`'s step, if any.
+// Each test binary compiles this module; not every one calls this.
+#[allow(dead_code)]
 pub fn tdoa_events(
     sim: &SimConfig,
     trajectory: &HarmonicTrajectory,
@@ -61,8 +63,31 @@ pub fn tdoa_events(
     fault: Option<&TdoaFault>,
     seed: u64,
 ) -> Vec<Event> {
+    tdoa_events_with_links(sim, trajectory, ring, fault, None, seed)
+}
+
+/// As [`tdoa_events`], plus (with `links` = `(σ, τ)`) an error on each
+/// tag–anchor link that is a first-order Gauss–Markov process of
+/// stationary σ and correlation time τ (multipath that changes as the tag
+/// moves): the difference of anchors (a, b) carries `g_b − g_a`.
+pub fn tdoa_events_with_links(
+    sim: &SimConfig,
+    trajectory: &HarmonicTrajectory,
+    ring: bool,
+    fault: Option<&TdoaFault>,
+    links: Option<(f64, f64)>,
+    seed: u64,
+) -> Vec<Event> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x7d0a);
     let noise = Normal::new(0.0, TDOA_SIGMA).unwrap();
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let mut link = vec![0.0f64; anchors().len()];
+    if let Some((sigma, _)) = links {
+        for g in &mut link {
+            *g = sigma * unit.sample(&mut rng);
+        }
+    }
+    let dt = 1.0 / TDOA_RATE;
     let tag = Vector3::from(sim.rig.requesters_b[0]);
     let r: Vec<Vector3<f64>> = anchors().into_iter().map(Vector3::from).collect();
     let n = r.len();
@@ -77,7 +102,14 @@ pub fn tdoa_events(
             let a = rng.gen_range(0..n);
             (a, (a + rng.gen_range(1..n)) % n)
         };
+        if let Some((sigma, tau)) = links {
+            let phi = (-dt / tau).exp();
+            for g in &mut link {
+                *g = phi * *g + sigma * (1.0 - phi * phi).sqrt() * unit.sample(&mut rng);
+            }
+        }
         let mut diff = (p_a - r[b]).norm() - (p_a - r[a]).norm() + noise.sample(&mut rng);
+        diff += link[b] - link[a];
         if let Some(f) = fault {
             if (a, b) == f.pair && f.during.contains(&t) {
                 diff += f.step;
@@ -91,7 +123,7 @@ pub fn tdoa_events(
         };
         out.push(Event::new(t, measurement));
         k += 1;
-        t += 1.0 / TDOA_RATE;
+        t += dt;
     }
     out
 }

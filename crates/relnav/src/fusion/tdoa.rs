@@ -52,7 +52,9 @@ impl Engine {
         }
         self.predict_to(t);
         let layout = self.layout();
-        if geometry.bias_slots.is_some() && !self.primary.blocks.tdoa_offsets && !layout.range_bias
+        if geometry.bias_slots.is_some()
+            && !self.primary.blocks.tdoa_offsets
+            && !layout.uses_pair_slots()
         {
             // The offsets become states with their prior at the first
             // difference; they are held (consider states) until the MAV has
@@ -105,8 +107,10 @@ impl Engine {
             a_b_t: self.rig.responders_t[responder_b],
             q_wt: self.target_attitude(t),
             offset: self.rig.range_offset(pair_b) - self.rig.range_offset(pair_a),
-            bias_slots: (layout.tdoa_offsets || self.tdoa_uses_range_biases(&layout))
-                .then_some((pair_a, pair_b)),
+            bias_slots: (layout.tdoa_offsets
+                || layout.range_markov_considered().is_some()
+                || self.tdoa_uses_range_biases(&layout))
+            .then_some((pair_a, pair_b)),
         })
     }
 }
