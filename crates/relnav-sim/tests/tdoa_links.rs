@@ -1,14 +1,15 @@
 //! Time differences whose tag–anchor links carry slowly changing errors
 //! (multipath that follows the tag): the white-noise model averages them
 //! down and reports a σ that is too small; with the links' Gauss–Markov
-//! model (`noise.uwb_range_correlated`, `noise.uwb_range_correlation_time`)
-//! as consider states in the pair slots, the σ is honest.
+//! model (`noise.tdoa_link_correlated`, `noise.tdoa_link_correlation_time`)
+//! as consider states in the pair slots, the σ is honest. The rig's UWB is
+//! time differences, so the slots hold the links, not range biases.
 
 mod common;
 
 use common::{room_flight, tdoa_events_with_links, TDOA_SIGMA};
-use relnav::batch;
 use relnav::metrics::score;
+use relnav::smoother;
 use relnav_sim::scenarios::SETTLE;
 use relnav_sim::synthetic;
 use relnav_sim::{simulate_trajectory, HarmonicTrajectory};
@@ -16,8 +17,9 @@ use relnav_sim::{simulate_trajectory, HarmonicTrajectory};
 /// The links' error: σ, m, and correlation time, s.
 const LINKS: (f64, f64) = (0.1, 1.0);
 
-/// (3D RMSE, NEES) of one flight, with or without the links modelled.
-fn run(seed: u64, modelled: bool) -> (f64, f64) {
+/// (3D RMSE, NEES) of one flight's filter and smoother, with or without
+/// the links modelled.
+fn run(seed: u64, modelled: bool) -> [(f64, f64); 2] {
     let sim = room_flight(60.0);
     let trajectory = HarmonicTrajectory::from_config(&sim.trajectory);
     let log = simulate_trajectory(&sim, &trajectory, seed);
@@ -34,30 +36,42 @@ fn run(seed: u64, modelled: bool) -> (f64, f64) {
     let mut config = synthetic::estimator_config(&sim);
     config.noise.tdoa = TDOA_SIGMA;
     if modelled {
-        config.noise.uwb_range_correlated = LINKS.0;
-        config.noise.uwb_range_correlation_time = LINKS.1;
-        config.filter.estimate_range_bias = Some(false);
+        config.noise.tdoa_link_correlated = LINKS.0;
+        config.noise.tdoa_link_correlation_time = LINKS.1;
     }
-    let result = batch::run(config, events).unwrap();
-    let scores = score(&result.rows, &log.truth, SETTLE, sim.duration).unwrap();
-    let rmse = scores.rmse.iter().map(|v| v * v).sum::<f64>().sqrt();
-    (rmse, scores.nees_mean)
+    let result = smoother::run(config, events).unwrap();
+    [&result.filtered, &result.smoothed].map(|rows| {
+        let scores = score(rows, &log.truth, SETTLE, sim.duration).unwrap();
+        let rmse = scores.rmse.iter().map(|v| v * v).sum::<f64>().sqrt();
+        (rmse, scores.nees_mean)
+    })
 }
 
 #[test]
 fn correlated_link_errors_are_consider_states_of_the_time_differences() {
     for seed in [1, 2, 3] {
-        let (white_rmse, white_nees) = run(seed, false);
-        let (rmse, nees) = run(seed, true);
+        let [(white_rmse, white_nees), (white_s_rmse, white_s_nees)] = run(seed, false);
+        let [(rmse, nees), (s_rmse, s_nees)] = run(seed, true);
         println!(
-            "seed {seed}: white model RMSE {white_rmse:.4} m NEES {white_nees:.2}; \
-             links modelled RMSE {rmse:.4} m NEES {nees:.2}"
+            "seed {seed}: white model RMSE {white_rmse:.4} m NEES {white_nees:.2} \
+             (smoother {white_s_rmse:.4} m, {white_s_nees:.2}); links modelled RMSE \
+             {rmse:.4} m NEES {nees:.2} (smoother {s_rmse:.4} m, {s_nees:.2})"
         );
         assert!(white_nees > 6.0, "seed {seed}: white NEES {white_nees:.2}");
         assert!((1.6..4.5).contains(&nees), "seed {seed}: NEES {nees:.2}");
         assert!(
             rmse < 1.2 * white_rmse,
             "seed {seed}: {rmse:.4} against {white_rmse:.4}"
+        );
+        // The smoother stays honest, but with the links' errors unestimated
+        // it is no more accurate than the filter (docs/models.md).
+        assert!(
+            (1.6..4.5).contains(&s_nees),
+            "seed {seed}: smoother NEES {s_nees:.2}"
+        );
+        assert!(
+            s_rmse < 1.15 * rmse,
+            "seed {seed}: smoother {s_rmse:.4} against {rmse:.4}"
         );
     }
 }

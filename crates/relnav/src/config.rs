@@ -204,6 +204,14 @@ pub struct Noise {
     /// noise (the robust loss `filter.tdoa_robust` handles the tails),
     /// widened for its correlation in time (docs/models.md).
     pub tdoa: f64,
+    /// UWB time differences, the time-correlated part of each tag–anchor
+    /// link's error (multipath that follows the tag), m: one first-order
+    /// Gauss–Markov error per link in the pair slots, held as a consider
+    /// state, when the rig ranges by time differences; a difference of
+    /// anchors (a, b) carries link b's error minus link a's (0 = none).
+    pub tdoa_link_correlated: f64,
+    /// Correlation time of [`Noise::tdoa_link_correlated`], s.
+    pub tdoa_link_correlation_time: f64,
 }
 
 impl Default for Noise {
@@ -231,6 +239,8 @@ impl Default for Noise {
             target_velocity_rw: 1.0e-4,
             terrain_roughness: 0.005,
             tdoa: 0.5,
+            tdoa_link_correlated: 0.0,
+            tdoa_link_correlation_time: 1.0,
         }
     }
 }
@@ -909,6 +919,18 @@ pub static SCHEMA: &[Key] = &[
         POSITIVE,
         "m",
         "UWB time difference, 1σ of its core widened for its correlation in time; the robust loss takes the tails"
+    ),
+    number!(
+        noise.tdoa_link_correlated,
+        NON_NEGATIVE,
+        "m",
+        "UWB time differences, 1σ of each tag–anchor link's time-correlated error (multipath), held as Gauss–Markov consider states in the pair slots when the first UWB measurement is a time difference; a difference takes link b's minus link a's; needs at most 8 pairs and no learned TDoA offsets; 0 = none"
+    ),
+    number!(
+        noise.tdoa_link_correlation_time,
+        POSITIVE,
+        "s",
+        "correlation time of `noise.tdoa_link_correlated`"
     ),
     number!(
         filter.lag,

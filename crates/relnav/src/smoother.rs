@@ -131,13 +131,6 @@ impl Recorder {
         }
     }
 
-    /// The pair slots hold Gauss–Markov range errors of correlation time
-    /// `tau` (s): [`crate::fusion::Engine::range_markov_considered`].
-    pub fn with_markov_time(mut self, tau: Option<f64>) -> Self {
-        self.markov_time = tau;
-        self
-    }
-
     /// Number of steps recorded.
     pub fn len(&self) -> usize {
         self.steps.len()
@@ -384,8 +377,7 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
             .partial_cmp(&b.order_key())
             .unwrap_or(core::cmp::Ordering::Equal)
     });
-    let mut recorder = Recorder::with_capacity(events.len() / 4)
-        .with_markov_time(engine.range_markov_considered().map(|(_, tau)| tau));
+    let mut recorder = Recorder::with_capacity(events.len() / 4);
     let mut updates: Vec<(f64, Ekf)> = Vec::new();
     for event in events {
         // IMU samples and target messages are inputs of the prediction, not
@@ -400,6 +392,9 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
         // zero-lag window), so the engine's prior and transition belong to it.
         engine.push_observed(event, &mut keep);
         engine.flush_observed(&mut keep);
+        // What the pair slots hold is known from the first UWB measurement
+        // (ranges or time differences), before any state is in them.
+        recorder.markov_time = engine.range_markov_considered().map(|(_, tau)| tau);
         for (t, ekf) in updates.drain(..) {
             let made = recorder.observe_with(
                 t,

@@ -32,8 +32,9 @@ pub struct Layout {
     pub terrain: bool,
     /// The per-pair range biases are learned (`filter.estimate_range_bias`).
     pub range_bias: bool,
-    /// Time-correlated range errors `(σ, τ)` per pair, when modelled
-    /// (`noise.uwb_range_correlated` > 0).
+    /// Time-correlated errors `(σ, τ)` per pair, when modelled: of the
+    /// ranges (`noise.uwb_range_correlated` > 0), or of the links of the
+    /// time differences (`noise.tdoa_link_correlated` > 0).
     pub range_markov: Option<(f64, f64)>,
     /// The per-responder TDoA offsets may become states (asked for, and the
     /// rig's pairs fit the slots).
@@ -43,19 +44,37 @@ pub struct Layout {
 }
 
 impl Layout {
-    /// The layout a configuration asks for.
-    pub fn of(config: &Config, rig: &Rig) -> Self {
+    /// The layout a configuration asks for, on a rig whose UWB is two-way
+    /// ranges, or (`tdoa`) time differences. With time differences the
+    /// pair slots are no automatic range biases (nothing would learn them):
+    /// they hold the TDoA offsets when those are asked for, else the links'
+    /// correlated errors when `noise.tdoa_link_correlated` models them.
+    pub fn of(config: &Config, rig: &Rig, tdoa: bool) -> Self {
         let n = &config.noise;
         let f = &config.filter;
+        let pairs = rig.pair_count();
+        let tdoa_offsets = f.estimate_tdoa_offsets && pairs <= MAX_BIAS_PAIRS;
+        let (range_bias, range_markov) = if tdoa {
+            let range_bias = f.estimate_range_bias == Some(true);
+            let links = n.tdoa_link_correlated > 0.0
+                && !range_bias
+                && !tdoa_offsets
+                && pairs <= MAX_BIAS_PAIRS;
+            let markov = links.then_some((n.tdoa_link_correlated, n.tdoa_link_correlation_time));
+            (range_bias, markov)
+        } else {
+            let markov = (n.uwb_range_correlated > 0.0)
+                .then_some((n.uwb_range_correlated, n.uwb_range_correlation_time));
+            (config.range_biases_estimated(), markov)
+        };
         Self {
             inertial: config.motion_model == MotionModel::Inertial,
             target_velocity: f.estimate_target_velocity,
             terrain: f.estimate_terrain,
-            range_bias: config.range_biases_estimated(),
-            range_markov: (n.uwb_range_correlated > 0.0)
-                .then_some((n.uwb_range_correlated, n.uwb_range_correlation_time)),
-            tdoa_offsets: f.estimate_tdoa_offsets && rig.pair_count() <= MAX_BIAS_PAIRS,
-            pairs: rig.pair_count(),
+            range_bias,
+            range_markov,
+            tdoa_offsets,
+            pairs,
         }
     }
 

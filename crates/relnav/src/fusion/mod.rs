@@ -151,6 +151,9 @@ pub struct Engine {
     integrity: IntegrityCounters,
     restarts: u32,
     starts: u32,
+    /// Whether the rig's UWB is time differences (`Some(true)`) or two-way
+    /// ranges, from the first valid UWB measurement; `None` before it.
+    uwb_tdoa: Option<bool>,
     /// The learned noise scales of every sensor (`adapt`).
     noise: NoiseAdapter,
 }
@@ -176,6 +179,7 @@ impl Engine {
             integrity: IntegrityCounters::default(),
             restarts: 0,
             starts: 0,
+            uwb_tdoa: None,
             noise: NoiseAdapter::new(
                 config.filter.estimate_noise,
                 config.noise.uwb_range_correlated > 0.0,
@@ -350,7 +354,7 @@ impl Engine {
 
     /// The optional blocks the configuration decides.
     fn layout(&self) -> Layout {
-        Layout::of(&self.config, &self.rig)
+        Layout::of(&self.config, &self.rig, self.uwb_tdoa == Some(true))
     }
 
     fn process(&mut self, event: Event, observer: &mut impl FnMut(f64, &Ekf)) {

@@ -43,6 +43,7 @@ impl Engine {
         if !range.is_finite() || range <= 0.0 || range > MAX_RANGE {
             return Outcome::Invalid;
         }
+        self.uwb_tdoa.get_or_insert(false);
         let geometry = self.pair_geometry(t, pair, requester, responder);
         if !self.initialized {
             let burst_range = BurstRange {

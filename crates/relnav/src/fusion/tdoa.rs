@@ -29,6 +29,11 @@ impl Engine {
         if responder_a == responder_b || !diff.is_finite() || diff.abs() > MAX_RANGE {
             return Outcome::Invalid;
         }
+        if self.rig.pair(requester, responder_a).is_some()
+            && self.rig.pair(requester, responder_b).is_some()
+        {
+            self.uwb_tdoa.get_or_insert(true);
+        }
         let Some(geometry) = self.tdoa_geometry(t, requester, responder_a, responder_b) else {
             return Outcome::Invalid;
         };
