@@ -10,6 +10,12 @@ noise:
   # m/s^3/sqrt(Hz). In flight the accelerometer's offset follows the
   # motors' vibration (rectification), so it moves with the throttle.
   accel_bias_rw: 0.05
+  # m/sqrt(s). In flight the barometer's error against motion capture
+  # wanders like a random walk: its change over 0.5-2 s has a spread of
+  # 0.5-1.8 m per sqrt(s) on the UTIL logs with a barometer (0.27 on the
+  # ground), where the engine's default (weather, 0.01) would hold it to
+  # centimetres and let it pull the height by metres.
+  baro_offset_rw: 1.0
 initial:
   # m/s^2. The in-flight offsets of the specific force reach 2.4 m/s^2 on
   # the April-2021 UTIL platform (1-2.4 m/s^2 in body x on two flights).
