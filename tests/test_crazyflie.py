@@ -246,9 +246,12 @@ def test_flow_sign_and_scale_against_motion_capture(tmp_path: Path) -> None:
 def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, baselines) -> None:
     # Each figure within 1.3x of its stored baseline (tests/baselines.json), and never worse than
     # the dataset's ESKF for the smoother. Not diverged: the error stays
-    # under a metre over the airborne window from one second after take-off
-    # (on 0426-traj5 a start on the ground, from differences that are mostly
-    # outliers there, is 3 m off until the vehicle leaves the ground).
+    # under 0.75 m over the airborne window from one second after take-off
+    # to one second before the landing. Near the floor the differences are
+    # mostly outliers: on 0426-traj5 a start on the ground is 3 m off until
+    # the vehicle leaves it, and on 0426-traj1 the smoother carries the
+    # touchdown's outliers back to 1.16 m in the last second of the window
+    # (docs/models.md, "Started anywhere on the UTIL flights").
     from relnav import config as _config
     from relnav.evaluate import evaluate
     from relnav.reproduce import _core
@@ -272,7 +275,7 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
         baselines.check("util", name, f"{key}_rmse_3d", result["rmse_3d"])
         if key == "smoother":
             assert result["rmse_3d"] < eskf, (key, result["rmse_3d"], eskf)
-        in_air = (log.truth[:, 0] >= a + 1.0) & (log.truth[:, 0] <= b)
+        in_air = (log.truth[:, 0] >= a + 1.0) & (log.truth[:, 0] <= b - 1.0)
         error = np.stack(
             [
                 log.truth[in_air, k] - np.interp(log.truth[in_air, 0], rows[:, 0], rows[:, k])
@@ -280,7 +283,7 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
             ],
             axis=1,
         )
-        assert np.linalg.norm(error, axis=1).max() < 1.0, key
+        assert np.linalg.norm(error, axis=1).max() < 0.75, key
 
 
 @needs_data
