@@ -287,7 +287,7 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
 
 
 @needs_data
-def test_reproduce_util_scores_every_start(tmp_path: Path) -> None:
+def test_reproduce_util_scores_integrity_and_every_start(tmp_path: Path) -> None:
     # One log, cut to begin 0 and 10 s in: each start is scored from 20 s
     # after its first estimate, into results and the report.
     from relnav.reproduce_util import reproduce_util
@@ -300,7 +300,7 @@ def test_reproduce_util_scores_every_start(tmp_path: Path) -> None:
     manifest = {**MANIFEST, "logs": {name: entry}}
     (data / "MANIFEST.yaml").write_text(yaml.safe_dump(manifest))
     out = tmp_path / "out"
-    document = reproduce_util(data, out, figures=False, progress=False, starts=(0.0, 10.0))
+    document = reproduce_util(data, out, progress=False, starts=(0.0, 10.0))
     result = document["start_anywhere"][name]
     first, second = result["starts"]
     assert (first["start"], second["start"]) == (0.0, 10.0)
@@ -308,3 +308,9 @@ def test_reproduce_util_scores_every_start(tmp_path: Path) -> None:
     assert 0 <= result["wrong"] <= result["n"] and "pl_exceeded" in result
     report = (out / "report.md").read_text()
     assert "## Started anywhere" in report and "--starts 0 10" in report
+    # The integrity table (NEES, error > PL, protection levels) and the
+    # filter's Stanford plot, as for the ICRA 2018 logs.
+    integrity = document["logs"][name]["filter"]["integrity"]
+    assert 0.0 <= integrity["pl_exceeded_share"] <= 1.0 and integrity["hpl_median"] > 0.0
+    assert "## Integrity" in report and f"{100.0 * integrity['pl_exceeded_share']:.2f}%" in report
+    assert (out / "figures" / f"{name}_stanford.png").stat().st_size > 0

@@ -40,6 +40,7 @@ __all__ = [
     "WRONG_DISTANCE_M",
     "cut_streams",
     "format_start_anywhere",
+    "integrity_cells",
     "integrity_rows",
     "stanford_plot",
     "start_anywhere",
@@ -227,6 +228,24 @@ def start_anywhere(
         out["pl_exceeded"] = totals["pl_exceeded"]
         out["pl_exceeded_share"] = totals["pl_exceeded"] / n if n else None
     return out
+
+
+def integrity_cells(result: Mapping[str, Any]) -> list[str]:
+    """An evaluation's (:func:`relnav.evaluate.evaluate`) NEES with its band,
+    error > PL share, and HPL and VPL against the 99.9% errors, as the
+    cells of the reports' integrity tables."""
+    nees = result.get("nees_mean")
+    band = result.get("nees_band")
+    nees_cell = "–" if nees is None else f"{nees:.2f} [{band[0]:.2f}, {band[1]:.2f}]"
+    integrity = result.get("integrity") or {}
+    if integrity.get("pl_exceeded") is None:
+        return [nees_cell, "–", "–", "–"]
+    return [
+        nees_cell,
+        f"{100.0 * integrity['pl_exceeded_share']:.2f}%",
+        f"{integrity['hpl_median']:.3f} / {integrity['horizontal_error_999']:.3f}",
+        f"{integrity['vpl_median']:.3f} / {integrity['vertical_error_999']:.3f}",
+    ]
 
 
 def _share(value: float | None) -> str:

@@ -60,6 +60,7 @@ from relnav.integrity import (
     WARMUP_S,
     WRONG_DISTANCE_M,
     format_start_anywhere,
+    integrity_cells,
     start_anywhere,
 )
 from relnav.logio import Log, read_estimate, read_log, write_estimate
@@ -402,7 +403,7 @@ def _report(
     for name, r in results.items():
         cells = []
         for key in ("filter", "smoother"):
-            cells += _integrity_cells(r.evals[key])
+            cells += integrity_cells(r.evals[key])
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += [
         "",
@@ -488,22 +489,6 @@ def _report(
             "",
         ]
     return "\n".join(lines)
-
-
-def _integrity_cells(result: Mapping[str, Any]) -> list[str]:
-    """NEES, error > PL share, HPL and VPL against the 99.9% errors, as table cells."""
-    nees = result.get("nees_mean")
-    band = result.get("nees_band")
-    nees_cell = "–" if nees is None else f"{nees:.2f} [{band[0]:.2f}, {band[1]:.2f}]"
-    integrity = result.get("integrity") or {}
-    if integrity.get("pl_exceeded") is None:
-        return [nees_cell, "–", "–", "–"]
-    return [
-        nees_cell,
-        f"{100.0 * integrity['pl_exceeded_share']:.2f}%",
-        f"{integrity['hpl_median']:.3f} / {integrity['horizontal_error_999']:.3f}",
-        f"{integrity['vpl_median']:.3f} / {integrity['vertical_error_999']:.3f}",
-    ]
 
 
 def _filter_only(

@@ -12,11 +12,14 @@ For every log of the manifest:
 3. evaluate both against motion capture over the log's airborne window
    (the whole log when it never flies), next to the dataset's own
    error-state EKF (the manifest's ``util_eskf_rmse_3d``, the ``baseline``);
-4. draw the 3D path and the error per axis over time.
+4. draw the 3D path, the error per axis over time and the filter's
+   Stanford plot (error against protection level).
 
 ``results.json`` gets ``logs.NAME.{filter, smoother}`` (the evaluations of
 :func:`relnav.evaluate.evaluate`, as for the ICRA 2018 logs), plus
-``baseline.NAME`` with the ESKF's figures; ``report.md`` the table.
+``baseline.NAME`` with the ESKF's figures; ``report.md`` the tables
+(accuracy, then integrity: NEES, the share of rows whose error exceeds the
+protection level, the protection levels against the actual 99.9% errors).
 """
 
 from __future__ import annotations
@@ -143,7 +146,7 @@ def _report(
     out: Path,
     anywhere: Mapping[str, Any] | None = None,
 ) -> str:
-    from relnav.integrity import format_start_anywhere
+    from relnav.integrity import format_start_anywhere, integrity_cells
 
     lines = [
         "# UTIL Crazyflie flights: relnav against the dataset's ESKF",
@@ -178,9 +181,30 @@ def _report(
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
+        "## Integrity",
+        "",
+        (
+            "Over the same windows: NEES (3 dof; 95% band of a consistent filter in brackets), the "
+            "rows whose horizontal error exceeds the horizontal protection level or whose vertical "
+            "error exceeds the vertical one (integrity risk 1e-3 per row, half each), and the "
+            "median protection levels against the actual 99.9% errors."
+        ),
+        "",
+        (
+            "| log | filter NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] | "
+            "smoother NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, _, evals, _ in rows:
+        cells = [c for key in ESTIMATORS for c in integrity_cells(evals[key])]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
         (
             "Figures: `figures/NAME_path.png` (3D path with truth), `figures/NAME_error.png` "
-            "(error per axis over time). Estimates: `estimates/NAME/{filter,smoother}.csv`."
+            "(error per axis over time), `figures/NAME_stanford.png` (the filter's Stanford "
+            "plot). Estimates: `estimates/NAME/{filter,smoother}.csv`."
         ),
         "",
     ]
@@ -218,6 +242,11 @@ def _figures(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from relnav.integrity import integrity_rows
+    from relnav.native import core as _core
+    from relnav.plots import plot_stanford
+    from relnav.safeio import save_figure
+
     folder.mkdir(parents=True, exist_ok=True)
     t0 = truth[0, 0]
     a, b = evals["filter"]["window"]
@@ -239,7 +268,7 @@ def _figures(
     axes.set_title(f"{name}: position in w")
     axes.legend(loc="upper left", fontsize=8)
     figure.tight_layout()
-    figure.savefig(folder / f"{name}_path.png", dpi=110)
+    save_figure(figure, folder / f"{name}_path.png", dpi=110)
     plt.close(figure)
 
     figure, axes_list = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
@@ -259,5 +288,12 @@ def _figures(
     axes_list[-1].set_xlabel("t from the first truth row [s]")
     axes_list[0].set_title(f"{name}: motion capture − estimate, ±3σ shaded")
     figure.tight_layout()
-    figure.savefig(folder / f"{name}_error.png", dpi=110)
+    save_figure(figure, folder / f"{name}_error.png", dpi=110)
     plt.close(figure)
+    values = estimates["filter"]
+    columns = list(_core().ESTIMATE_COLUMNS)
+    if "hpl" in columns:
+        rows = integrity_rows(values, columns, truth[keep_truth])
+        plot_stanford(
+            rows, folder / f"{name}_stanford.png", f"{name}: filter, window {a:.1f}–{b:.1f} s"
+        )
