@@ -34,7 +34,7 @@ use num_traits::Float;
 
 use crate::event::Sensor;
 use crate::filter::{Ekf, Outcome, RobustLoss};
-use crate::state::{ErrCov, ErrJac, ERR_DIM, MAX_BIAS_PAIRS};
+use crate::state::{ErrCov, ErrJac, MAX_BIAS_PAIRS};
 
 /// Weight of the configured noise as the prior of its scale, in
 /// measurements: an honest configured value moves little, a wrong one is
@@ -185,15 +185,7 @@ impl NoiseAdapter {
         r_total: &SMatrix<f64, M, M>,
         r0: &SMatrix<f64, M, M>,
     ) -> Option<f64> {
-        let mut u = SMatrix::<f64, ERR_DIM, M>::zeros();
-        for m in 0..M {
-            for j in 0..dim {
-                let h_mj = h[(m, j)];
-                if h_mj != 0.0 {
-                    u.column_mut(m).axpy(h_mj, &p.column(j), 1.0);
-                }
-            }
-        }
+        let u = crate::filter::p_ht(p, h, dim);
         let s: SMatrix<f64, M, M> = h * u + r_total;
         let chol = s.cholesky()?;
         let nis = nu.dot(&chol.solve(nu));

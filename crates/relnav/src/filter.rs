@@ -163,6 +163,36 @@ impl BlockTransition {
     }
 }
 
+/// True when every value is finite (over a slice: a matrix's own iterator
+/// is several times slower in the update's hot path).
+pub(crate) fn all_finite(values: &[f64]) -> bool {
+    values.iter().all(|v| v.is_finite())
+}
+
+/// `U = P Hᵀ` when only the first `dim` error states are active (`P` is
+/// zero outside its leading `dim × dim` block but for the diagonal, so
+/// `U`'s other rows are zero), summing only the columns of `P` that `H`
+/// touches (models are sparse): each is added in turn, `u += h_mj p_j`,
+/// so the sums vectorise.
+pub(crate) fn p_ht<const M: usize>(
+    p: &ErrCov,
+    h: &ErrJac<M>,
+    dim: usize,
+) -> SMatrix<f64, ERR_DIM, M> {
+    let mut u = SMatrix::<f64, ERR_DIM, M>::zeros();
+    for (m, u_m) in u.as_mut_slice().chunks_exact_mut(ERR_DIM).enumerate() {
+        for (j, p_j) in p.as_slice().chunks_exact(ERR_DIM).enumerate().take(dim) {
+            let h_mj = h[(m, j)];
+            if h_mj != 0.0 {
+                for (y, x) in u_m[..dim].iter_mut().zip(p_j) {
+                    *y += h_mj * x;
+                }
+            }
+        }
+    }
+    u
+}
+
 /// The filter: nominal state and error-state covariance.
 #[derive(Clone, Debug)]
 pub struct Ekf {
@@ -240,21 +270,11 @@ impl Ekf {
         loss: RobustLoss,
         consider: core::ops::Range<usize>,
     ) -> Outcome {
-        if !innovation.iter().all(|v| v.is_finite()) || !h.iter().all(|v| v.is_finite()) {
+        if !all_finite(innovation.as_slice()) || !all_finite(h.as_slice()) {
             return Outcome::Invalid;
         }
-        // U = P Hᵀ, summing only the columns H touches (models are sparse).
         let dim = self.active_dim.min(ERR_DIM);
-        let mut u = SMatrix::<f64, ERR_DIM, M>::zeros();
-        for m in 0..M {
-            for j in 0..dim {
-                let h_mj = h[(m, j)];
-                if h_mj != 0.0 {
-                    let mut column = u.column_mut(m);
-                    column.axpy(h_mj, &self.p.column(j), 1.0);
-                }
-            }
-        }
+        let u = p_ht(&self.p, h, dim);
         let hph: SMatrix<f64, M, M> = h * u;
         let mut s: SMatrix<f64, M, M> = hph + r;
         let Some(mut chol) = s.cholesky() else {
@@ -296,27 +316,35 @@ impl Ekf {
             };
             chol = c;
         }
-        // K = U S⁻¹, computed as (S⁻¹ Uᵀ)ᵀ since S is symmetric.
-        let mut k: SMatrix<f64, ERR_DIM, M> = chol.solve(&u.transpose()).transpose();
+        // K = U S⁻¹, computed as (S⁻¹ Uᵀ)ᵀ since S is symmetric, over the
+        // active rows (U's others are zero, and so are K's).
+        let mut k_t = u.transpose();
+        chol.solve_mut(&mut k_t.columns_mut(0, dim));
+        let mut k: SMatrix<f64, ERR_DIM, M> = k_t.transpose();
         for i in consider.start..consider.end.min(ERR_DIM) {
             k.row_mut(i).fill(0.0);
         }
         // P − K Uᵀ − U Kᵀ + K S Kᵀ = P − K Uᵀ − A Kᵀ with A = U − K S.
         let a: SMatrix<f64, ERR_DIM, M> = u - k * s;
         let dx: ErrVec = k * innovation;
-        let entry = |r: usize, c: usize| -> f64 {
+        // Entry (r, c) of K Uᵀ + A Kᵀ from the rows of K, U and A.
+        let rows = |m: &SMatrix<f64, ERR_DIM, M>| -> [[f64; M]; ERR_DIM] {
+            core::array::from_fn(|r| core::array::from_fn(|j| m[(r, j)]))
+        };
+        let (k_rows, u_rows, a_rows) = (rows(&k), rows(&u), rows(&a));
+        let entry = |k_r: &[f64; M], a_r: &[f64; M], u_c: &[f64; M], k_c: &[f64; M]| {
             let mut sum = 0.0;
             for m in 0..M {
-                sum += k[(r, m)] * u[(c, m)] + a[(r, m)] * k[(c, m)];
+                sum += k_r[m] * u_c[m] + a_r[m] * k_c[m];
             }
             sum
         };
         let mut diagonal = [0.0f64; ERR_DIM];
         for (i, d) in diagonal.iter_mut().enumerate().take(dim) {
-            *d = self.p[(i, i)] - entry(i, i);
+            *d = self.p[(i, i)] - entry(&k_rows[i], &a_rows[i], &u_rows[i], &k_rows[i]);
         }
         let diagonal_ok = diagonal[..dim].iter().all(|d| *d >= 0.0 && d.is_finite());
-        if !diagonal_ok || !dx.iter().all(|v| v.is_finite()) {
+        if !diagonal_ok || !all_finite(dx.as_slice()) {
             return Outcome::Invalid;
         }
         let mut x_new = self.x.clone();
@@ -326,13 +354,20 @@ impl Ekf {
         }
         self.x = x_new;
         // Upper triangle from the pre-update P, mirrored: exactly symmetric.
+        // Column c (contiguous) holds the entries (r, c); the entries (c, r)
+        // are row c of the columns before it.
         for (c, &on_diagonal) in diagonal.iter().enumerate().take(dim) {
-            for r in 0..c {
-                let value = 0.5 * (self.p[(r, c)] + self.p[(c, r)]) - entry(r, c);
-                self.p[(r, c)] = value;
-                self.p[(c, r)] = value;
+            let (u_c, k_c) = (&u_rows[c], &k_rows[c]);
+            let (before, from_c) = self.p.as_mut_slice().split_at_mut(c * ERR_DIM);
+            let column = &mut from_c[..ERR_DIM];
+            let pairs = column[..c].iter_mut().zip(before.chunks_exact_mut(ERR_DIM));
+            for ((p_rc, column_r), (k_r, a_r)) in pairs.zip(k_rows.iter().zip(&a_rows)) {
+                let p_cr = &mut column_r[c];
+                let value = 0.5 * (*p_rc + *p_cr) - entry(k_r, a_r, u_c, k_c);
+                *p_rc = value;
+                *p_cr = value;
             }
-            self.p[(c, c)] = on_diagonal;
+            column[c] = on_diagonal;
         }
         Outcome::Fused(nis)
     }

@@ -112,15 +112,16 @@ impl NominalState {
 
     /// True when every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.q_wb.coords.iter().all(|c| c.is_finite())
-            && self.v_tb_w.iter().all(|c| c.is_finite())
-            && self.p_tb_w.iter().all(|c| c.is_finite())
-            && self.b_g.iter().all(|c| c.is_finite())
-            && self.b_a.iter().all(|c| c.is_finite())
+        let finite = crate::filter::all_finite;
+        finite(self.q_wb.coords.as_slice())
+            && finite(self.v_tb_w.as_slice())
+            && finite(self.p_tb_w.as_slice())
+            && finite(self.b_g.as_slice())
+            && finite(self.b_a.as_slice())
             && self.b0.is_finite()
             && self.terrain.is_finite()
-            && self.v_wt_w.iter().all(|c| c.is_finite())
+            && finite(self.v_wt_w.as_slice())
             && self.yaw_offset.is_finite()
-            && self.range_bias.iter().all(|c| c.is_finite())
+            && finite(&self.range_bias)
     }
 }

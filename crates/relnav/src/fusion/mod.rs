@@ -114,7 +114,7 @@ fn robust_loss(kind: RobustKind, threshold: f64) -> RobustLoss {
 }
 
 fn is_finite3(v: &Vector3<f64>) -> bool {
-    v.iter().all(|c| c.is_finite())
+    crate::filter::all_finite(v.as_slice())
 }
 
 /// The latest readings every hypothesis shares: the IMU sample held for

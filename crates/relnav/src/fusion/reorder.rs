@@ -115,7 +115,11 @@ impl ReorderBuffer {
 pub(crate) struct ReorderWindow {
     /// The held events.
     pub buffer: ReorderBuffer,
+    /// The latest arrivals' times, a ring in arrival order.
     recent_times: [f64; RECENT_TIMES],
+    /// The same times in ascending order (the first `recent_count`), kept
+    /// sorted one arrival at a time so the median is read, not selected.
+    recent_sorted: [f64; RECENT_TIMES],
     recent_next: usize,
     recent_count: usize,
     /// The window's front, s: the latest median of [`RECENT_TIMES`] arrivals.
@@ -130,6 +134,7 @@ impl ReorderWindow {
         Self {
             buffer: ReorderBuffer::with_capacity(capacity_for_lag(lag)),
             recent_times: [0.0; RECENT_TIMES],
+            recent_sorted: [0.0; RECENT_TIMES],
             recent_next: 0,
             recent_count: 0,
             front: f64::NEG_INFINITY,
@@ -143,14 +148,32 @@ impl ReorderWindow {
     /// buffer for its time. Until that many have arrived the front does
     /// not move (events wait).
     pub fn arrived(&mut self, t: f64) {
+        // The new time takes the oldest's place in the sorted copy (or the
+        // end, while the window fills) and moves from there to its order.
+        let sorted = &mut self.recent_sorted;
+        let mut at = if self.recent_count == RECENT_TIMES {
+            let oldest = self.recent_times[self.recent_next].to_bits();
+            sorted
+                .iter()
+                .position(|v| v.to_bits() == oldest)
+                .expect("the oldest time is held")
+        } else {
+            self.recent_count += 1;
+            self.recent_count - 1
+        };
+        sorted[at] = t;
+        while at > 0 && sorted[at - 1].total_cmp(&t).is_gt() {
+            sorted.swap(at - 1, at);
+            at -= 1;
+        }
+        while at + 1 < self.recent_count && sorted[at + 1].total_cmp(&t).is_lt() {
+            sorted.swap(at, at + 1);
+            at += 1;
+        }
         self.recent_times[self.recent_next] = t;
         self.recent_next = (self.recent_next + 1) % RECENT_TIMES;
-        self.recent_count = (self.recent_count + 1).min(RECENT_TIMES);
         if self.recent_count == RECENT_TIMES {
-            let mut recent = self.recent_times;
-            let (_, front, _) =
-                recent.select_nth_unstable_by(RECENT_TIMES / 2, |a, b| a.total_cmp(b));
-            self.front = self.front.max(*front);
+            self.front = self.front.max(sorted[RECENT_TIMES / 2]);
         }
     }
 
@@ -253,5 +276,35 @@ mod tests {
             n as u64 + 2,
             "every event counted once"
         );
+    }
+
+    #[test]
+    fn the_front_is_the_running_median_of_the_latest_arrivals() {
+        // Out-of-order times with repeats and a glitch far ahead: after
+        // every arrival the front is the largest median so far of the
+        // latest RECENT_TIMES times, selected afresh here.
+        let mut window = ReorderWindow::new(0.1);
+        let mut state = 5u64;
+        let mut times = Vec::new();
+        let mut expected = f64::NEG_INFINITY;
+        for k in 0..400 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let jitter = ((state >> 40) % 7) as f64 * 0.01;
+            let t = if k == 200 {
+                1.0e6
+            } else {
+                k as f64 * 0.01 - jitter
+            };
+            window.arrived(t);
+            times.push(t);
+            if times.len() >= RECENT_TIMES {
+                let mut recent = times[times.len() - RECENT_TIMES..].to_vec();
+                recent.sort_by(|a, b| a.total_cmp(b));
+                expected = expected.max(recent[RECENT_TIMES / 2]);
+            }
+            assert_eq!(window.front.to_bits(), expected.to_bits(), "arrival {k}");
+        }
     }
 }
