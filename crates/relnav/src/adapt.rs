@@ -34,7 +34,7 @@ use num_traits::Float;
 
 use crate::event::Sensor;
 use crate::filter::{Ekf, Outcome, RobustLoss};
-use crate::state::{ErrCov, ErrJac, MAX_BIAS_PAIRS};
+use crate::state::{ErrCov, ErrJac, ERR_DIM, MAX_BIAS_PAIRS};
 
 /// Weight of the configured noise as the prior of its scale, in
 /// measurements: an honest configured value moves little, a wrong one is
@@ -175,17 +175,16 @@ impl NoiseAdapter {
     }
 
     /// The measurement's contribution `e` (see the module's documentation),
-    /// from the prior `P`, or `None` when `S` or `R₀` is singular.
+    /// from the prior `P` (through `u = P Hᵀ`), or `None` when `S` or `R₀`
+    /// is singular.
     fn contribution<const M: usize>(
         nu: &SVector<f64, M>,
         h: &ErrJac<M>,
-        p: &ErrCov,
-        dim: usize,
+        u: &SMatrix<f64, ERR_DIM, M>,
         r: &SMatrix<f64, M, M>,
         r_total: &SMatrix<f64, M, M>,
         r0: &SMatrix<f64, M, M>,
     ) -> Option<f64> {
-        let u = crate::filter::p_ht(p, h, dim);
         let s: SMatrix<f64, M, M> = h * u + r_total;
         let chol = s.cholesky()?;
         let nis = nu.dot(&chol.solve(nu));
@@ -226,10 +225,12 @@ pub fn update<const M: usize>(
 ) -> Outcome {
     let r = r0 * adapter.scale(sensor);
     let r_total = r + extra;
+    // U = P Hᵀ once, for the learning and the update alike.
+    let u = ekf.p_ht(h);
     let contribution = (learn && adapter.enabled)
-        .then(|| NoiseAdapter::contribution(nu, h, &ekf.p, ekf.active_dim, &r, &r_total, r0))
+        .then(|| NoiseAdapter::contribution(nu, h, &u, &r, &r_total, r0))
         .flatten();
-    let outcome = ekf.update_considering(nu, h, &r_total, gate, loss, consider);
+    let outcome = ekf.update_given_p_ht(nu, h, &u, &r_total, gate, loss, consider);
     if let (Outcome::Fused(_), Some(e)) = (outcome, contribution) {
         let floor = scale_floor(sensor, adapter.correlated_ranges);
         adapter.scales[sensor.index()].add(e, floor, scale_ceiling(sensor));

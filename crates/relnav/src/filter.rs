@@ -173,7 +173,7 @@ pub(crate) fn all_finite(values: &[f64]) -> bool {
 /// zero outside its leading `dim × dim` block but for the diagonal, so
 /// `U`'s other rows are zero), summing only the columns of `P` that `H`
 /// touches (models are sparse): each is added in turn, `u += h_mj p_j`,
-/// so the sums vectorise.
+/// whole columns of fixed length, so the sums vectorise.
 pub(crate) fn p_ht<const M: usize>(
     p: &ErrCov,
     h: &ErrJac<M>,
@@ -184,7 +184,7 @@ pub(crate) fn p_ht<const M: usize>(
         for (j, p_j) in p.as_slice().chunks_exact(ERR_DIM).enumerate().take(dim) {
             let h_mj = h[(m, j)];
             if h_mj != 0.0 {
-                for (y, x) in u_m[..dim].iter_mut().zip(p_j) {
+                for (y, x) in u_m.iter_mut().zip(p_j) {
                     *y += h_mj * x;
                 }
             }
@@ -270,11 +270,34 @@ impl Ekf {
         loss: RobustLoss,
         consider: core::ops::Range<usize>,
     ) -> Outcome {
+        let u = self.p_ht(h);
+        self.update_given_p_ht(innovation, h, &u, r, gate, loss, consider)
+    }
+
+    /// `U = P Hᵀ` of this filter's covariance ([`p_ht`] over the active
+    /// states).
+    pub(crate) fn p_ht<const M: usize>(&self, h: &ErrJac<M>) -> SMatrix<f64, ERR_DIM, M> {
+        p_ht(&self.p, h, self.active_dim.min(ERR_DIM))
+    }
+
+    /// As [`Ekf::update_considering`], given `u = P Hᵀ` of the current `P`
+    /// ([`Ekf::p_ht`]), for a caller that needs it too.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn update_given_p_ht<const M: usize>(
+        &mut self,
+        innovation: &SVector<f64, M>,
+        h: &ErrJac<M>,
+        u: &SMatrix<f64, ERR_DIM, M>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+        loss: RobustLoss,
+        consider: core::ops::Range<usize>,
+    ) -> Outcome {
         if !all_finite(innovation.as_slice()) || !all_finite(h.as_slice()) {
             return Outcome::Invalid;
         }
         let dim = self.active_dim.min(ERR_DIM);
-        let u = p_ht(&self.p, h, dim);
+        let u = *u;
         let hph: SMatrix<f64, M, M> = h * u;
         let mut s: SMatrix<f64, M, M> = hph + r;
         let Some(mut chol) = s.cholesky() else {
@@ -354,20 +377,16 @@ impl Ekf {
         }
         self.x = x_new;
         // Upper triangle from the pre-update P, mirrored: exactly symmetric.
-        // Column c (contiguous) holds the entries (r, c); the entries (c, r)
-        // are row c of the columns before it.
+        let p = self.p.as_mut_slice();
         for (c, &on_diagonal) in diagonal.iter().enumerate().take(dim) {
             let (u_c, k_c) = (&u_rows[c], &k_rows[c]);
-            let (before, from_c) = self.p.as_mut_slice().split_at_mut(c * ERR_DIM);
-            let column = &mut from_c[..ERR_DIM];
-            let pairs = column[..c].iter_mut().zip(before.chunks_exact_mut(ERR_DIM));
-            for ((p_rc, column_r), (k_r, a_r)) in pairs.zip(k_rows.iter().zip(&a_rows)) {
-                let p_cr = &mut column_r[c];
-                let value = 0.5 * (*p_rc + *p_cr) - entry(k_r, a_r, u_c, k_c);
-                *p_rc = value;
-                *p_cr = value;
+            for (r, (k_r, a_r)) in k_rows.iter().zip(&a_rows).enumerate().take(c) {
+                let (rc, cr) = (c * ERR_DIM + r, r * ERR_DIM + c);
+                let value = 0.5 * (p[rc] + p[cr]) - entry(k_r, a_r, u_c, k_c);
+                p[rc] = value;
+                p[cr] = value;
             }
-            column[c] = on_diagonal;
+            p[c * ERR_DIM + c] = on_diagonal;
         }
         Outcome::Fused(nis)
     }

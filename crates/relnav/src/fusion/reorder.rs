@@ -148,28 +148,25 @@ impl ReorderWindow {
     /// buffer for its time. Until that many have arrived the front does
     /// not move (events wait).
     pub fn arrived(&mut self, t: f64) {
-        // The new time takes the oldest's place in the sorted copy (or the
-        // end, while the window fills) and moves from there to its order.
+        // The oldest time leaves the sorted copy (mostly its first entry);
+        // the new one is sorted in from the end (mostly its last).
         let sorted = &mut self.recent_sorted;
-        let mut at = if self.recent_count == RECENT_TIMES {
+        if self.recent_count == RECENT_TIMES {
             let oldest = self.recent_times[self.recent_next].to_bits();
-            sorted
+            let at = sorted
                 .iter()
                 .position(|v| v.to_bits() == oldest)
-                .expect("the oldest time is held")
-        } else {
-            self.recent_count += 1;
-            self.recent_count - 1
-        };
-        sorted[at] = t;
+                .expect("the oldest time is held");
+            sorted.copy_within(at + 1.., at);
+            self.recent_count -= 1;
+        }
+        let mut at = self.recent_count;
         while at > 0 && sorted[at - 1].total_cmp(&t).is_gt() {
-            sorted.swap(at - 1, at);
+            sorted[at] = sorted[at - 1];
             at -= 1;
         }
-        while at + 1 < self.recent_count && sorted[at + 1].total_cmp(&t).is_lt() {
-            sorted.swap(at, at + 1);
-            at += 1;
-        }
+        sorted[at] = t;
+        self.recent_count += 1;
         self.recent_times[self.recent_next] = t;
         self.recent_next = (self.recent_next + 1) % RECENT_TIMES;
         if self.recent_count == RECENT_TIMES {
