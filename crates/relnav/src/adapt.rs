@@ -175,25 +175,16 @@ impl NoiseAdapter {
     }
 
     /// The measurement's contribution `e` (see the module's documentation),
-    /// from the prior `P`, or `None` when `S` or `R₀` is singular.
+    /// from the prior `P` (through `u = P Hᵀ`), or `None` when `S` or `R₀`
+    /// is singular.
     fn contribution<const M: usize>(
         nu: &SVector<f64, M>,
         h: &ErrJac<M>,
-        p: &ErrCov,
-        dim: usize,
+        u: &SMatrix<f64, ERR_DIM, M>,
         r: &SMatrix<f64, M, M>,
         r_total: &SMatrix<f64, M, M>,
         r0: &SMatrix<f64, M, M>,
     ) -> Option<f64> {
-        let mut u = SMatrix::<f64, ERR_DIM, M>::zeros();
-        for m in 0..M {
-            for j in 0..dim {
-                let h_mj = h[(m, j)];
-                if h_mj != 0.0 {
-                    u.column_mut(m).axpy(h_mj, &p.column(j), 1.0);
-                }
-            }
-        }
         let s: SMatrix<f64, M, M> = h * u + r_total;
         let chol = s.cholesky()?;
         let nis = nu.dot(&chol.solve(nu));
@@ -234,10 +225,12 @@ pub fn update<const M: usize>(
 ) -> Outcome {
     let r = r0 * adapter.scale(sensor);
     let r_total = r + extra;
+    // U = P Hᵀ once, for the learning and the update alike.
+    let u = ekf.p_ht(h);
     let contribution = (learn && adapter.enabled)
-        .then(|| NoiseAdapter::contribution(nu, h, &ekf.p, ekf.active_dim, &r, &r_total, r0))
+        .then(|| NoiseAdapter::contribution(nu, h, &u, &r, &r_total, r0))
         .flatten();
-    let outcome = ekf.update_considering(nu, h, &r_total, gate, loss, consider);
+    let outcome = ekf.update_given_p_ht(nu, h, &u, &r_total, gate, loss, consider);
     if let (Outcome::Fused(_), Some(e)) = (outcome, contribution) {
         let floor = scale_floor(sensor, adapter.correlated_ranges);
         adapter.scales[sensor.index()].add(e, floor, scale_ceiling(sensor));
