@@ -281,6 +281,43 @@ mod tests {
         }
     }
 
+    /// The layout of a rig of one tag and `anchors` anchors, edited by `edit`.
+    fn layout_of(anchors: usize, tdoa: bool, edit: impl Fn(&mut Config)) -> Layout {
+        let responders = (0..anchors).map(|k| [k as f64, 0.0, 0.0]).collect();
+        let mut config = Config::with_antennas(alloc::vec![[0.0; 3]], responders);
+        edit(&mut config);
+        Layout::of(&config, &Rig::from_config(&config), tdoa)
+    }
+
+    #[test]
+    fn what_the_pair_slots_hold_follows_the_rigs_uwb() {
+        // Ranges without offsets: the slots are learned biases.
+        let ranging = layout_of(8, false, |_| {});
+        assert!(ranging.range_bias && ranging.range_markov.is_none());
+        // Time differences: nothing would learn range biases.
+        let tdoa = layout_of(8, true, |_| {});
+        assert!(!tdoa.range_bias && tdoa.range_markov.is_none() && !tdoa.uses_pair_slots());
+        // The links' correlated errors, when modelled, as consider states.
+        let links = |c: &mut Config| c.noise.tdoa_link_correlated = 0.16;
+        let linked = layout_of(8, true, links);
+        assert_eq!(linked.range_markov_considered(), Some((0.16, 1.0)));
+        assert_eq!(linked.pair_slots(), idx::RANGE_BIAS..idx::RANGE_BIAS + 8);
+        // ... not for a ranging rig, and not where the slots hold something
+        // else or do not fit.
+        assert!(layout_of(8, false, links).range_markov.is_none());
+        let offsets = layout_of(8, true, |c| {
+            links(c);
+            c.filter.estimate_tdoa_offsets = true;
+        });
+        assert!(offsets.tdoa_offsets && offsets.range_markov.is_none());
+        let biases = layout_of(8, true, |c| {
+            links(c);
+            c.filter.estimate_range_bias = Some(true);
+        });
+        assert!(biases.range_bias && biases.range_markov_considered().is_none());
+        assert!(layout_of(9, true, links).range_markov.is_none());
+    }
+
     #[test]
     fn blocks_switched_on_set_their_covariance_and_the_active_dimension() {
         let layout = layout(4);
