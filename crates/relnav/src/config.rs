@@ -293,7 +293,8 @@ pub struct FilterSettings {
     pub gate: Gates,
     /// Estimate one range bias per antenna pair online (the paper's Δ).
     /// Absent: estimated whenever the rig gives no calibrated
-    /// `range_offsets` (and has at most [`MAX_BIAS_PAIRS`] pairs).
+    /// `range_offsets` (and has at most [`MAX_BIAS_PAIRS`] pairs), unless
+    /// its UWB is time differences.
     pub estimate_range_bias: Option<bool>,
     /// Estimate the target's velocity `v_wt_w` (on by default: with the
     /// default random walk `noise.target_velocity_rw` it is a nearly
@@ -992,7 +993,7 @@ pub static SCHEMA: &[Key] = &[
     ),
     auto_flag!(
         filter.estimate_range_bias,
-        "estimate one range bias per antenna pair online (the paper's Δ), at most 8 pairs; left out: whenever the rig gives no `range_offsets`"
+        "estimate one range bias per antenna pair online (the paper's Δ), at most 8 pairs; left out: whenever the rig gives no `range_offsets` and ranges two-way (not by time differences)"
     ),
     flag!(
         filter.estimate_target_velocity,
@@ -1180,7 +1181,8 @@ pub fn names_in(section: &str) -> Vec<&'static str> {
 impl Config {
     /// Whether the per-pair range biases are estimated: as configured, or,
     /// with `filter.estimate_range_bias` absent, whenever the rig gives no
-    /// `range_offsets` and has at most [`MAX_BIAS_PAIRS`] pairs.
+    /// `range_offsets` and has at most [`MAX_BIAS_PAIRS`] pairs. A rig whose
+    /// UWB is time differences learns none unless asked (`Layout::of`).
     pub fn range_biases_estimated(&self) -> bool {
         let pairs = self.requesters_b.len() * self.responders_t.len();
         self.filter
