@@ -39,9 +39,10 @@ __all__ = [
     "WARMUP_S",
     "WRONG_DISTANCE_M",
     "cut_streams",
+    "format_integrity_table",
     "format_start_anywhere",
-    "integrity_cells",
     "integrity_rows",
+    "run_filter",
     "stanford_plot",
     "start_anywhere",
     "summarize",
@@ -230,10 +231,9 @@ def start_anywhere(
     return out
 
 
-def integrity_cells(result: Mapping[str, Any]) -> list[str]:
+def _integrity_cells(result: Mapping[str, Any]) -> list[str]:
     """An evaluation's (:func:`relnav.evaluate.evaluate`) NEES with its band,
-    error > PL share, and HPL and VPL against the 99.9% errors, as the
-    cells of the reports' integrity tables."""
+    error > PL share, and HPL and VPL against the 99.9% errors, as cells."""
     nees = result.get("nees_mean")
     band = result.get("nees_band")
     nees_cell = "–" if nees is None else f"{nees:.2f} [{band[0]:.2f}, {band[1]:.2f}]"
@@ -246,6 +246,45 @@ def integrity_cells(result: Mapping[str, Any]) -> list[str]:
         f"{integrity['hpl_median']:.3f} / {integrity['horizontal_error_999']:.3f}",
         f"{integrity['vpl_median']:.3f} / {integrity['vertical_error_999']:.3f}",
     ]
+
+
+def format_integrity_table(evals: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> list[str]:
+    """The reports' "Integrity" section, as Markdown lines: per log name,
+    the filter's and the smoother's evaluations (``evals[name]["filter"]``,
+    ``["smoother"]``, from :func:`relnav.evaluate.evaluate`)."""
+    lines = [
+        "## Integrity",
+        "",
+        (
+            "Over the same windows: NEES (3 dof; 95% band of a consistent filter in brackets), the "
+            "rows whose horizontal error exceeds the horizontal protection level or whose vertical "
+            "error exceeds the vertical one (integrity risk 1e-3 per row, half each), and the "
+            "median protection levels against the actual 99.9% errors (Stanford plots: "
+            "`figures/NAME_stanford.png`)."
+        ),
+        "",
+        (
+            "| log | filter NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] | "
+            "smoother NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, by_estimator in evals.items():
+        cells = [c for key in ("filter", "smoother") for c in _integrity_cells(by_estimator[key])]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def run_filter(config_json: str, streams: Mapping[str, np.ndarray]) -> tuple[np.ndarray, list[str]]:
+    """The causal filter on ``streams`` with the engine configuration
+    ``config_json``: (estimate rows, their column names), the ``run`` that
+    :func:`start_anywhere` takes (bind the configuration with
+    ``functools.partial``)."""
+    from relnav.native import core as _core
+
+    core = _core()
+    est, _ = core.run_batch(config_json, dict(streams))
+    return np.asarray(est), list(core.ESTIMATE_COLUMNS)
 
 
 def _share(value: float | None) -> str:

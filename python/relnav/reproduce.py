@@ -59,8 +59,9 @@ from relnav.integrity import (
     ELLIPSOID_PROBABILITY,
     WARMUP_S,
     WRONG_DISTANCE_M,
+    format_integrity_table,
     format_start_anywhere,
-    integrity_cells,
+    run_filter,
     start_anywhere,
 )
 from relnav.logio import Log, read_estimate, read_log, write_estimate
@@ -309,7 +310,7 @@ def reproduce(
             bar.set_postfix_str(f"start anywhere {name}")
             config_json = log_config_json(log, keys, None)
             anywhere[name] = start_anywhere(
-                functools.partial(_filter_only, config_json), log.streams, log.truth, starts
+                functools.partial(run_filter, config_json), log.streams, log.truth, starts
             )
         bar.update()
         if figures:
@@ -382,29 +383,7 @@ def _report(
             f"{filtered['rmse_3d'] / onboard['rmse_3d']:.2f} | {_axes(smoothed)} | "
             f"{_rmse3(smoothed)} | {smoothed['rmse_3d'] / onboard['rmse_3d']:.2f} |"
         )
-    lines += [
-        "",
-        "## Integrity",
-        "",
-        (
-            "Over the same windows: NEES (3 dof; 95% band of a consistent filter in brackets), the "
-            "rows whose horizontal error exceeds the horizontal protection level or whose vertical "
-            "error exceeds the vertical one (integrity risk 1e-3 per row, half each), and the median protection "
-            "levels against the actual 99.9% errors (Stanford plots: "
-            "`figures/NAME_stanford.png`)."
-        ),
-        "",
-        (
-            "| log | filter NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] | "
-            "smoother NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] |"
-        ),
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for name, r in results.items():
-        cells = []
-        for key in ("filter", "smoother"):
-            cells += integrity_cells(r.evals[key])
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", *format_integrity_table({name: r.evals for name, r in results.items()})]
     lines += [
         "",
         (
@@ -489,14 +468,6 @@ def _report(
             "",
         ]
     return "\n".join(lines)
-
-
-def _filter_only(
-    config_json: str, streams: Mapping[str, np.ndarray]
-) -> tuple[np.ndarray, list[str]]:
-    core = _core()
-    est, _ = core.run_batch(config_json, dict(streams))
-    return np.asarray(est), list(core.ESTIMATE_COLUMNS)
 
 
 def _figures(result: LogResult, folder: Path) -> list[Path]:

@@ -69,7 +69,7 @@ def reproduce_util(
     from relnav.config import load_yaml
     from relnav.evaluate import evaluate
     from relnav.importers import crazyflie
-    from relnav.integrity import start_anywhere
+    from relnav.integrity import run_filter, start_anywhere
     from relnav.logio import read_log, write_estimate
     from relnav.native import core as _core
     from relnav.safeio import write_text
@@ -112,7 +112,7 @@ def reproduce_util(
         if starts:
             bar.set_postfix_str(f"start anywhere {name}")
             anywhere[name] = start_anywhere(
-                functools.partial(_filter_only, config_json), log.streams, log.truth, starts
+                functools.partial(run_filter, config_json), log.streams, log.truth, starts
             )
         if figures:
             _figures(name, log.truth, estimates, evals, window, out / "figures")
@@ -123,16 +123,6 @@ def reproduce_util(
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "report.md", _report(rows, document["baseline"], data, out, anywhere))
     return document
-
-
-def _filter_only(
-    config_json: str, streams: Mapping[str, np.ndarray]
-) -> tuple[np.ndarray, list[str]]:
-    from relnav.native import core as _core
-
-    core = _core()
-    est, _ = core.run_batch(config_json, dict(streams))
-    return np.asarray(est), list(core.ESTIMATE_COLUMNS)
 
 
 def _axes(values: Any) -> str:
@@ -146,7 +136,7 @@ def _report(
     out: Path,
     anywhere: Mapping[str, Any] | None = None,
 ) -> str:
-    from relnav.integrity import format_start_anywhere, integrity_cells
+    from relnav.integrity import format_integrity_table, format_start_anywhere
 
     lines = [
         "# UTIL Crazyflie flights: relnav against the dataset's ESKF",
@@ -179,26 +169,7 @@ def _report(
             nees = "—" if e["nees_mean"] is None else f"{e['nees_mean']:.1f}"
             cells += [_axes(e["rmse"]), f"{e['rmse_3d']:.3f}", ratio, nees]
         lines.append("| " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "## Integrity",
-        "",
-        (
-            "Over the same windows: NEES (3 dof; 95% band of a consistent filter in brackets), the "
-            "rows whose horizontal error exceeds the horizontal protection level or whose vertical "
-            "error exceeds the vertical one (integrity risk 1e-3 per row, half each), and the "
-            "median protection levels against the actual 99.9% errors."
-        ),
-        "",
-        (
-            "| log | filter NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] | "
-            "smoother NEES | error > PL | HPL / 99.9% error [m] | VPL / 99.9% error [m] |"
-        ),
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for name, _, evals, _ in rows:
-        cells = [c for key in ESTIMATORS for c in integrity_cells(evals[key])]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", *format_integrity_table({name: evals for name, _, evals, _ in rows})]
     lines += [
         "",
         (
