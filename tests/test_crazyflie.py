@@ -8,6 +8,7 @@ and skip, saying why, when the UTIL logs are missing.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import struct
 import zlib
@@ -287,7 +288,9 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
 
 
 @needs_data
-def test_reproduce_util_scores_integrity_and_every_start(tmp_path: Path) -> None:
+def test_reproduce_util_scores_integrity_and_every_start(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     # One log, cut to begin 0 and 10 s in: each start is scored from 20 s
     # after its first estimate, into results and the report.
     from relnav.reproduce_util import reproduce_util
@@ -314,3 +317,17 @@ def test_reproduce_util_scores_integrity_and_every_start(tmp_path: Path) -> None
     assert 0.0 <= integrity["pl_exceeded_share"] <= 1.0 and integrity["hpl_median"] > 0.0
     assert "## Integrity" in report and f"{100.0 * integrity['pl_exceeded_share']:.2f}%" in report
     assert (out / "figures" / f"{name}_stanford.png").stat().st_size > 0
+    # The sensor facts the docs quote, from the same output.
+    spec = importlib.util.spec_from_file_location(
+        "util_sensor_facts", REPO / "scripts" / "util_sensor_facts.py"
+    )
+    assert spec is not None and spec.loader is not None
+    facts = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(facts)
+    assert facts.main([str(out), str(data / "MANIFEST.yaml")]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    tdoa = next(line for line in printed if "tdoa:" in line)
+    spread = float(tdoa.split("spread ")[1].split(" m")[0])
+    assert 0.1 < spread < 0.4, tdoa
+    flow = next(line for line in printed if "flow:" in line)
+    assert all(0.7 < float(v) < 1.1 for v in flow.split("scale x / y ")[1].split(" / ")), flow

@@ -12,8 +12,8 @@ noise:
   accel_bias_rw: 0.05
   # m/sqrt(s). In flight the barometer's error against motion capture
   # wanders like a random walk: its change over 0.5-2 s has a spread of
-  # 0.5-1.8 m per sqrt(s) on the UTIL logs with a barometer (0.27 on the
-  # ground), where the engine's default (weather, 0.01) would hold it to
+  # 0.5-1.8 m per sqrt(s) on the UTIL logs with a barometer (0.3 on the
+  # ground; scripts/util_sensor_facts.py), where the engine's default (weather, 0.01) would hold it to
   # centimetres and let it pull the height by metres.
   baro_offset_rw: 1.0
 initial:

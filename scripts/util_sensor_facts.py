@@ -1,0 +1,219 @@
+"""What the UTIL Crazyflie flights' sensors do against motion capture: the
+figures docs/models.md and python/relnav/data/crazyflie.yaml quote.
+
+    relnav reproduce --data DATA/util --no-scenarios --out OUT
+    python scripts/util_sensor_facts.py OUT DATA/util/MANIFEST.yaml
+
+Per log, from the imported logs and the estimates under OUT:
+
+- tdoa: per anchor pair over the airborne window (residual against motion
+  capture, |r| < 1 m), the median spread, its white part (half the mean
+  square of consecutive differences) and the autocorrelation of the
+  residual's 0.1 s means at 0.1, 0.5 and 1 s;
+- ground: the residuals after the airborne window (median |r|, the shares
+  beyond 1 m and within 0.1 m);
+- baro: the spread of the change of (barometer − height) over 0.5, 1 and
+  2 s, divided by the square root of the time (a random walk's density);
+- flow: the least-squares scale of the flow against motion capture's
+  (body velocity / height), per axis;
+- imu: the largest per-axis spread of the specific force over 0.5 s
+  windows, median over the windows on the ground and in the air;
+- touchdown: the filter's largest error in the 1.5 s after the airborne
+  window and its σ_z there; the smoother's largest error in the last second
+  of the window.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from relnav.logio import read_estimate, read_log
+
+
+def _tdoa_residuals(log, t: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    anchors = np.asarray(log.rig["responders_t"], dtype=float)
+    tag = np.asarray(log.rig["requesters_b"][0], dtype=float)
+    truth = log.truth
+    p = np.stack([np.interp(t, truth[:, 0], truth[:, 1 + k]) for k in range(3)], axis=1) + tag
+    a, b = rows[:, 2].astype(int), rows[:, 3].astype(int)
+    model = np.linalg.norm(p - anchors[b], axis=1) - np.linalg.norm(p - anchors[a], axis=1)
+    return rows[:, 4] - model
+
+
+def _autocorrelation(t: np.ndarray, r: np.ndarray, lags: tuple[int, ...]) -> list[float]:
+    edges = np.arange(t[0], t[-1], 0.1)
+    index = np.digitize(t, edges)
+    means = np.array(
+        [r[index == i].mean() if np.any(index == i) else np.nan for i in range(1, len(edges))]
+    )
+    means = means - np.nanmean(means)
+    out = []
+    for lag in lags:
+        u, v = means[:-lag], means[lag:]
+        ok = ~np.isnan(u) & ~np.isnan(v)
+        out.append(float(np.sum(u[ok] * v[ok]) / np.sqrt(np.sum(u[ok] ** 2) * np.sum(v[ok] ** 2))))
+    return out
+
+
+def tdoa_facts(log, window: tuple[float, float]) -> str:
+    rows = log.streams["tdoa"]
+    t = rows[:, 0]
+    inside = (t > window[0]) & (t < window[1]) & (t < log.truth[-1, 0])
+    r = _tdoa_residuals(log, t[inside], rows[inside])
+    good = np.abs(r) < 1.0
+    spreads, whites, correlations = [], [], []
+    pairs = {(int(x), int(y)) for x, y in rows[inside][:, 2:4]}
+    for a, b in sorted(pairs):
+        mine = good & (rows[inside][:, 2] == a) & (rows[inside][:, 3] == b)
+        if mine.sum() < 200:
+            continue
+        x = r[mine]
+        spreads.append(np.std(x))
+        whites.append(np.sqrt(0.5 * np.mean(np.diff(x) ** 2)))
+        correlations.append(_autocorrelation(t[inside][mine], x, (1, 5, 10)))
+    text = "tdoa: no pair with 200 differences"
+    if spreads:
+        acf = np.median(np.array(correlations), axis=0)
+        text = (
+            f"tdoa: {len(spreads)} pairs, spread {np.median(spreads):.3f} m, white "
+            f"{np.median(whites):.3f} m, autocorrelation 0.1/0.5/1 s "
+            + " / ".join(f"{v:.2f}" for v in acf)
+        )
+    after = (t > window[1]) & (t < log.truth[-1, 0])
+    if after.sum() > 20:
+        g = np.abs(_tdoa_residuals(log, t[after], rows[after]))
+        text += (
+            f"; ground after landing: median |r| {np.median(g):.2f} m, beyond 1 m "
+            f"{np.mean(g > 1.0):.0%}, within 0.1 m {np.mean(g < 0.1):.0%}"
+        )
+    return text
+
+
+def baro_facts(log) -> str:
+    if "baro" not in log.streams:
+        return "baro: none"
+    rows = log.streams["baro"]
+    truth = log.truth
+    keep = (rows[:, 0] > truth[0, 0]) & (rows[:, 0] < truth[-1, 0])
+    t, b = rows[keep, 0], rows[keep, 1]
+    x = b - np.interp(t, truth[:, 0], truth[:, 3])
+    edges = np.arange(t[0], t[-1], 0.5)
+    means = np.array(
+        [
+            x[(t >= e) & (t < e + 0.5)].mean() if np.any((t >= e) & (t < e + 0.5)) else np.nan
+            for e in edges
+        ]
+    )
+    densities = []
+    for lag in (1, 2, 4):
+        d = means[lag:] - means[:-lag]
+        densities.append(np.std(d[~np.isnan(d)]) / np.sqrt(0.5 * lag))
+    return (
+        "baro: random-walk density over 0.5/1/2 s "
+        + " / ".join(f"{v:.2f}" for v in densities)
+        + " m/sqrt(s)"
+    )
+
+
+def flow_facts(log) -> str:
+    if "flow" not in log.streams:
+        return "flow: none"
+    truth, flow = log.truth, log.streams["flow"]
+    t = flow[:, 0]
+    keep = (t > truth[0, 0]) & (t < truth[-1, 0])
+    t, flow = t[keep], flow[keep]
+    qw, qx, qy, qz = (np.interp(t, truth[:, 0], truth[:, k]) for k in (7, 8, 9, 10))
+    v_w = np.stack([np.interp(t, truth[:, 0], truth[:, k]) for k in (4, 5, 6)], axis=1)
+    r_wb = np.array(
+        [
+            [1 - 2 * (qy**2 + qz**2), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+            [2 * (qx * qy + qw * qz), 1 - 2 * (qx**2 + qz**2), 2 * (qy * qz - qw * qx)],
+            [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx**2 + qy**2)],
+        ]
+    )
+    v_b = np.einsum("jin,nj->ni", r_wb, v_w)
+    height = np.interp(t, truth[:, 0], truth[:, 3])
+    air = height > 0.4
+    if not air.any():
+        return "flow: never in the air"
+    scales = []
+    for axis in range(2):
+        predicted, measured = v_b[air, axis] / height[air], flow[air, 1 + axis]
+        scales.append(predicted @ measured / (predicted @ predicted))
+    return "flow: scale x / y " + " / ".join(f"{s:.2f}" for s in scales)
+
+
+def imu_facts(log, window: tuple[float, float] | None) -> str:
+    imu = log.streams["imu"]
+    spreads, in_air = [], []
+    for start in np.arange(imu[0, 0], imu[-1, 0] - 0.5, 0.5):
+        rows = imu[(imu[:, 0] >= start) & (imu[:, 0] < start + 0.5)]
+        if len(rows) < 50:
+            continue
+        spreads.append(rows[:, 4:7].std(axis=0).max())
+        in_air.append(window is not None and window[0] <= start <= window[1])
+    spreads, in_air = np.array(spreads), np.array(in_air)
+    parts = [
+        f"{label} {np.median(spreads[mask]):.2f}"
+        for label, mask in (("ground", ~in_air), ("air", in_air))
+        if mask.any()
+    ]
+    return "imu: specific-force spread over 0.5 s (m/s^2), median " + ", ".join(parts)
+
+
+def touchdown_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:
+    truth = log.truth
+    parts = []
+    for key, since, until in (
+        ("filter", window[1], window[1] + 1.5),
+        ("smoother", window[1] - 1.0, window[1]),
+    ):
+        path = out / "estimates" / name / f"{key}.csv"
+        if not path.is_file():
+            return "touchdown: no estimates"
+        est, columns = read_estimate(path)
+        rows = truth[(truth[:, 0] >= since) & (truth[:, 0] <= min(until, est[-1, 0]))]
+        if not len(rows):
+            continue
+        error = np.stack(
+            [rows[:, 1 + k] - np.interp(rows[:, 0], est[:, 0], est[:, 1 + k]) for k in range(3)],
+            axis=1,
+        )
+        norm = np.linalg.norm(error, axis=1)
+        worst = int(np.argmax(norm))
+        sigma_z = np.sqrt(np.interp(rows[worst, 0], est[:, 0], est[:, columns.index("var_pz")]))
+        parts.append(f"{key} {norm[worst]:.2f} m (σ_z {sigma_z:.2f} m)")
+    return "touchdown: " + ", ".join(parts) if parts else "touchdown: log ends with the window"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("out", type=Path, help="the folder relnav reproduce wrote")
+    parser.add_argument("manifest", type=Path, help="the UTIL dataset's MANIFEST.yaml")
+    args = parser.parse_args(argv)
+    entries = yaml.safe_load(args.manifest.read_text())["logs"]
+    for name, entry in entries.items():
+        folder = args.out / "logs" / name
+        if not folder.is_dir():
+            print(f"{name}: not imported under {args.out / 'logs'}", file=sys.stderr)
+            return 2
+        log = read_log(folder)
+        window = tuple(entry["airborne_window"]) if entry.get("airborne_window") else None
+        print(name)
+        if "tdoa" in log.streams and window is not None:
+            print("  " + tdoa_facts(log, window))
+        print("  " + baro_facts(log))
+        print("  " + flow_facts(log))
+        print("  " + imu_facts(log, window))
+        if window is not None:
+            print("  " + touchdown_facts(args.out, name, log, window))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
