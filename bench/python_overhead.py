@@ -20,10 +20,14 @@ import argparse
 import json
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 
 from relnav import _core
+
+REPO = Path(__file__).resolve().parents[1]
+"""The workspace the pure-Rust side is built and run in."""
 
 
 def main() -> None:
@@ -37,7 +41,7 @@ def main() -> None:
         subprocess.run(
             ["cargo", "run", "--release", "-q", "-p", "relnav-sim", "--example", "batch_throughput",
              "--", f"{args.duration:g}", str(args.seed), str(args.repeats)],
-            check=True, capture_output=True, text=True,
+            check=True, capture_output=True, text=True, cwd=REPO,
         ).stdout.strip().splitlines()[-1]
     )  # fmt: skip
 
