@@ -8,6 +8,8 @@
 mod common;
 
 use common::{room_flight, tdoa_events_with_links, TDOA_SIGMA};
+use relnav::event::Sensor;
+use relnav::fusion::Engine;
 use relnav::metrics::score;
 use relnav::smoother;
 use relnav_sim::scenarios::SETTLE;
@@ -59,19 +61,65 @@ fn correlated_link_errors_are_consider_states_of_the_time_differences() {
         );
         assert!(white_nees > 6.0, "seed {seed}: white NEES {white_nees:.2}");
         assert!((1.6..4.5).contains(&nees), "seed {seed}: NEES {nees:.2}");
+        // Weighted for what they are, the differences also place the MAV
+        // better than under the white model.
         assert!(
-            rmse < 1.2 * white_rmse,
+            rmse < white_rmse,
             "seed {seed}: {rmse:.4} against {white_rmse:.4}"
         );
-        // The smoother stays honest, but with the links' errors unestimated
-        // it is no more accurate than the filter (docs/models.md).
+        // The smoother is honest, and with the links' errors held by every
+        // update (their mean zero throughout, as its backward pass takes
+        // it) it averages them down over the flight.
         assert!(
             (1.6..4.5).contains(&s_nees),
             "seed {seed}: smoother NEES {s_nees:.2}"
         );
         assert!(
-            s_rmse < 1.15 * rmse,
+            s_rmse < 0.9 * rmse,
             "seed {seed}: smoother {s_rmse:.4} against {rmse:.4}"
         );
     }
+}
+
+/// The links' errors are consider states of every update, not only of the
+/// time differences: the flow, rangefinder, barometer and magnetometer of
+/// the simulated flight never move them (their mean stays exactly zero),
+/// since no difference would ever correct a link error they moved.
+#[test]
+fn no_sensor_moves_the_considered_link_errors() {
+    let sim = room_flight(20.0);
+    assert!(sim.sensors.flow && sim.sensors.rangefinder && sim.sensors.baro);
+    let trajectory = HarmonicTrajectory::from_config(&sim.trajectory);
+    let log = simulate_trajectory(&sim, &trajectory, 4);
+    let mut events = synthetic::events(&log);
+    events.extend(tdoa_events_with_links(
+        &sim,
+        &trajectory,
+        false,
+        None,
+        Some(LINKS),
+        4,
+    ));
+    events.sort_by(|a, b| a.order_key().partial_cmp(&b.order_key()).unwrap());
+    let mut config = synthetic::estimator_config(&sim);
+    config.noise.tdoa = TDOA_SIGMA;
+    config.noise.tdoa_link_correlated = LINKS.0;
+    config.noise.tdoa_link_correlation_time = LINKS.1;
+    let mut engine = Engine::new(config).unwrap();
+    let mut fused_others = 0;
+    for event in events {
+        engine.push(event);
+        let moved = engine.state_mut().range_bias.iter().any(|b| *b != 0.0);
+        assert!(
+            !moved,
+            "a link error moved: {:?}",
+            engine.state_mut().range_bias
+        );
+        fused_others = [Sensor::Flow, Sensor::Rangefinder, Sensor::Baro]
+            .iter()
+            .map(|s| engine.counters().get(*s).fused)
+            .sum::<u64>();
+    }
+    assert!(fused_others > 100, "other sensors fused: {fused_others}");
+    assert!(engine.counters().get(Sensor::Tdoa).fused > 1000);
 }

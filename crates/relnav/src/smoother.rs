@@ -120,6 +120,11 @@ pub struct Recorder {
     /// Correlation time of the Gauss–Markov range errors in the pair slots
     /// (their transition is `e^(−Δt/τ)`), when the filter holds them.
     markov_time: Option<f64>,
+    /// The smoothed covariance carries [`considered_part`] on top: the
+    /// consider states are the two-way ranges' errors, which the other
+    /// sensors move (not the time differences' links, held by every update,
+    /// whose RTS covariance stands).
+    add_considered: bool,
 }
 
 impl Recorder {
@@ -128,6 +133,7 @@ impl Recorder {
         Self {
             steps: Vec::with_capacity(capacity),
             markov_time: None,
+            add_considered: false,
         }
     }
 
@@ -216,9 +222,10 @@ impl Recorder {
                 // A new start: the run before it is smoothed from its own end.
                 (step.x_post.clone(), expand(&step.p_post, &step.active))
             };
-            let reported = match decay {
-                Some(_) => p_s + considered_part(&expand(&step.p_post, &step.active)),
-                None => p_s,
+            let reported = if self.add_considered {
+                p_s + considered_part(&expand(&step.p_post, &step.active))
+            } else {
+                p_s
             };
             out.push((step.t, x_s.clone(), reported));
             x_next = x_s;
@@ -231,9 +238,12 @@ impl Recorder {
 
 /// The part of the filter's covariance of the estimated states that the
 /// considered range errors explain, `P_xc P_cc⁻¹ P_cx` (zero outside the
-/// estimated block). Those errors vary slowly, so the information before
-/// and after a time carries the same error: smoothing cannot average it
-/// away, and the smoother reports it on top of its own covariance.
+/// estimated block). The two-way ranges' errors vary slowly (τ of
+/// seconds), so the information before and after a time carries the same
+/// error: smoothing cannot average it away, and the smoother reports it on
+/// top of its own covariance. The time differences' link errors are held
+/// by every update and change within a second; their smoothed covariance
+/// is the RTS one (`tdoa_links` in relnav-sim's tests: NEES in band).
 fn considered_part(p: &ErrCov) -> ErrCov {
     let c0 = idx::RANGE_BIAS;
     let slots: Vec<usize> = (c0..ERR_DIM)
@@ -395,6 +405,8 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
         // What the pair slots hold is known from the first UWB measurement
         // (ranges or time differences), before any state is in them.
         recorder.markov_time = engine.range_markov_considered().map(|(_, tau)| tau);
+        recorder.add_considered =
+            recorder.markov_time.is_some() && !engine.markov_held_by_every_update();
         for (t, ekf) in updates.drain(..) {
             let made = recorder.observe_with(
                 t,

@@ -20,8 +20,13 @@ impl Engine {
     /// [`Engine::learning_noise`]. Biases held until the MAV has moved are
     /// held in every update, not only the ranges': another sensor
     /// correlated with them through the position must not learn them in a
-    /// hover either. (The correlated range errors' consider states are the
-    /// ranges' alone.)
+    /// hover either. The time differences' link errors are consider states
+    /// of every update: no difference ever corrects them, so a link error
+    /// that another sensor moved through its correlation with the position
+    /// would stay wrong, and the smoother takes their mean as zero
+    /// throughout. The two-way ranges' correlated errors are considered by
+    /// the ranges alone, the other sensors moving them (docs/models.md
+    /// gives what each choice measured on the recorded flights).
     pub(super) fn adapted_update<const M: usize>(
         &mut self,
         sensor: Sensor,
@@ -30,7 +35,9 @@ impl Engine {
         r: &SMatrix<f64, M, M>,
         gate: f64,
     ) -> Outcome {
-        let held = if self.range_markov_considered().is_some() {
+        let ranges_markov =
+            self.range_markov_considered().is_some() && !self.markov_held_by_every_update();
+        let held = if ranges_markov {
             0..0
         } else {
             self.held_biases()

@@ -285,6 +285,13 @@ impl Engine {
         self.layout().range_markov_considered()
     }
 
+    /// True when those consider states are the time differences' link
+    /// errors, held by every update ([`Engine::adapted_update`]); false for
+    /// the two-way ranges' errors, which the other sensors move.
+    pub fn markov_held_by_every_update(&self) -> bool {
+        self.range_markov_considered().is_some() && self.uwb_tdoa == Some(true)
+    }
+
     /// Offers an event; fuses every buffered event that has left the lag
     /// window. When the reorder buffer is full
     /// ([`reorder::capacity_for_lag`]), its oldest event is fused first,
