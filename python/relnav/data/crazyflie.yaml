@@ -16,6 +16,17 @@ noise:
   # ground; scripts/util_sensor_facts.py), where the engine's default (weather, 0.01) would hold it to
   # centimetres and let it pull the height by metres.
   baro_offset_rw: 1.0
+  # m, s. The Loco system's time differences carry, on each tag-anchor
+  # link, an error that follows the tag (multipath): against motion capture
+  # a difference's error spreads 0.18-0.26 m per UTIL log, 0.10-0.17 m of it
+  # white, the rest correlated at 0.2-0.6 after 0.5 s
+  # (scripts/util_sensor_facts.py, its tdoa lines): links of about 0.16 m
+  # (the correlated 0.22 m of a difference over sqrt 2) and 1 s, modelled
+  # as Gauss-Markov consider states (docs/models.md). Without them the
+  # filter averages those errors as if white and reports a sigma 2-4x too
+  # small.
+  tdoa_link_correlated: 0.16
+  tdoa_link_correlation_time: 1.0
 initial:
   # m/s^2. The in-flight offsets of the specific force reach 2.4 m/s^2 on
   # the April-2021 UTIL platform (1-2.4 m/s^2 in body x on two flights).
