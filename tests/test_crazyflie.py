@@ -245,8 +245,8 @@ def test_flow_sign_and_scale_against_motion_capture(tmp_path: Path) -> None:
 @needs_data
 @pytest.mark.parametrize("name", FLYING)
 def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, baselines) -> None:
-    # Each figure within 1.3x of its stored baseline (tests/baselines.json), and never worse than
-    # the dataset's ESKF for the smoother. Not diverged: the error stays
+    # Each figure within 1.3x of its stored baseline (tests/baselines.json), never worse than
+    # the dataset's ESKF for the smoother, and the filter's NEES near 3. Not diverged: the error stays
     # under 0.75 m over the airborne window from one second after take-off
     # to one second before the landing. Near the floor the differences are
     # mostly outliers: on 0426-traj5 a start on the ground is 3 m off until
@@ -276,6 +276,11 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
         baselines.check("util", name, f"{key}_rmse_3d", result["rmse_3d"])
         if key == "smoother":
             assert result["rmse_3d"] < eskf, (key, result["rmse_3d"], eskf)
+        else:
+            # The filter's σ holds in flight: NEES 1.6-3.6 with the links'
+            # correlated errors modelled, 9.6-15.2 when the differences are
+            # taken as white noise (docs/models.md).
+            assert 1.0 < result["nees_mean"] < 5.0, (key, result["nees_mean"])
         in_air = (log.truth[:, 0] >= a + 1.0) & (log.truth[:, 0] <= b - 1.0)
         error = np.stack(
             [
