@@ -314,8 +314,15 @@ def test_reproduce_util_scores_integrity_and_every_start(
     assert (first["start"], second["start"]) == (0.0, 10.0)
     assert first["n"] > second["n"] >= 0 and result["n"] == first["n"] + second["n"]
     assert 0 <= result["wrong"] <= result["n"] and "pl_exceeded" in result
+    # The rows inside the airborne window, counted apart: most of the
+    # scored rows, and (the links' errors modelled) none of them
+    # confidently wrong on this log.
+    assert 0.5 * result["n"] < result["n_airborne"] <= result["n"]
+    assert result["wrong_airborne"] == 0
+    assert sum(s["n_airborne"] for s in result["starts"]) == result["n_airborne"]
     report = (out / "report.md").read_text()
     assert "## Started anywhere" in report and "--starts 0 10" in report
+    assert f"| {result['n_airborne']} | {result['wrong_airborne']} |" in report
     # The integrity table (NEES, error > PL, protection levels) and the
     # filter's Stanford plot, as for the ICRA 2018 logs.
     integrity = document["logs"][name]["filter"]["integrity"]

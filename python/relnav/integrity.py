@@ -184,6 +184,7 @@ def start_anywhere(
     streams: Mapping[str, np.ndarray],
     truth: np.ndarray,
     starts: Sequence[float] = DEFAULT_STARTS,
+    airborne: Sequence[float] | None = None,
 ) -> dict[str, Any]:
     """Run the filter on the log cut at every offset of ``starts`` (s) and
     score each run from :data:`WARMUP_S` after its first estimate.
@@ -194,14 +195,17 @@ def start_anywhere(
         truth: its truth rows (``t, px, py, pz, ...``).
         starts: offsets, s from the log's earliest row; an offset that leaves
             no scored truth row is reported with ``n`` 0.
+        airborne: the log's airborne window ``(from, to)``, absolute s, when
+            it has one: the rows inside it are also counted apart.
 
     Returns:
         ``{"starts": [{"start", **summarize}, ...], "n", "wrong",
         "wrong_share", "pl_exceeded", "pl_exceeded_share"}`` (the totals over
-        every start; the PL keys only when the estimate has the columns).
+        every start; the PL keys only when the estimate has the columns),
+        with ``airborne``: ``"n_airborne"``, ``"wrong_airborne"``.
     """
     per_start = []
-    totals = {"n": 0, "wrong": 0, "pl_exceeded": 0}
+    totals = {"n": 0, "wrong": 0, "pl_exceeded": 0, "n_airborne": 0, "wrong_airborne": 0}
     has_pl = False
     for offset in starts:
         cut = cut_streams(streams, float(offset))
@@ -212,6 +216,13 @@ def start_anywhere(
         if since is None:
             rows = {"error_w": np.zeros((0, 3)), "nees": np.zeros(0)}
         summary = summarize(rows)
+        if airborne is not None:
+            t = rows.get("t", np.zeros(0))
+            inside = (t >= airborne[0]) & (t <= airborne[1])
+            in_air = summarize({"error_w": rows["error_w"][inside], "nees": rows["nees"][inside]})
+            summary["n_airborne"], summary["wrong_airborne"] = in_air["n"], in_air["wrong"]
+            totals["n_airborne"] += in_air["n"]
+            totals["wrong_airborne"] += in_air["wrong"]
         per_start.append({"start": float(offset), **summary})
         totals["n"] += summary["n"]
         totals["wrong"] += summary["wrong"]
@@ -228,6 +239,9 @@ def start_anywhere(
     if has_pl:
         out["pl_exceeded"] = totals["pl_exceeded"]
         out["pl_exceeded_share"] = totals["pl_exceeded"] / n if n else None
+    if airborne is not None:
+        out["n_airborne"] = totals["n_airborne"]
+        out["wrong_airborne"] = totals["wrong_airborne"]
     return out
 
 
@@ -292,25 +306,39 @@ def _share(value: float | None) -> str:
 
 
 def format_start_anywhere(results: Mapping[str, Mapping[str, Any]]) -> str:
-    """A Markdown table of :func:`start_anywhere` results by log name."""
-    lines = [
-        "| log or scenario | starts [s] | rows | confidently wrong | share | error > PL | share |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    total_n = total_wrong = total_pl = 0
+    """A Markdown table of :func:`start_anywhere` results by log name; when
+    any log has an airborne window, two more columns: its rows inside that
+    window, and how many of them are confidently wrong."""
+    split = any("n_airborne" in result for result in results.values())
+    header = "| log or scenario | starts [s] | rows | confidently wrong | share | error > PL | share |"
+    rule = "|---|---|---|---|---|---|---|"
+    if split:
+        header += " rows in the air | confidently wrong there |"
+        rule += "---|---|"
+    lines = [header, rule]
+    total_n = total_wrong = total_pl = total_air = total_air_wrong = 0
     for name, result in results.items():
         starts = ", ".join(f"{s['start']:g}" for s in result["starts"])
         pl = result.get("pl_exceeded")
-        lines.append(
+        line = (
             f"| {name} | {starts} | {result['n']} | {result['wrong']} | "
             f"{_share(result['wrong_share'])} | {'–' if pl is None else pl} | "
             f"{_share(result.get('pl_exceeded_share'))} |"
         )
+        if split:
+            air = result.get("n_airborne")
+            line += " – | – |" if air is None else f" {air} | {result['wrong_airborne']} |"
+            total_air += air or 0
+            total_air_wrong += result.get("wrong_airborne") or 0
+        lines.append(line)
         total_n += result["n"]
         total_wrong += result["wrong"]
         total_pl += pl or 0
-    lines.append(
+    total = (
         f"| all | | {total_n} | {total_wrong} | {_share(total_wrong / total_n if total_n else None)} "
         f"| {total_pl} | {_share(total_pl / total_n if total_n else None)} |"
     )
+    if split:
+        total += f" {total_air} | {total_air_wrong} |"
+    lines.append(total)
     return "\n".join(lines)

@@ -112,7 +112,11 @@ def reproduce_util(
         if starts:
             bar.set_postfix_str(f"start anywhere {name}")
             anywhere[name] = start_anywhere(
-                functools.partial(run_filter, config_json), log.streams, log.truth, starts
+                functools.partial(run_filter, config_json),
+                log.streams,
+                log.truth,
+                starts,
+                airborne=airborne,
             )
         if figures:
             _figures(name, log.truth, estimates, evals, window, out / "figures")
@@ -190,7 +194,9 @@ def _report(
                 "The filter run on each log cut to begin at each start, scored from 20 s after "
                 "its first estimate: rows more than 0.3 m off and outside the estimate's own "
                 "99.9% ellipsoid (confidently wrong), and rows whose error exceeds the "
-                "protection level."
+                "protection level; the last two columns count the rows inside the log's "
+                "airborne window apart (the rest are on the ground, before the take-off or "
+                "after the landing)."
             ),
             "",
             format_start_anywhere(anywhere),
