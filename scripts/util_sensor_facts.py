@@ -11,11 +11,15 @@ Per log, from the imported logs and the estimates under OUT:
   square of consecutive differences) and the autocorrelation of the
   residual's 0.1 s means at 0.1, 0.5 and 1 s;
 - ground: the residuals after the airborne window (median |r|, the shares
-  beyond 1 m and within 0.1 m);
+  beyond 1 m and within 0.1 m), and per pair: the median spread about its
+  own median, its median signed toward the higher anchor for the pairs
+  whose anchors differ in height by more than 1 m, and |median| for the
+  others;
 - baro: the spread of the change of (barometer − height) over 0.5, 1 and
   2 s, divided by the square root of the time (a random walk's density);
 - flow: the least-squares scale of the flow against motion capture's
-  (body velocity / height), per axis;
+  (body velocity / height), per axis, the spread of the residual (flow −
+  motion capture's) and the autocorrelation of its 0.1 s means at 1 s;
 - imu: the largest per-axis spread of the specific force over 0.5 s
   windows, median over the windows on the ground and in the air;
 - touchdown: the filter's largest error in the 1.5 s after the airborne
@@ -86,11 +90,40 @@ def tdoa_facts(log, window: tuple[float, float]) -> str:
         )
     after = (t > window[1]) & (t < log.truth[-1, 0])
     if after.sum() > 20:
-        g = np.abs(_tdoa_residuals(log, t[after], rows[after]))
+        r_after = _tdoa_residuals(log, t[after], rows[after])
+        g = np.abs(r_after)
         text += (
             f"; ground after landing: median |r| {np.median(g):.2f} m, beyond 1 m "
             f"{np.mean(g > 1.0):.0%}, within 0.1 m {np.mean(g < 0.1):.0%}"
         )
+        text += _ground_pairs(log, rows[after], r_after)
+    return text
+
+
+def _ground_pairs(log, rows: np.ndarray, r: np.ndarray) -> str:
+    """Each pair's median residual on the ground, signed toward the higher
+    anchor (r × sign(z_b − z_a)), for the pairs whose anchors are more than
+    1 m apart in height and for the others, and the median spread of a
+    pair's residuals about its own median."""
+    z = np.asarray(log.rig["responders_t"], dtype=float)[:, 2]
+    across, level, spreads = [], [], []
+    for a, b in {(int(x), int(y)) for x, y in rows[:, 2:4]}:
+        mine = (rows[:, 2] == a) & (rows[:, 3] == b)
+        if mine.sum() < 10:
+            continue
+        median = float(np.median(r[mine]))
+        spreads.append(float(np.median(np.abs(r[mine] - median))))
+        if abs(z[b] - z[a]) > 1.0:
+            across.append(median * np.sign(z[b] - z[a]))
+        else:
+            level.append(abs(median))
+    if not spreads:
+        return ""
+    text = f"; per pair: spread about its median {np.median(spreads):.2f} m"
+    if across:
+        text += f", across heights {np.median(across):+.2f} m toward the higher anchor"
+    if level:
+        text += f", at one height |median| {np.median(level):.2f} m"
     return text
 
 
@@ -141,11 +174,22 @@ def flow_facts(log) -> str:
     air = height > 0.4
     if not air.any():
         return "flow: never in the air"
-    scales = []
+    scales, spreads, lagged = [], [], []
     for axis in range(2):
         predicted, measured = v_b[air, axis] / height[air], flow[air, 1 + axis]
         scales.append(predicted @ measured / (predicted @ predicted))
-    return "flow: scale x / y " + " / ".join(f"{s:.2f}" for s in scales)
+        residual = measured - predicted
+        spreads.append(float(np.std(residual)))
+        lagged.append(_autocorrelation(t[air], residual, (10,))[0])
+    return (
+        "flow: scale x / y "
+        + " / ".join(f"{s:.2f}" for s in scales)
+        + ", residual spread "
+        + " / ".join(f"{s:.2f}" for s in spreads)
+        + " 1/s, autocorrelation at 1 s "
+        + " / ".join(f"{c:.2f}" for c in lagged)
+    )
+
 
 
 def imu_facts(log, window: tuple[float, float] | None) -> str:

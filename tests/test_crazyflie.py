@@ -251,7 +251,7 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
     # to one second before the landing. Near the floor the differences are
     # mostly outliers: on 0426-traj5 a start on the ground is 3 m off until
     # the vehicle leaves it, and on 0426-traj1 the smoother carries the
-    # touchdown's outliers back to 1.16 m in the last second of the window
+    # touchdown's outliers back to 2.0 m in the last second of the window
     # (docs/models.md, "Started anywhere on the UTIL flights").
     from relnav import config as _config
     from relnav.evaluate import evaluate
@@ -342,4 +342,7 @@ def test_reproduce_util_scores_integrity_and_every_start(
     spread = float(tdoa.split("spread ")[1].split(" m")[0])
     assert 0.1 < spread < 0.4, tdoa
     flow = next(line for line in printed if "flow:" in line)
-    assert all(0.7 < float(v) < 1.1 for v in flow.split("scale x / y ")[1].split(" / ")), flow
+    scales = flow.split("scale x / y ")[1].split(",")[0].split(" / ")
+    assert all(0.7 < float(v) < 1.1 for v in scales), flow
+    lagged = flow.split("autocorrelation at 1 s ")[1].split(" / ")
+    assert all(-1.0 <= float(v) <= 1.0 for v in lagged), flow
