@@ -191,7 +191,6 @@ def flow_facts(log) -> str:
     )
 
 
-
 def imu_facts(log, window: tuple[float, float] | None) -> str:
     imu = log.streams["imu"]
     spreads, in_air = [], []

@@ -310,7 +310,9 @@ def format_start_anywhere(results: Mapping[str, Mapping[str, Any]]) -> str:
     any log has an airborne window, two more columns: its rows inside that
     window, and how many of them are confidently wrong."""
     split = any("n_airborne" in result for result in results.values())
-    header = "| log or scenario | starts [s] | rows | confidently wrong | share | error > PL | share |"
+    header = (
+        "| log or scenario | starts [s] | rows | confidently wrong | share | error > PL | share |"
+    )
     rule = "|---|---|---|---|---|---|---|"
     if split:
         header += " rows in the air | confidently wrong there |"
