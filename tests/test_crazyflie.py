@@ -346,3 +346,31 @@ def test_reproduce_util_scores_integrity_and_every_start(
     assert all(0.7 < float(v) < 1.1 for v in scales), flow
     lagged = flow.split("autocorrelation at 1 s ")[1].split(" / ")
     assert all(-1.0 <= float(v) <= 1.0 for v in lagged), flow
+
+
+@needs_data
+def test_a_start_that_settles_far_away_keeps_the_range_biases_held(tmp_path: Path) -> None:
+    # 0607-log00 never leaves the ground. Cut to begin 20 s in, its start is
+    # metres uncertain and settles more than 1 m from where it began: that
+    # is convergence, not travel, so the range biases stay held (learned,
+    # they split with the position overconfidently: NEES 26-45 in the
+    # estimate's first minute, against 0.8-1.1 held).
+    import json
+
+    from relnav import config as _config
+    from relnav.integrity import cut_streams, integrity_rows
+    from relnav.reproduce import _core
+
+    entry = MANIFEST["logs"]["0607-log00"]
+    folder, _, _, _ = crazyflie.import_log(
+        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
+    )
+    log = read_log(folder)
+    core = _core()
+    config = _config.to_json(_config.engine_config(folder / "rig.yaml", None, has_imu=True))
+    est, info = core.run_batch(config, cut_streams(log.streams, 20.0))
+    info = json.loads(info) if isinstance(info, str) else info
+    assert info["learned"]["range_bias"] == "held", info["learned"]["range_bias"]
+    est = np.asarray(est)
+    rows = integrity_rows(est, list(core.ESTIMATE_COLUMNS), log.truth, float(est[0, 0]))
+    assert np.median(rows["nees"]) < 5.0, np.median(rows["nees"])

@@ -55,9 +55,10 @@ pub(super) struct Hypothesis {
     pub blocks: Blocks,
     /// The TDoA offsets were carried over a restart (already learned).
     pub carried_offsets: bool,
-    /// Where the MAV started while the range biases are still held (a
-    /// consider state), `None` once they are learned: see
-    /// [`super::BIAS_LEARNING_TRAVEL`].
+    /// Where the MAV was first known to better than
+    /// [`super::BIAS_LEARNING_TRAVEL`] while the range biases are still
+    /// held (a consider state; NaN while its position is not yet known that
+    /// well), `None` once they are learned.
     pub bias_hold_from: Option<Vector3<f64>>,
     /// Bit k set: the k-th latest UWB measurement offered was gated.
     pub uwb_gated_history: u64,

@@ -5,7 +5,7 @@
 
 use core::ops::Range;
 
-use nalgebra::SMatrix;
+use nalgebra::{SMatrix, Vector3};
 
 use super::monitor::UwbPair;
 use super::Engine;
@@ -13,6 +13,7 @@ use crate::event::Sensor;
 use crate::filter::Outcome;
 use crate::init::BurstRange;
 use crate::models::uwb_range::{self, PairGeometry};
+use crate::state::idx;
 
 /// Ranges longer than this are invalid, m.
 pub const MAX_RANGE: f64 = 1000.0;
@@ -101,21 +102,36 @@ impl Engine {
     }
 
     /// The bias slots held as consider states (the MAV has not yet moved
-    /// [`BIAS_LEARNING_TRAVEL`] from its start), or an empty range.
+    /// [`BIAS_LEARNING_TRAVEL`] from where it was first known to better
+    /// than that distance), or an empty range. While the position's σ (on
+    /// its widest axis) is the travel or more, the estimate's moves are its
+    /// own convergence, not travel: a start a few metres uncertain that
+    /// settles more than a metre away must not release the biases of a
+    /// MAV that never moved.
     pub(super) fn held_biases(&mut self) -> Range<usize> {
         let layout = self.layout();
-        match self.primary.bias_hold_from {
+        if layout.range_markov_considered().is_some() {
             // Correlated range errors are never learned: a consider state
             // keeps their uncertainty in every update.
-            _ if layout.range_markov_considered().is_some() => layout.pair_slots(),
-            Some(from) if (self.primary.ekf.x.p_tb_w - from).norm() < BIAS_LEARNING_TRAVEL => {
-                layout.pair_slots()
-            }
-            _ => {
-                self.primary.bias_hold_from = None;
-                0..0
-            }
+            return layout.pair_slots();
         }
+        let Some(from) = self.primary.bias_hold_from else {
+            return 0..0;
+        };
+        let p = &self.primary.ekf.p;
+        let widest = (0..3)
+            .map(|i| p[(idx::POS + i, idx::POS + i)])
+            .fold(0.0, f64::max);
+        let here = self.primary.ekf.x.p_tb_w;
+        if widest >= BIAS_LEARNING_TRAVEL * BIAS_LEARNING_TRAVEL {
+            self.primary.bias_hold_from = Some(Vector3::repeat(f64::NAN));
+        } else if from.iter().any(|c| c.is_nan()) {
+            self.primary.bias_hold_from = Some(here);
+        } else if (here - from).norm() >= BIAS_LEARNING_TRAVEL {
+            self.primary.bias_hold_from = None;
+            return 0..0;
+        }
+        layout.pair_slots()
     }
 
     /// Counts a UWB outcome (a range or a time difference) towards a
