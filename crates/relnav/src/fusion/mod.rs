@@ -286,8 +286,8 @@ impl Engine {
     }
 
     /// True when those consider states are the time differences' link
-    /// errors, held by every update ([`Engine::adapted_update`]); false for
-    /// the two-way ranges' errors, which the other sensors move.
+    /// errors, held by the update of every sensor; false for the two-way
+    /// ranges' errors, which the other sensors move.
     pub fn markov_held_by_every_update(&self) -> bool {
         self.range_markov_considered().is_some() && self.uwb_tdoa == Some(true)
     }
