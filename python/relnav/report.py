@@ -77,7 +77,7 @@ def format_learned(learned: Mapping[str, Any]) -> str:
         "calibrated": "not estimated: the rig's range_offsets are used",
         "learned": "estimated online (used)",
         "held": "estimated online, but held at their prior (the MAV never moved "
-        "1 m from its start): their uncertainty is in the estimate",
+        "1 m once its position was known to 1 m): their uncertainty is in the estimate",
         "off": "not estimated, and no range_offsets given",
     }.get(mode, mode)
     lines = [f"range biases: {how}"]
