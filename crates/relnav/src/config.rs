@@ -157,9 +157,8 @@ pub struct Noise {
     pub uwb_range: f64,
     /// UWB range, the time-correlated part of the error (multipath, antenna
     /// pattern), m: one first-order Gauss–Markov error per antenna pair,
-    /// held as a consider state (0 = none). A time difference of anchors
-    /// (a, b) carries the error of link b minus that of link a, when the
-    /// pair slots are not learned biases.
+    /// held as a consider state (0 = none); two-way ranges only (a rig of
+    /// time differences takes [`Noise::tdoa_link_correlated`]).
     pub uwb_range_correlated: f64,
     /// Correlation time of [`Noise::uwb_range_correlated`], s.
     pub uwb_range_correlation_time: f64,
@@ -824,7 +823,7 @@ pub static SCHEMA: &[Key] = &[
         noise.uwb_range_correlated,
         NON_NEGATIVE,
         "m",
-        "UWB range, 1σ of its time-correlated part per antenna pair (multipath, antenna pattern), held as Gauss–Markov consider states; a time difference takes the difference of its two links' (unless the pair slots are learned biases); at most 8 pairs; 0 = none"
+        "UWB range, 1σ of its time-correlated part per antenna pair (multipath, antenna pattern), held as Gauss–Markov consider states; two-way ranges only (time differences take `noise.tdoa_link_correlated`); at most 8 pairs; 0 = none"
     ),
     number!(
         noise.uwb_range_correlation_time,
