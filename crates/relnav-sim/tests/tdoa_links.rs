@@ -8,21 +8,23 @@
 mod common;
 
 use common::{room_flight, tdoa_events_with_links, TDOA_SIGMA};
-use relnav::event::Sensor;
+use relnav::event::{Event, Sensor};
 use relnav::fusion::Engine;
 use relnav::metrics::score;
 use relnav::smoother;
+use relnav::Config;
 use relnav_sim::scenarios::SETTLE;
 use relnav_sim::synthetic;
-use relnav_sim::{simulate_trajectory, HarmonicTrajectory};
+use relnav_sim::{simulate_trajectory, HarmonicTrajectory, SimLog};
 
 /// The links' error: σ, m, and correlation time, s.
 const LINKS: (f64, f64) = (0.1, 1.0);
 
-/// (3D RMSE, NEES) of one flight's filter and smoother, with or without
-/// the links modelled.
-fn run(seed: u64, modelled: bool) -> [(f64, f64); 2] {
-    let sim = room_flight(60.0);
+/// A simulated room flight of `seconds` whose differences carry the links'
+/// errors [`LINKS`]: its log, its events in time order, and the estimator's
+/// configuration, with the links modelled or not.
+fn links_flight(seconds: f64, seed: u64, modelled: bool) -> (SimLog, Vec<Event>, Config) {
+    let sim = room_flight(seconds);
     let trajectory = HarmonicTrajectory::from_config(&sim.trajectory);
     let log = simulate_trajectory(&sim, &trajectory, seed);
     let mut events = synthetic::events(&log);
@@ -41,9 +43,17 @@ fn run(seed: u64, modelled: bool) -> [(f64, f64); 2] {
         config.noise.tdoa_link_correlated = LINKS.0;
         config.noise.tdoa_link_correlation_time = LINKS.1;
     }
+    (log, events, config)
+}
+
+/// (3D RMSE, NEES) of one flight's filter and smoother, with or without
+/// the links modelled.
+fn run(seed: u64, modelled: bool) -> [(f64, f64); 2] {
+    let seconds = 60.0;
+    let (log, events, config) = links_flight(seconds, seed, modelled);
     let result = smoother::run(config, events).unwrap();
     [&result.filtered, &result.smoothed].map(|rows| {
-        let scores = score(rows, &log.truth, SETTLE, sim.duration).unwrap();
+        let scores = score(rows, &log.truth, SETTLE, seconds).unwrap();
         let rmse = scores.rmse.iter().map(|v| v * v).sum::<f64>().sqrt();
         (rmse, scores.nees_mean)
     })
@@ -87,24 +97,9 @@ fn correlated_link_errors_are_consider_states_of_the_time_differences() {
 /// since no difference would ever correct a link error they moved.
 #[test]
 fn no_sensor_moves_the_considered_link_errors() {
-    let sim = room_flight(20.0);
-    assert!(sim.sensors.flow && sim.sensors.rangefinder && sim.sensors.baro);
-    let trajectory = HarmonicTrajectory::from_config(&sim.trajectory);
-    let log = simulate_trajectory(&sim, &trajectory, 4);
-    let mut events = synthetic::events(&log);
-    events.extend(tdoa_events_with_links(
-        &sim,
-        &trajectory,
-        false,
-        None,
-        Some(LINKS),
-        4,
-    ));
-    events.sort_by(|a, b| a.order_key().partial_cmp(&b.order_key()).unwrap());
-    let mut config = synthetic::estimator_config(&sim);
-    config.noise.tdoa = TDOA_SIGMA;
-    config.noise.tdoa_link_correlated = LINKS.0;
-    config.noise.tdoa_link_correlation_time = LINKS.1;
+    let sensors = room_flight(20.0).sensors;
+    assert!(sensors.flow && sensors.rangefinder && sensors.baro);
+    let (_, events, config) = links_flight(20.0, 4, true);
     let mut engine = Engine::new(config).unwrap();
     let mut fused_others = 0;
     for event in events {
