@@ -10,11 +10,13 @@ Per log, from the imported logs and the estimates under OUT:
   capture, |r| < 1 m), the median spread, its white part (half the mean
   square of consecutive differences) and the autocorrelation of the
   residual's 0.1 s means at 0.1, 0.5 and 1 s;
-- ground: the residuals after the airborne window (median |r|, the shares
-  beyond 1 m and within 0.1 m), and per pair: the median spread about its
-  own median, its median signed toward the higher anchor for the pairs
-  whose anchors differ in height by more than 1 m, and |median| for the
-  others;
+- ground: the residuals r = measured − true difference after the airborne
+  window (median |r|, the shares beyond 1 m and within 0.1 m), and per
+  pair: the median spread about its own median; for the pairs whose anchors
+  differ in height by more than 1 m, the median of r × sign(z_b − z_a),
+  that is of the difference taken as (distance to the higher anchor −
+  distance to the lower), measured − true (negative: the higher anchor
+  seems nearer); |median r| for the others;
 - baro: the spread of the change of (barometer − height) over 0.5, 1 and
   2 s, divided by the square root of the time (a random walk's density);
 - flow: the least-squares scale of the flow against motion capture's

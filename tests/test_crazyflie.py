@@ -344,8 +344,10 @@ def test_reproduce_util_scores_integrity_and_every_start(
     flow = next(line for line in printed if "flow:" in line)
     scales = flow.split("scale x / y ")[1].split(",")[0].split(" / ")
     assert all(0.7 < float(v) < 1.1 for v in scales), flow
+    # The flow's error varies slowly: its 0.1 s means stay correlated after
+    # 1 s (0.12-0.37 on the UTIL flow logs; white noise would give ~0).
     lagged = flow.split("autocorrelation at 1 s ")[1].split(" / ")
-    assert all(-1.0 <= float(v) <= 1.0 for v in lagged), flow
+    assert all(0.05 < float(v) < 0.6 for v in lagged), flow
 
 
 @needs_data
