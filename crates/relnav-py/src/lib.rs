@@ -45,6 +45,8 @@ fn counters_dict<'py>(
         "monitor_excluded_measurements",
         integrity.monitor_excluded_measurements,
     )?;
+    i.set_item("tdoa_bursts", integrity.tdoa_bursts)?;
+    i.set_item("tdoa_resumed", integrity.tdoa_resumed)?;
     for sensor in Sensor::ALL {
         let c = counters.get(sensor);
         let d = PyDict::new_bound(py);

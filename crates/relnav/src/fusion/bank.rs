@@ -11,6 +11,7 @@ use nalgebra::Vector3;
 #[cfg(not(feature = "std"))]
 use num_traits::Float;
 
+use super::tdoa_fault::BurstTest;
 use super::Engine;
 use crate::event::Event;
 use crate::filter::Ekf;
@@ -65,6 +66,9 @@ pub(super) struct Hypothesis {
     /// Since when its likelihood has been [`PRUNE_LOG_RATIO`] below the best's.
     pub weak_since: Option<f64>,
     pub failed: bool,
+    /// The burst test of its time differences, and whether it coasts
+    /// without them ([`super::tdoa_fault`]).
+    pub burst: BurstTest,
 }
 
 impl Hypothesis {
@@ -79,6 +83,7 @@ impl Hypothesis {
             uwb_gated_history: 0,
             weak_since: None,
             failed: false,
+            burst: BurstTest::default(),
         }
     }
 }
@@ -92,6 +97,13 @@ pub(super) struct Bank {
     pub running_alternative: bool,
     /// The alternative being fused has failed (a restart it asked for).
     pub alternative_failed: bool,
+    /// The bank is a burst's split (a filter fusing the time differences
+    /// and one coasting without them), not an ambiguous start's: the two
+    /// weigh equally and neither is decided against by its likelihood.
+    pub split: bool,
+    /// A burst of time differences may split the filter (a switch for
+    /// tests only).
+    pub splitting: bool,
 }
 
 impl Default for Bank {
@@ -100,7 +112,21 @@ impl Default for Bank {
             alternatives: Vec::with_capacity(MAX_STARTS),
             running_alternative: false,
             alternative_failed: false,
+            split: false,
+            splitting: true,
         }
+    }
+}
+
+/// What weighs the hypotheses: the log-likelihood of everything they saw;
+/// a burst's split ([`Bank::split`]) weighs its two equally (one fused the
+/// time differences, the other only tested them, and what both saw cannot
+/// tell whether the differences are at fault).
+fn evidence(h: &Hypothesis, split: bool) -> f64 {
+    if split {
+        0.0
+    } else {
+        h.ekf.log_likelihood
     }
 }
 
@@ -160,14 +186,21 @@ impl Engine {
     /// and those that have converged onto a more likely one.
     pub(super) fn review_bank(&mut self) {
         let t = self.primary.t_state;
+        let split = self.bank.split;
+        let primary_evidence = evidence(&self.primary, split);
         let primary = &self.primary.ekf;
         let bank = &mut self.bank.alternatives;
         let best = bank
             .iter()
-            .map(|h| h.ekf.log_likelihood)
-            .fold(primary.log_likelihood, f64::max);
+            .map(|h| evidence(h, split))
+            .fold(primary_evidence, f64::max);
         let decided = |weak_since: &mut Option<f64>, ll: f64| {
-            if best - ll > PRUNE_LOG_RATIO {
+            if split {
+                // Nothing both of a split's hypotheses saw can tell that the
+                // differences are at fault: the split ends only when the
+                // coasting one's differences are consistent again.
+                false
+            } else if best - ll > PRUNE_LOG_RATIO {
                 let since = *weak_since.get_or_insert(t);
                 t - since >= PRUNE_HOLD
             } else {
@@ -176,12 +209,23 @@ impl Engine {
             }
         };
         for h in bank.iter_mut() {
-            h.failed = decided(&mut h.weak_since, h.ekf.log_likelihood);
+            let e = evidence(h, split);
+            h.failed = decided(&mut h.weak_since, e);
+        }
+        // A coasting hypothesis whose time differences are consistent
+        // again ends the split: they no longer dispute the filter that kept
+        // fusing them.
+        for h in bank.iter_mut() {
+            if h.burst.suspended && h.burst.consistent {
+                h.failed = true;
+            }
         }
         // One place, two filters: keep the more likely.
         for a in 0..bank.len() {
             let near_primary = (bank[a].ekf.x.p_tb_w - primary.x.p_tb_w).norm() < MERGE_DISTANCE;
-            if near_primary && bank[a].ekf.log_likelihood <= primary.log_likelihood {
+            // A split ends where its two agree: the filter that kept
+            // fusing stays.
+            if near_primary && (split || bank[a].ekf.log_likelihood <= primary.log_likelihood) {
                 bank[a].failed = true;
             }
             for b in 0..bank.len() {
@@ -199,11 +243,12 @@ impl Engine {
         bank.retain(|h| !h.failed);
         let pruned = before - bank.len();
         let mut weak_since = self.primary.weak_since;
-        let primary_decided = decided(&mut weak_since, primary.log_likelihood);
-        let primary_merged = bank.iter().any(|h| {
-            (h.ekf.x.p_tb_w - primary.x.p_tb_w).norm() < MERGE_DISTANCE
-                && h.ekf.log_likelihood > primary.log_likelihood
-        });
+        let primary_decided = decided(&mut weak_since, primary_evidence);
+        let primary_merged = !split
+            && bank.iter().any(|h| {
+                (h.ekf.x.p_tb_w - primary.x.p_tb_w).norm() < MERGE_DISTANCE
+                    && h.ekf.log_likelihood > primary.log_likelihood
+            });
         self.integrity.hypotheses_pruned += pruned as u64;
         if pruned != 0 {
             self.new_segment();
@@ -218,19 +263,22 @@ impl Engine {
     /// and covariance (moment matching), the weights normalised from the
     /// hypotheses' likelihoods; the error states measured from the primary.
     pub(super) fn mixture(&self) -> Ekf {
+        let split = self.bank.split;
         let primary = &self.primary.ekf;
         let bank = &self.bank.alternatives;
-        let best = bank
-            .iter()
-            .map(|h| h.ekf.log_likelihood)
-            .fold(primary.log_likelihood, f64::max);
-        let members = core::iter::once(primary).chain(bank.iter().map(|h| &h.ekf));
+        let hypotheses = core::iter::once(&self.primary).chain(bank.iter());
+        let best = hypotheses
+            .clone()
+            .map(|h| evidence(h, split))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let members = hypotheses.clone().map(|h| &h.ekf);
         let mut weights = [0.0f64; MAX_STARTS + 1];
         let mut deltas = [ErrVec::zeros(); MAX_STARTS + 1];
         let mut total = 0.0;
         let mut dim = 0;
-        for (k, ekf) in members.clone().enumerate().take(MAX_STARTS + 1) {
-            weights[k] = (ekf.log_likelihood - best).exp();
+        for (k, h) in hypotheses.enumerate().take(MAX_STARTS + 1) {
+            let ekf = &h.ekf;
+            weights[k] = (evidence(h, split) - best).exp();
             total += weights[k];
             deltas[k] = crate::smoother::difference(&ekf.x, &primary.x);
             dim = dim.max(ekf.active_dim);

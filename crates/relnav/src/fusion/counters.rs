@@ -57,4 +57,11 @@ pub struct IntegrityCounters {
     /// Measurements skipped because their pair was excluded (also counted
     /// as their sensor's `skipped`).
     pub monitor_excluded_measurements: u64,
+    /// Bursts of time differences far outside their model that split the
+    /// filter: one hypothesis kept fusing them, one coasted without them.
+    pub tdoa_bursts: u64,
+    /// Coasting filters left alone (the one fusing the time differences
+    /// failed) whose differences became consistent again and were fused
+    /// from then on.
+    pub tdoa_resumed: u64,
 }

@@ -40,6 +40,7 @@ mod rangefinder;
 pub mod reorder;
 mod start;
 mod tdoa;
+mod tdoa_fault;
 
 use nalgebra::{UnitQuaternion, Vector3};
 

@@ -141,6 +141,12 @@ impl Engine {
     /// over (an alternative being fused that fails so is dropped itself,
     /// see [`Engine::restart`]).
     pub(super) fn count_for_restart(&mut self, outcome: Outcome) {
+        if self.bank.split && !self.bank.alternatives.is_empty() {
+            // A burst's split: differences that keep failing the gate are
+            // the burst the coasting hypothesis is there for, not a lost
+            // filter.
+            return;
+        }
         if matches!(outcome, Outcome::Fused(_) | Outcome::Gated(_)) {
             let gated = matches!(outcome, Outcome::Gated(_));
             let history = &mut self.primary.uwb_gated_history;

@@ -62,6 +62,7 @@ impl Engine {
         let carried = self.carried.clone();
         let (blocks, carried_offsets) = (self.primary.blocks, self.primary.carried_offsets);
         self.bank.alternatives.clear();
+        self.bank.split = false;
         for alternative in starts.iter().skip(1).take(MAX_STARTS - 1) {
             if !alternative.is_acceptable() {
                 continue;
@@ -129,6 +130,7 @@ impl Engine {
         h.t_state = t;
         h.uwb_gated_history = 0;
         h.weak_since = None;
+        h.burst = Default::default();
         self.initialized = true;
         self.noise.started(t);
         self.monitor.reset();

@@ -71,19 +71,25 @@ impl Engine {
                 h.bias_hold_from = Some(h.ekf.x.p_tb_w);
             }
         }
-        let outcome = match tdoa::innovation(&self.primary.ekf.x, &geometry, diff) {
-            Some((nu, h)) => {
-                let sigma = self.config.noise.tdoa;
-                let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
-                let gate = self.gates.get(Sensor::Tdoa, 1);
-                let f = &self.config.filter;
-                let loss = super::robust_loss(f.tdoa_robust, f.tdoa_robust_threshold);
-                let held = self.held_biases();
-                let extra = SMatrix::zeros();
-                self.adapted_update_with(Sensor::Tdoa, &nu, &h, &r, &extra, gate, loss, held)
-            }
-            None => Outcome::Invalid,
+        let Some((nu, h)) = tdoa::innovation(&self.primary.ekf.x, &geometry, diff) else {
+            return Outcome::Invalid;
         };
+        let sigma = self.config.noise.tdoa;
+        let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
+        if self.tdoa_suspended() {
+            // Coasting: the difference is tested against the state, not fused.
+            let s = (h * self.primary.ekf.p_ht(&h))[(0, 0)] + r[(0, 0)];
+            self.tdoa_burst_test(nu[0] * nu[0] / s, &crate::state::ErrVec::zeros());
+            return Outcome::Skipped;
+        }
+        let gate = self.gates.get(Sensor::Tdoa, 1);
+        let f = &self.config.filter;
+        let loss = super::robust_loss(f.tdoa_robust, f.tdoa_robust_threshold);
+        let held = self.held_biases();
+        let extra = SMatrix::zeros();
+        let before = self.primary.ekf.x.clone();
+        let outcome = self.adapted_update_with(Sensor::Tdoa, &nu, &h, &r, &extra, gate, loss, held);
+        self.tdoa_updated(outcome, &before);
         self.count_for_restart(outcome);
         outcome
     }
