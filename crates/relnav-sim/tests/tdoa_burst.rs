@@ -1,9 +1,11 @@
 //! A burst of time differences far outside their model, as a Crazyflie
 //! sees on landing beside anchors on the floor: the differences with a
-//! floor anchor jump by the ceiling echo's extra path, all at once, and
+//! floor anchor grow by the ceiling echo's extra path, all together, and
 //! agree with each other on a wrong place. A lone filter follows them there
 //! with a σ of centimetres; the split (one hypothesis fusing them, one
-//! coasting without them) keeps the truth inside the output's ellipsoid.
+//! coasting without them) keeps the truth inside the output's ellipsoid on
+//! many more of the rows, though not on all: a jump that grows over 2 s has
+//! pulled the filter part of the way before the burst is seen.
 
 mod common;
 
@@ -108,7 +110,7 @@ fn run(seed: u64, split: bool) -> (f64, f64, IntegrityCounters) {
 }
 
 #[test]
-fn a_burst_of_jumped_differences_splits_the_filter_and_the_output_covers_the_truth() {
+fn a_burst_of_jumped_differences_splits_the_filter_and_far_fewer_rows_are_confidently_wrong() {
     for seed in [1, 2, 3] {
         let (lone, lone_worst, _) = run(seed, false);
         let (split, worst, integrity) = run(seed, true);

@@ -24,8 +24,8 @@ pub const BURST_WINDOW: usize = 32;
 /// The window's statistic: its [`BURST_RANK`]-th smallest normalised
 /// innovation squared (0-based), about the 75th percentile, so that 7
 /// outliers of 32 (the heavy tails, which the robust loss takes) make no
-/// burst, and the jumped differences of a few links (a third of them, on
-/// the UTIL landings) do.
+/// burst, and the jumped differences of a few links (a third to all of
+/// them on the UTIL landings) do.
 pub const BURST_RANK: usize = 24;
 /// The statistic's limit for a burst. Were the window's 32 innovations
 /// independent, 8 or more of them would exceed 4.48 with probability 10⁻⁵
