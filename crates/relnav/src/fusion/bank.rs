@@ -118,18 +118,6 @@ impl Default for Bank {
     }
 }
 
-/// What weighs the hypotheses: the log-likelihood of everything they saw;
-/// a burst's split ([`Bank::split`]) weighs its two equally (one fused the
-/// time differences, the other only tested them, and what both saw cannot
-/// tell whether the differences are at fault).
-fn evidence(h: &Hypothesis, split: bool) -> f64 {
-    if split {
-        0.0
-    } else {
-        h.ekf.log_likelihood
-    }
-}
-
 impl Engine {
     /// Fuses `event` into every alternative of the bank with the primary's
     /// code: each is swapped in, the event dispatched, and swapped out,
@@ -187,13 +175,12 @@ impl Engine {
     pub(super) fn review_bank(&mut self) {
         let t = self.primary.t_state;
         let split = self.bank.split;
-        let primary_evidence = evidence(&self.primary, split);
         let primary = &self.primary.ekf;
         let bank = &mut self.bank.alternatives;
         let best = bank
             .iter()
-            .map(|h| evidence(h, split))
-            .fold(primary_evidence, f64::max);
+            .map(|h| h.ekf.log_likelihood)
+            .fold(primary.log_likelihood, f64::max);
         let decided = |weak_since: &mut Option<f64>, ll: f64| {
             if split {
                 // Nothing both of a split's hypotheses saw can tell that the
@@ -209,8 +196,7 @@ impl Engine {
             }
         };
         for h in bank.iter_mut() {
-            let e = evidence(h, split);
-            h.failed = decided(&mut h.weak_since, e);
+            h.failed = decided(&mut h.weak_since, h.ekf.log_likelihood);
         }
         // A coasting hypothesis whose time differences are consistent
         // again ends the split: they no longer dispute the filter that kept
@@ -243,7 +229,7 @@ impl Engine {
         bank.retain(|h| !h.failed);
         let pruned = before - bank.len();
         let mut weak_since = self.primary.weak_since;
-        let primary_decided = decided(&mut weak_since, primary_evidence);
+        let primary_decided = decided(&mut weak_since, primary.log_likelihood);
         let primary_merged = !split
             && bank.iter().any(|h| {
                 (h.ekf.x.p_tb_w - primary.x.p_tb_w).norm() < MERGE_DISTANCE
@@ -263,22 +249,26 @@ impl Engine {
     /// and covariance (moment matching), the weights normalised from the
     /// hypotheses' likelihoods; the error states measured from the primary.
     pub(super) fn mixture(&self) -> Ekf {
-        let split = self.bank.split;
         let primary = &self.primary.ekf;
         let bank = &self.bank.alternatives;
-        let hypotheses = core::iter::once(&self.primary).chain(bank.iter());
-        let best = hypotheses
-            .clone()
-            .map(|h| evidence(h, split))
-            .fold(f64::NEG_INFINITY, f64::max);
-        let members = hypotheses.clone().map(|h| &h.ekf);
+        let best = bank
+            .iter()
+            .map(|h| h.ekf.log_likelihood)
+            .fold(primary.log_likelihood, f64::max);
+        let members = core::iter::once(primary).chain(bank.iter().map(|h| &h.ekf));
         let mut weights = [0.0f64; MAX_STARTS + 1];
         let mut deltas = [ErrVec::zeros(); MAX_STARTS + 1];
         let mut total = 0.0;
         let mut dim = 0;
-        for (k, h) in hypotheses.enumerate().take(MAX_STARTS + 1) {
-            let ekf = &h.ekf;
-            weights[k] = (evidence(h, split) - best).exp();
+        for (k, ekf) in members.clone().enumerate().take(MAX_STARTS + 1) {
+            // A burst's split weighs its two equally: one fused the time
+            // differences, the other only tested them, and what both saw
+            // cannot tell whether the differences are at fault.
+            weights[k] = if self.bank.split {
+                1.0
+            } else {
+                (ekf.log_likelihood - best).exp()
+            };
             total += weights[k];
             deltas[k] = crate::smoother::difference(&ekf.x, &primary.x);
             dim = dim.max(ekf.active_dim);
