@@ -23,7 +23,9 @@ Per log, from the imported logs and the estimates under OUT:
   (body velocity / height), per axis, the spread of the residual (flow −
   motion capture's) and the autocorrelation of its 0.1 s means at 1 s;
 - imu: the largest per-axis spread of the specific force over 0.5 s
-  windows, median over the windows on the ground and in the air;
+  windows, median over the windows on the ground and in the air, and the
+  median of the windows' mean specific force in body x in the air (the
+  offset the motors' vibration gives it; a level vehicle reads 0);
 - touchdown: the filter's largest error in the 1.5 s after the airborne
   window and its σ_z there; the smoother's largest error in the last second
   of the window.
@@ -195,20 +197,24 @@ def flow_facts(log) -> str:
 
 def imu_facts(log, window: tuple[float, float] | None) -> str:
     imu = log.streams["imu"]
-    spreads, in_air = [], []
+    spreads, in_air, means_x = [], [], []
     for start in np.arange(imu[0, 0], imu[-1, 0] - 0.5, 0.5):
         rows = imu[(imu[:, 0] >= start) & (imu[:, 0] < start + 0.5)]
         if len(rows) < 50:
             continue
         spreads.append(rows[:, 4:7].std(axis=0).max())
+        means_x.append(rows[:, 4].mean())
         in_air.append(window is not None and window[0] <= start <= window[1])
-    spreads, in_air = np.array(spreads), np.array(in_air)
+    spreads, in_air, means_x = np.array(spreads), np.array(in_air), np.array(means_x)
     parts = [
         f"{label} {np.median(spreads[mask]):.2f}"
         for label, mask in (("ground", ~in_air), ("air", in_air))
         if mask.any()
     ]
-    return "imu: specific-force spread over 0.5 s (m/s^2), median " + ", ".join(parts)
+    line = "imu: specific-force spread over 0.5 s (m/s^2), median " + ", ".join(parts)
+    if in_air.any():
+        line += f"; body-x specific force in the air, median {np.median(means_x[in_air]):+.2f}"
+    return line
 
 
 def touchdown_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:

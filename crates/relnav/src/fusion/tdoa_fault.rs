@@ -32,7 +32,8 @@ pub const BURST_RANK: usize = 24;
 /// under the model (`tests::limits_have_their_false_alarms`). They are not:
 /// a link's error is correlated over about a second and every difference
 /// shares its links with the next, so a window holds fewer independent
-/// samples, and on the simulated flights of `tests/tdoa_burst.rs`, whose
+/// samples, and on the simulated flights of `tests/tdoa_burst.rs` (`cargo test
+/// -p relnav-sim --test tdoa_burst -- --nocapture` prints them), whose
 /// model is right, the model's own differences make 0, 1 and 4 bursts in
 /// 40 s (splits that change neither the RMSE nor the NEES there).
 pub const BURST_LIMIT: f64 = 4.48;
