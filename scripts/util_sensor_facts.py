@@ -25,7 +25,15 @@ Per log, from the imported logs and the estimates under OUT:
 - imu: the largest per-axis spread of the specific force over 0.5 s
   windows, median over the windows on the ground and in the air, and the
   median of the windows' mean specific force in body x in the air (the
-  offset the motors' vibration gives it; a level vehicle reads 0);
+  offset the motors' vibration gives it; a level vehicle reads 0); in the
+  air (2 s inside the window), the accelerometer's slow error in body x
+  and y against motion capture: over 0.5 s windows, the velocity change
+  the readings integrate to with motion capture's attitude less motion
+  capture's, after one constant offset fitted to the flight, as the
+  density of a white noise that spreads as much (RMS over the windows, x
+  and y), and the same of what the engine measures online from the
+  readings alone (`noise.accel_measured`: the same windows, about the
+  readings' 2-s mean);
 - touchdown: the filter's largest error in the 1.5 s after the airborne
   window and its σ_z there; the smoother's largest error in the last second
   of the window.
@@ -214,7 +222,69 @@ def imu_facts(log, window: tuple[float, float] | None) -> str:
     line = "imu: specific-force spread over 0.5 s (m/s^2), median " + ", ".join(parts)
     if in_air.any():
         line += f"; body-x specific force in the air, median {np.median(means_x[in_air]):+.2f}"
+    if window is not None:
+        truth_density, online_density = _slow_accel_noise(log, window)
+        line += (
+            f"; slow noise in body x/y (m/s^2/sqrt(Hz)): against motion capture "
+            f"{truth_density:.2f}, measured online {online_density:.2f}"
+        )
     return line
+
+
+SLOW_WINDOW = 0.5
+"""Window of the slow accelerometer noise, s (the engine's)."""
+SLOW_MEAN_TIME = 2.0
+"""Time constant of the mean the online measure is taken about, s (the engine's)."""
+
+
+def _rotation_wb(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = (q / np.linalg.norm(q, axis=1)[:, None]).T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def _slow_accel_noise(log, window: tuple[float, float]) -> tuple[float, float]:
+    """In the air: the accelerometer's slow error in body x and y against
+    motion capture, and as the engine measures it online, both as white
+    densities (m/s^2/sqrt(Hz))."""
+    imu, truth = log.streams["imu"], log.truth
+    rows = imu[(imu[:, 0] > window[0] + 2.0) & (imu[:, 0] < window[1] - 2.0)]
+    t, accel_b = rows[:, 0], rows[:, 4:7]
+    dt = np.gradient(t)
+    q = np.stack([np.interp(t, truth[:, 0], truth[:, 7 + k]) for k in range(4)], axis=1)
+    r_wb = _rotation_wb(q)
+    v_true = np.stack([np.interp(t, truth[:, 0], truth[:, 4 + k]) for k in range(3)], axis=1)
+    block = ((t - t[0]) // SLOW_WINDOW).astype(int)
+    blocks = range(block.max())
+    r_mean = np.array([r_wb[block == b].mean(0) for b in blocks])
+    offset_b = np.zeros(3)
+    for _ in range(3):
+        a_w = np.einsum("kij,kj->ki", r_wb, accel_b - offset_b) - [0.0, 0.0, 9.81]
+        error = np.array(
+            [
+                (a_w[block == b] * dt[block == b, None]).sum(0)
+                - (v_true[block == b][-1] - v_true[block == b][0])
+                for b in blocks
+            ]
+        )
+        offset_b += np.mean(np.einsum("kji,kj->ki", r_mean, error / SLOW_WINDOW), axis=0)
+    error_b = np.einsum("kji,kj->ki", r_mean, error)[:, :2]
+    truth_density = float(np.sqrt(np.mean(error_b**2) / SLOW_WINDOW))
+    mean = accel_b[0, :2].copy()
+    deviation = np.empty((len(t), 2))
+    for k in range(len(t)):
+        deviation[k] = accel_b[k, :2] - mean
+        mean += deviation[k] * (1.0 - np.exp(-dt[k] / SLOW_MEAN_TIME))
+    change = np.array([(deviation[block == b] * dt[block == b, None]).sum(0) for b in blocks])
+    scale = SLOW_WINDOW * (1.0 - SLOW_WINDOW / (2.0 * SLOW_MEAN_TIME))
+    online_density = float(np.sqrt(np.mean(change**2) / scale))
+    return truth_density, online_density
 
 
 def touchdown_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:

@@ -178,6 +178,11 @@ pub struct Noise {
     pub gyro: f64,
     /// Accelerometer white noise, m/s²/√Hz.
     pub accel: f64,
+    /// Measure the accelerometer's slow noise in body x and y online and
+    /// use it where it exceeds [`Noise::accel`]: on a multirotor the
+    /// specific force there is rotor drag alone, so what else the readings
+    /// do at low frequency is their own error (docs/models.md).
+    pub accel_measured: bool,
     /// Gyro bias random walk, rad/s²/√Hz.
     pub gyro_bias_rw: f64,
     /// Accelerometer bias random walk, m/s³/√Hz.
@@ -227,6 +232,7 @@ impl Default for Noise {
             attitude_yaw: 0.05,
             gyro: 0.005,
             accel: 0.05,
+            accel_measured: false,
             gyro_bias_rw: 1.0e-4,
             accel_bias_rw: 1.0e-3,
             target_accel: 0.1,
@@ -853,6 +859,10 @@ pub static SCHEMA: &[Key] = &[
         POSITIVE,
         "m/s²/√Hz",
         "accelerometer white noise"
+    ),
+    flag!(
+        noise.accel_measured,
+        "measure the accelerometer's noise below 1 Hz in body x and y online (its velocity change over 0.5 s about its 2-s mean) and use it where it exceeds `noise.accel`: on a multirotor the specific force there is rotor drag alone, so the rest is the accelerometer's own error (vibration moves its offset)"
     ),
     number!(
         noise.gyro_bias_rw,

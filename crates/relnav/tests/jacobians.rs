@@ -420,6 +420,7 @@ fn boxminus(x: &NominalState, y: &NominalState) -> ErrVec {
 const NO_IMU_NOISE: imu::ImuNoise = imu::ImuNoise {
     gyro: 0.0,
     accel: 0.0,
+    accel_xy_measured: [0.0; 2],
     gyro_bias_rw: 0.0,
     accel_bias_rw: 0.0,
     target_accel: 0.0,
@@ -468,6 +469,64 @@ fn imu_covariance_propagation_is_the_dense_f_p_ft() {
                 (ekf.p - expected).abs().max()
             );
             assert_eq!(ekf.p, ekf.p.transpose(), "exactly symmetric");
+        }
+    }
+}
+
+#[test]
+fn measured_accelerometer_noise_enters_the_velocity_in_the_world_frame() {
+    // Noise measured on body x (none on body y) with the vehicle yawed by
+    // +90°: body x is world y, so world y's velocity variance takes it and
+    // world x's only the white noise; pitched by 90° and then yawed by 90°
+    // body x points down and world z takes it (the rotation transposed
+    // would give it to world y). An axis measured below the white noise
+    // adds nothing.
+    let (white, measured, dt) = (0.05, 0.5, 0.01);
+    let noise = imu::ImuNoise {
+        accel: white,
+        accel_xy_measured: [measured, 0.01],
+        ..NO_IMU_NOISE
+    };
+    for (q_wb, axis) in [
+        (UnitQuaternion::identity(), 0),
+        (
+            UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            1,
+        ),
+        (
+            UnitQuaternion::from_euler_angles(
+                0.0,
+                std::f64::consts::FRAC_PI_2,
+                std::f64::consts::FRAC_PI_2,
+            ),
+            2,
+        ),
+    ] {
+        let x = NominalState {
+            q_wb,
+            ..NominalState::default()
+        };
+        let mut ekf = relnav::filter::Ekf::new(x, relnav::state::ErrCov::zeros());
+        let accel_b = q_wb.inverse() * Vector3::new(0.0, 0.0, 9.81);
+        imu::propagate(
+            &mut ekf,
+            &Vector3::zeros(),
+            &accel_b,
+            dt,
+            &noise,
+            &imu::RandomWalks::default(),
+        );
+        for k in 0..3 {
+            let expected = if k == axis {
+                measured * measured
+            } else {
+                white * white
+            } * dt;
+            let got = ekf.p[(idx::VEL + k, idx::VEL + k)];
+            assert!(
+                (got - expected).abs() < 1e-12,
+                "axis {axis}: P_v[{k}] = {got:e}, expected {expected:e}"
+            );
         }
     }
 }

@@ -10,6 +10,16 @@ noise:
   # m/s^3/sqrt(Hz). In flight the accelerometer's offset follows the
   # motors' vibration (rectification), so it moves with the throttle.
   accel_bias_rw: 0.05
+  # The accelerometer's slow noise in body x and y is measured in flight
+  # from its own readings (a multirotor's specific force there is rotor
+  # drag alone). Against motion capture it is a white noise of
+  # 0.06-0.08 m/s^2/sqrt(Hz) on six UTIL flights and 0.45-0.46 on
+  # 0425-traj2 and 0425-traj16, whose motors shake the accelerometer most
+  # (their body-x offset in the air is -2.31 and -1.31 m/s^2, where a level
+  # vehicle reads 0); measured online 0.11-0.39 and 0.51-0.53, at or above
+  # it on every flight (scripts/util_sensor_facts.py, its imu lines). The
+  # engine's white 0.05 holds for the first kind, not the second.
+  accel_measured: true
   # m/sqrt(s). In flight the barometer's error against motion capture
   # wanders like a random walk: its change over 0.5-2 s has a spread of
   # 0.5-1.8 m per sqrt(s) on the UTIL logs with a barometer (0.3 on the

@@ -54,7 +54,8 @@ log's own clock (µs × 1e-6), the clock of the manifest's windows:
   frame is the world frame, ``w = t``, origin on the floor), the tag as
   the one requester (``tag_b``), over the platform's sensor settings
   (``relnav/data/crazyflie.yaml``: flow-deck noise, the accelerometer's
-  in-flight offsets; the same for every log). With a manifest the log is
+  in-flight offsets and its noise measured online, the barometer's walk,
+  the TDoA links' errors; the same for every log). With a manifest the log is
   found by its file name and gets its anchor set; with an anchors file,
   ``anchors_w`` and an optional ``tag_b`` are read from it.
 

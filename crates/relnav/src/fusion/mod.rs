@@ -119,11 +119,13 @@ fn is_finite3(v: &Vector3<f64>) -> bool {
 }
 
 /// The latest readings every hypothesis shares: the IMU sample held for
-/// the prediction, the target's attitude, and the rangefinder,
-/// magnetometer and AHRS readings a start uses.
+/// the prediction and the accelerometer's noise measured from the samples,
+/// the target's attitude, and the rangefinder, magnetometer and AHRS
+/// readings a start uses.
 #[derive(Clone, Copy, Debug, Default)]
 struct Inputs {
     last_imu: Option<(f64, Vector3<f64>, Vector3<f64>)>,
+    accel_noise: predict::AccelNoise,
     target: TargetAttitude,
     rangefinder: Option<(f64, f64)>,
     mag: Option<(f64, Vector3<f64>)>,

@@ -2,7 +2,7 @@
 //! and integrated up to the next event), the kinematic model over IMU gaps
 //! or as the motion model, and the smoother's record of each prediction.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector2, Vector3};
 
 #[cfg(not(feature = "std"))]
 use num_traits::Float;
@@ -20,6 +20,92 @@ const MAX_GYRO_RATE: f64 = 100.0;
 const MAX_SPECIFIC_FORCE: f64 = 1000.0;
 /// The IMU is not held longer than this over a gap; the prediction waits, s.
 const IMU_HOLD_LIMIT: f64 = 0.1;
+
+/// The accelerometer's integrated readings are kept this far apart, s.
+const ACCEL_STEP: f64 = 0.05;
+/// Steps in the window whose velocity change measures the noise: 0.5 s.
+const ACCEL_SLOTS: usize = 10;
+/// Time constant of the readings' mean, about which the window's velocity
+/// change is taken (slower than this is the bias state's), s.
+const ACCEL_MEAN_TIME: f64 = 2.0;
+/// Time constant of the average of the windows' squared velocity changes, s.
+const ACCEL_NOISE_TIME: f64 = 1.0;
+
+/// The accelerometer's noise below about 1 Hz in body x and y, measured
+/// from its own readings: on a multirotor the specific force there is
+/// rotor drag alone (a fraction of a m/s², changing with the airspeed), so
+/// the velocity change the readings integrate to over [`ACCEL_SLOTS`] ×
+/// [`ACCEL_STEP`] about their [`ACCEL_MEAN_TIME`] mean is their own error
+/// (with the drag's change, which only makes it larger). Its square over
+/// the window's length, averaged over [`ACCEL_NOISE_TIME`], is the squared
+/// density of a white noise that grows the velocity's variance as fast (a
+/// white noise measures its own).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct AccelNoise {
+    /// The latest reading's time, s.
+    t: Option<f64>,
+    /// The readings' mean, m/s².
+    mean_b: Vector2<f64>,
+    /// The readings less their mean, integrated since the first, m/s.
+    dv_b: Vector2<f64>,
+    /// `(t, dv_b)` every [`ACCEL_STEP`], oldest at `head` once full.
+    ring: [(f64, Vector2<f64>); ACCEL_SLOTS],
+    filled: usize,
+    head: usize,
+    /// The squared density, (m/s²)²/Hz per axis.
+    q_b: Vector2<f64>,
+}
+
+impl AccelNoise {
+    fn add(&mut self, t: f64, accel_b: &Vector3<f64>) {
+        let accel_xy = Vector2::new(accel_b.x, accel_b.y);
+        let t_last = match self.t {
+            // A gap or a step back: the window starts again (the density
+            // measured so far stays).
+            Some(t_last) if t >= t_last && t - t_last <= IMU_HOLD_LIMIT => t_last,
+            _ => {
+                *self = Self {
+                    t: Some(t),
+                    mean_b: accel_xy,
+                    q_b: self.q_b,
+                    ..Self::default()
+                };
+                self.ring[0] = (t, Vector2::zeros());
+                self.filled = 1;
+                return;
+            }
+        };
+        let dt = t - t_last;
+        self.t = Some(t);
+        self.dv_b += (accel_xy - self.mean_b) * dt;
+        self.mean_b += (accel_xy - self.mean_b) * (1.0 - (-dt / ACCEL_MEAN_TIME).exp());
+        let newest = (self.head + self.filled - 1) % ACCEL_SLOTS;
+        if t - self.ring[newest].0 < ACCEL_STEP {
+            return;
+        }
+        if self.filled == ACCEL_SLOTS {
+            let (t_old, dv_old) = self.ring[self.head];
+            let change = self.dv_b - dv_old;
+            // The mean follows the window's own readings a little: a white
+            // noise's change over T about it has the variance q T (1 − T/2τ).
+            let span = t - t_old;
+            let sample =
+                change.component_mul(&change) / (span * (1.0 - span / (2.0 * ACCEL_MEAN_TIME)));
+            let w = 1.0 - (-ACCEL_STEP / ACCEL_NOISE_TIME).exp();
+            self.q_b += (sample - self.q_b) * w;
+            self.ring[self.head] = (t, self.dv_b);
+            self.head = (self.head + 1) % ACCEL_SLOTS;
+        } else {
+            self.ring[(self.head + self.filled) % ACCEL_SLOTS] = (t, self.dv_b);
+            self.filled += 1;
+        }
+    }
+
+    /// The measured density in body x and y, m/s²/√Hz (0 before a window).
+    pub(super) fn density_b(&self) -> [f64; 2] {
+        [self.q_b.x.sqrt(), self.q_b.y.sqrt()]
+    }
+}
 
 /// What the smoother needs of the predictions (kept only when asked for).
 #[derive(Clone, Debug)]
@@ -65,6 +151,9 @@ impl Engine {
         }
         self.predict_to(t);
         self.inputs.last_imu = Some((t, gyro_b, accel_b));
+        if self.config.noise.accel_measured {
+            self.inputs.accel_noise.add(t, &accel_b);
+        }
         Outcome::Fused(0.0)
     }
 
@@ -140,6 +229,7 @@ impl Engine {
                 let imu_noise = ImuNoise {
                     gyro: n.gyro,
                     accel: n.accel,
+                    accel_xy_measured: self.inputs.accel_noise.density_b(),
                     gyro_bias_rw: n.gyro_bias_rw,
                     accel_bias_rw: n.accel_bias_rw,
                     target_accel: n.target_accel,
@@ -181,5 +271,94 @@ impl Engine {
             f.add(idx::POS, idx::VEL, Matrix3::identity() * dt);
             f.apply_left(&mut self.record.transition, ERR_DIM);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    const RATE: f64 = 1000.0;
+
+    /// Feeds `AccelNoise` from `t0` for `seconds` at [`RATE`] with
+    /// `accel_b(t)`, and the mean of its squared density over the last
+    /// `mean_over` seconds.
+    fn run(
+        noise: &mut AccelNoise,
+        t0: f64,
+        seconds: f64,
+        mean_over: f64,
+        mut accel_b: impl FnMut(f64) -> Vector3<f64>,
+    ) -> Vector2<f64> {
+        let n = (seconds * RATE) as usize;
+        let mut sum = Vector2::zeros();
+        let mut count = 0.0;
+        for k in 0..n {
+            let t = t0 + k as f64 / RATE;
+            noise.add(t, &accel_b(t));
+            if t >= t0 + seconds - mean_over {
+                let d = noise.density_b();
+                sum += Vector2::new(d[0] * d[0], d[1] * d[1]);
+                count += 1.0;
+            }
+        }
+        sum / count
+    }
+
+    #[test]
+    fn white_readings_measure_their_density() {
+        // Densities 0.1 and 0.4 m/s²/√Hz on body x and y, about offsets of
+        // 1 and −2 m/s² (the mean, which the measure leaves out): measured
+        // within 10% in the mean over 200 s.
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let (x, y) = (
+            Normal::new(1.0, 0.1 * RATE.sqrt()).unwrap(),
+            Normal::new(-2.0, 0.4 * RATE.sqrt()).unwrap(),
+        );
+        let mut noise = AccelNoise::default();
+        let q = run(&mut noise, 0.0, 210.0, 200.0, |_| {
+            Vector3::new(x.sample(&mut rng), y.sample(&mut rng), 9.81)
+        });
+        for (got, want) in [(q.x.sqrt(), 0.1), (q.y.sqrt(), 0.4)] {
+            assert!((got / want - 1.0).abs() < 0.1, "{got} against {want}");
+        }
+    }
+
+    #[test]
+    fn an_offset_that_goes_is_noise_until_the_mean_follows() {
+        // An offset of −2.4 m/s² in body x that vanishes at once (motors
+        // stopping): within 1 s the measured density is the velocity the
+        // stale offset integrates to over the window (about 1 m/s over
+        // 0.5 s: ~1.4 m/s²/√Hz), body y stays quiet, and once the mean has
+        // followed it falls back.
+        let mut noise = AccelNoise::default();
+        run(&mut noise, 0.0, 10.0, 0.1, |_| {
+            Vector3::new(-2.4, 0.0, 9.81)
+        });
+        let quiet = noise.density_b();
+        assert!(quiet[0] < 1e-9 && quiet[1] < 1e-9, "{quiet:?}");
+        run(&mut noise, 10.0, 1.0, 0.0, |_| Vector3::new(0.0, 0.0, 9.81));
+        let after = noise.density_b();
+        assert!(after[0] > 0.8 && after[1] < 1e-9, "{after:?}");
+        run(&mut noise, 11.0, 15.0, 0.0, |_| {
+            Vector3::new(0.0, 0.0, 9.81)
+        });
+        assert!(noise.density_b()[0] < 0.05, "{:?}", noise.density_b());
+    }
+
+    #[test]
+    fn a_gap_starts_the_window_again_and_keeps_the_density() {
+        let mut noise = AccelNoise::default();
+        run(&mut noise, 0.0, 10.0, 0.1, |t| {
+            Vector3::new(if t < 5.0 { -2.0 } else { 0.0 }, 0.0, 9.81)
+        });
+        let before = noise.density_b();
+        assert!(before[0] > 0.1);
+        // Readings again after 1 s without any: no window spans the gap.
+        noise.add(11.0, &Vector3::new(5.0, 0.0, 9.81));
+        assert_eq!(noise.density_b(), before);
+        assert_eq!(noise.filled, 1);
     }
 }

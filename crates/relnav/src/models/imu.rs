@@ -28,6 +28,9 @@ pub struct ImuNoise {
     pub gyro: f64,
     /// Accelerometer white noise, m/s²/√Hz.
     pub accel: f64,
+    /// Accelerometer noise measured in body x and y, m/s²/√Hz: used on an
+    /// axis where it exceeds `accel` (0 = not measured).
+    pub accel_xy_measured: [f64; 2],
     /// Gyro bias random walk, rad/s²/√Hz.
     pub gyro_bias_rw: f64,
     /// Accelerometer bias random walk, m/s³/√Hz.
@@ -215,6 +218,21 @@ pub fn propagate(
     let p = &mut ekf.p;
     let q_att = noise.gyro * noise.gyro * dt;
     let q_vel = (noise.accel * noise.accel + noise.target_accel * noise.target_accel) * dt;
+    // Where the measured noise of a body axis exceeds the white noise, the
+    // excess enters the velocity through the attitude: R diag(excess) Rᵀ.
+    let excess = noise
+        .accel_xy_measured
+        .map(|d| (d * d - noise.accel * noise.accel).max(0.0) * dt);
+    if excess.iter().any(|&e| e > 0.0) {
+        let r_wb = x.q_wb.to_rotation_matrix();
+        let r = r_wb.matrix();
+        for i in 0..3 {
+            for j in 0..3 {
+                p[(idx::VEL + i, idx::VEL + j)] +=
+                    r[(i, 0)] * r[(j, 0)] * excess[0] + r[(i, 1)] * r[(j, 1)] * excess[1];
+            }
+        }
+    }
     let q_bg = noise.gyro_bias_rw * noise.gyro_bias_rw * dt;
     let q_ba = noise.accel_bias_rw * noise.accel_bias_rw * dt;
     for k in 0..3 {
