@@ -351,6 +351,28 @@ def test_reproduce_util_scores_integrity_and_every_start(
 
 
 @needs_data
+def test_no_start_on_a_util_flight_is_confidently_wrong(tmp_path: Path) -> None:
+    # Every UTIL log cut to begin 0, 10, 20, 30, 40 and 60 s in, scored to
+    # its end, landings included: at most 0.1% of a log's rows more than
+    # 0.3 m off and outside their own 99.9% ellipsoid. The landings are the
+    # hard part: the floor anchors' differences jump (the split), the
+    # accelerometer's offset goes with the motors (its noise measured:
+    # without, 18% of 0425-traj2's rows), and the first jumped differences
+    # pull (Geman-McClure's loss: with Huber's, 0.14% of 0426-traj1's).
+    from relnav.integrity import format_start_anywhere
+    from relnav.reproduce_util import reproduce_util
+
+    document = reproduce_util(
+        DATA, tmp_path, figures=False, progress=False, starts=(0.0, 10.0, 20.0, 30.0, 40.0, 60.0)
+    )
+    anywhere = document["start_anywhere"]
+    assert set(anywhere) == set(MANIFEST["logs"])
+    for name, result in anywhere.items():
+        assert result["n"] > 1000, name
+        assert result["wrong"] <= 1e-3 * result["n"], format_start_anywhere({name: result})
+
+
+@needs_data
 def test_a_start_that_settles_far_away_keeps_the_range_biases_held(tmp_path: Path) -> None:
     # 0607-log00 never leaves the ground. Cut to begin 20 s in, its start is
     # metres uncertain and settles more than 1 m from where it began: that

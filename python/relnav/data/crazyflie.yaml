@@ -41,3 +41,17 @@ initial:
   # m/s^2. The in-flight offsets of the specific force reach 2.4 m/s^2 on
   # the April-2021 UTIL platform (1-2.4 m/s^2 in body x on two flights).
   accel_bias_sigma: 1.0
+filter:
+  # The Loco system's time differences have metre outliers: a direct path
+  # lost to the floor or to the vehicle itself (after a landing the
+  # differences with the floor anchors are 2.9-3.2 m off; the ground lines
+  # of scripts/util_sensor_facts.py). Huber's loss keeps a linear pull for
+  # each of them, and a run of them carries the filter while it lasts; the
+  # platform firmware's own robust update (crazyflie-firmware,
+  # kalman_core/mm_tdoa_robust.c) weighs them with Geman-McClure, whose
+  # pull falls back towards zero. Started anywhere on the UTIL flights
+  # (relnav reproduce --starts 0 10 20 30 40 60, against the same with
+  # --config a file holding filter: {tdoa_robust: huber}): 32 rows
+  # confidently wrong -> none, the smoother more accurate on every flying
+  # log, the filter within 0.002 m.
+  tdoa_robust: geman_mcclure
