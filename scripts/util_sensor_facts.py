@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from relnav.calibrate import interp_quat, rotation_matrices
 from relnav.logio import read_estimate, read_log
 
 
@@ -172,16 +173,8 @@ def flow_facts(log) -> str:
     t = flow[:, 0]
     keep = (t > truth[0, 0]) & (t < truth[-1, 0])
     t, flow = t[keep], flow[keep]
-    qw, qx, qy, qz = (np.interp(t, truth[:, 0], truth[:, k]) for k in (7, 8, 9, 10))
     v_w = np.stack([np.interp(t, truth[:, 0], truth[:, k]) for k in (4, 5, 6)], axis=1)
-    r_wb = np.array(
-        [
-            [1 - 2 * (qy**2 + qz**2), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
-            [2 * (qx * qy + qw * qz), 1 - 2 * (qx**2 + qz**2), 2 * (qy * qz - qw * qx)],
-            [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx**2 + qy**2)],
-        ]
-    )
-    v_b = np.einsum("jin,nj->ni", r_wb, v_w)
+    v_b = np.einsum("nji,nj->ni", _r_wb_at(truth, t), v_w)
     height = np.interp(t, truth[:, 0], truth[:, 3])
     air = height > 0.4
     if not air.any():
@@ -237,16 +230,9 @@ SLOW_MEAN_TIME = 2.0
 """Time constant of the mean the online measure is taken about, s (the engine's)."""
 
 
-def _rotation_wb(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = (q / np.linalg.norm(q, axis=1)[:, None]).T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
+def _r_wb_at(truth: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Motion capture's R_wb at times ``t``, (n, 3, 3)."""
+    return rotation_matrices(interp_quat(t, truth[:, 0], truth[:, 7:11]))
 
 
 def _slow_accel_noise(log, window: tuple[float, float]) -> tuple[float, float]:
@@ -257,8 +243,7 @@ def _slow_accel_noise(log, window: tuple[float, float]) -> tuple[float, float]:
     rows = imu[(imu[:, 0] > window[0] + 2.0) & (imu[:, 0] < window[1] - 2.0)]
     t, accel_b = rows[:, 0], rows[:, 4:7]
     dt = np.gradient(t)
-    q = np.stack([np.interp(t, truth[:, 0], truth[:, 7 + k]) for k in range(4)], axis=1)
-    r_wb = _rotation_wb(q)
+    r_wb = _r_wb_at(truth, t)
     v_true = np.stack([np.interp(t, truth[:, 0], truth[:, 4 + k]) for k in range(3)], axis=1)
     block = ((t - t[0]) // SLOW_WINDOW).astype(int)
     blocks = range(block.max())

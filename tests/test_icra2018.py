@@ -165,13 +165,13 @@ def test_import_decodes_the_logs_as_the_readme_says(tmp_path):
     # the onboard attitude, converted (convention B), matches motion capture:
     # the body z axes agree; the importer applies the onboard frame's 90° yaw,
     # so of the README's offset of ≈ 1.58 rad only ≈ 0.01 rad remains
-    from relnav.calibrate import _rotation_matrices
+    from relnav.calibrate import rotation_matrices
 
     truth = log.truth
     attitude = log.streams["attitude"]
     rows = np.searchsorted(truth[:, 0], attitude[:, 0])
-    r_truth = _rotation_matrices(truth[rows, 7:11])
-    r_onboard = _rotation_matrices(attitude[:, 1:5])
+    r_truth = rotation_matrices(truth[rows, 7:11])
+    r_onboard = rotation_matrices(attitude[:, 1:5])
     z_angle = np.arccos(np.clip(np.sum(r_truth[:, :, 2] * r_onboard[:, :, 2], axis=1), -1, 1))
     # README: roll_w ≈ px4Pi + 0.035, pitch_w ≈ px4Ro + 0.021 — offsets the
     # importer leaves in (the filter sees them as attitude noise): 0.041 rad

@@ -127,7 +127,7 @@ def huber_scale_fit(model: np.ndarray, measured: np.ndarray, k: float = HUBER_K)
 # --------------------------------------------------------------------------
 
 
-def _rotation_matrices(q_wxyz: np.ndarray) -> np.ndarray:
+def rotation_matrices(q_wxyz: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotation matrices of (n, 4) w-first quaternions (normalised here)."""
     q = q_wxyz / np.linalg.norm(q_wxyz, axis=1, keepdims=True)
     w, x, y, z = q.T
@@ -141,7 +141,7 @@ def _rotation_matrices(q_wxyz: np.ndarray) -> np.ndarray:
     )
 
 
-def _interp_quat(t: np.ndarray, t_q: np.ndarray, q: np.ndarray) -> np.ndarray:
+def interp_quat(t: np.ndarray, t_q: np.ndarray, q: np.ndarray) -> np.ndarray:
     """w-first quaternions at times ``t``: sign-continuous, component-wise linear, normalised."""
     q = q.copy()
     flips = np.cumsum(np.r_[False, np.sum(q[1:] * q[:-1], axis=1) < 0]) % 2 == 1
@@ -167,14 +167,14 @@ def _truth_at(log: Log, t: np.ndarray) -> _TruthAt:
     inside = (t >= t_truth[0]) & (t <= t_truth[-1])
     p = np.column_stack([np.interp(t, t_truth, truth[:, 1 + k]) for k in range(3)])
     v = np.column_stack([np.interp(t, t_truth, truth[:, 4 + k]) for k in range(3)])
-    r_wb = _rotation_matrices(_interp_quat(t, t_truth, truth[:, 7:11]))
+    r_wb = rotation_matrices(interp_quat(t, t_truth, truth[:, 7:11]))
     target = log.streams.get("target")
     if target is None:
         r_wt = np.broadcast_to(np.eye(3), (len(t), 3, 3))
     else:
         # the last message received, as the engine holds it
         last = np.clip(np.searchsorted(target[:, 0], t, side="right") - 1, 0, len(target) - 1)
-        r_wt = _rotation_matrices(target[last, 1:5])
+        r_wt = rotation_matrices(target[last, 1:5])
     return _TruthAt(p, v, r_wb, r_wt, inside)
 
 

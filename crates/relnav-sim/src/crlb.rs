@@ -208,7 +208,7 @@ pub fn position_variance(
     let imu_noise = ImuNoise {
         gyro: n.gyro,
         accel: n.accel,
-        accel_xy_measured: [0.0; 2],
+        accel_measured_b: [0.0; 2],
         gyro_bias_rw: n.gyro_bias_rw,
         accel_bias_rw: n.accel_bias_rw,
         target_accel: 0.0,

@@ -16,10 +16,9 @@
 
 mod common;
 
-use common::{room_flight, tdoa_events_with_links};
-use nalgebra::{Matrix3, Vector3};
+use common::{confidently_wrong, room_flight, tdoa_events_with_links};
 use relnav::event::{Event, Measurement};
-use relnav::fusion::{estimate_row, Engine};
+use relnav::fusion::{estimate_row, Engine, EstimateRow};
 use relnav::metrics::score;
 use relnav::Config;
 use relnav_sim::scenarios::SETTLE;
@@ -32,8 +31,6 @@ const SECONDS: f64 = 40.0;
 const STOP: f64 = 25.0;
 /// The links' error: σ, m, and correlation time, s.
 const LINKS: (f64, f64) = (0.1, 1.0);
-/// χ²₃ at 0.999.
-const ELLIPSOID_999: f64 = 16.266;
 
 /// The offset vibration gives the accelerometer in body x before
 /// [`STOP`], m/s²: a mean and two slow wanders.
@@ -79,7 +76,7 @@ fn flight(seed: u64, vibrating: bool, coast: &Range<f64>) -> (SimLog, Vec<Event>
     (log, events, config)
 }
 
-fn rows_of(config: &Config, events: &[Event]) -> Vec<[f64; 22]> {
+fn rows_of(config: &Config, events: &[Event]) -> Vec<EstimateRow> {
     let mut engine = Engine::new(config.clone()).unwrap();
     let mut rows = Vec::new();
     for event in events {
@@ -87,30 +84,6 @@ fn rows_of(config: &Config, events: &[Event]) -> Vec<[f64; 22]> {
     }
     engine.flush_observed(|t, ekf| rows.push(estimate_row(t, ekf)));
     rows
-}
-
-/// Over `coast`: the share of rows more than 0.3 m off and outside their
-/// own 99.9% ellipsoid, and the largest error, m.
-fn confidently_wrong(log: &SimLog, rows: &[[f64; 22]], coast: &Range<f64>) -> (f64, f64) {
-    let (mut wrong, mut n, mut worst) = (0usize, 0usize, 0.0f64);
-    for row in rows.iter().filter(|r| coast.contains(&r[0])) {
-        let k = log
-            .truth
-            .partition_point(|tr| tr[0] < row[0])
-            .min(log.truth.len() - 1);
-        let tr = log.truth[k];
-        let e = Vector3::new(row[1] - tr[1], row[2] - tr[2], row[3] - tr[3]);
-        let p = Matrix3::new(
-            row[11], row[17], row[18], row[17], row[12], row[19], row[18], row[19], row[13],
-        );
-        let nees = p.cholesky().map_or(f64::INFINITY, |c| e.dot(&c.solve(&e)));
-        n += 1;
-        worst = worst.max(e.norm());
-        if e.norm() > 0.3 && nees > ELLIPSOID_999 {
-            wrong += 1;
-        }
-    }
-    (wrong as f64 / n as f64, worst)
 }
 
 /// Per seed, the confidently wrong shares over a coast of `seconds`, with

@@ -9,8 +9,7 @@
 
 mod common;
 
-use common::{anchors, room_flight, tdoa_events_with_links, TDOA_SIGMA};
-use nalgebra::{Matrix3, Vector3};
+use common::{anchors, confidently_wrong, room_flight, tdoa_events_with_links, TDOA_SIGMA};
 use relnav::event::{Event, Measurement};
 use relnav::fusion::{estimate_row, Engine, IntegrityCounters};
 use relnav::metrics::score;
@@ -30,8 +29,6 @@ const FAULT: std::ops::Range<f64> = 25.0..31.0;
 /// does.
 const STEP: f64 = 3.0;
 const RAMP: f64 = 2.0;
-/// χ²₃ at 0.999.
-const ELLIPSOID_999: f64 = 16.266;
 
 /// The flight's log and events, the floor anchors' links (z < 1 m) longer
 /// by [`STEP`] during [`FAULT`] if `jump`, and the estimator's
@@ -85,28 +82,8 @@ fn run(seed: u64, split: bool) -> (f64, f64, IntegrityCounters) {
         engine.push_observed(event, |t, ekf| rows.push(estimate_row(t, ekf)));
     }
     engine.flush_observed(|t, ekf| rows.push(estimate_row(t, ekf)));
-    let (mut wrong, mut n, mut worst) = (0usize, 0usize, 0.0f64);
-    for row in rows
-        .iter()
-        .filter(|r| r[0] >= FAULT.start && r[0] < FAULT.end + 4.0)
-    {
-        let k = log
-            .truth
-            .partition_point(|tr| tr[0] < row[0])
-            .min(log.truth.len() - 1);
-        let tr = log.truth[k];
-        let e = Vector3::new(row[1] - tr[1], row[2] - tr[2], row[3] - tr[3]);
-        let p = Matrix3::new(
-            row[11], row[17], row[18], row[17], row[12], row[19], row[18], row[19], row[13],
-        );
-        let nees = p.cholesky().map_or(f64::INFINITY, |c| e.dot(&c.solve(&e)));
-        n += 1;
-        worst = worst.max(e.norm());
-        if e.norm() > 0.3 && nees > ELLIPSOID_999 {
-            wrong += 1;
-        }
-    }
-    (wrong as f64 / n as f64, worst, *engine.integrity())
+    let (share, worst) = confidently_wrong(&log, &rows, &(FAULT.start..FAULT.end + 4.0));
+    (share, worst, *engine.integrity())
 }
 
 #[test]

@@ -420,7 +420,7 @@ fn boxminus(x: &NominalState, y: &NominalState) -> ErrVec {
 const NO_IMU_NOISE: imu::ImuNoise = imu::ImuNoise {
     gyro: 0.0,
     accel: 0.0,
-    accel_xy_measured: [0.0; 2],
+    accel_measured_b: [0.0; 2],
     gyro_bias_rw: 0.0,
     accel_bias_rw: 0.0,
     target_accel: 0.0,
@@ -484,7 +484,7 @@ fn measured_accelerometer_noise_enters_the_velocity_in_the_world_frame() {
     let (white, measured, dt) = (0.05, 0.5, 0.01);
     let noise = imu::ImuNoise {
         accel: white,
-        accel_xy_measured: [measured, 0.01],
+        accel_measured_b: [measured, 0.01],
         ..NO_IMU_NOISE
     };
     for (q_wb, axis) in [

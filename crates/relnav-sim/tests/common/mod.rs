@@ -3,11 +3,12 @@
 //! the body origin, and the time differences of a TDoA2 ring or TDoA3
 //! pairs along the truth.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use relnav::event::{Event, Measurement};
-use relnav_sim::{HarmonicTrajectory, SimConfig, Trajectory};
+use relnav::fusion::EstimateRow;
+use relnav_sim::{HarmonicTrajectory, SimConfig, SimLog, Trajectory};
 
 /// σ of the simulated time differences, m.
 pub const TDOA_SIGMA: f64 = 0.1;
@@ -126,4 +127,37 @@ pub fn tdoa_events_with_links(
         t += dt;
     }
     out
+}
+
+/// χ²₃ at 0.999: a position error outside its 99.9% ellipsoid.
+pub const ELLIPSOID_999: f64 = 16.266;
+
+/// Over the output rows inside `during`: the share more than 0.3 m off the
+/// truth and outside their own 99.9% ellipsoid (confidently wrong), and
+/// the largest error, m.
+#[allow(dead_code)]
+pub fn confidently_wrong(
+    log: &SimLog,
+    rows: &[EstimateRow],
+    during: &std::ops::Range<f64>,
+) -> (f64, f64) {
+    let (mut wrong, mut n, mut worst) = (0usize, 0usize, 0.0f64);
+    for row in rows.iter().filter(|r| during.contains(&r[0])) {
+        let k = log
+            .truth
+            .partition_point(|tr| tr[0] < row[0])
+            .min(log.truth.len() - 1);
+        let tr = log.truth[k];
+        let e = Vector3::new(row[1] - tr[1], row[2] - tr[2], row[3] - tr[3]);
+        let p = Matrix3::new(
+            row[11], row[17], row[18], row[17], row[12], row[19], row[18], row[19], row[13],
+        );
+        let nees = p.cholesky().map_or(f64::INFINITY, |c| e.dot(&c.solve(&e)));
+        n += 1;
+        worst = worst.max(e.norm());
+        if e.norm() > 0.3 && nees > ELLIPSOID_999 {
+            wrong += 1;
+        }
+    }
+    (wrong as f64 / n as f64, worst)
 }

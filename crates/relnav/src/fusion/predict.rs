@@ -229,7 +229,7 @@ impl Engine {
                 let imu_noise = ImuNoise {
                     gyro: n.gyro,
                     accel: n.accel,
-                    accel_xy_measured: self.inputs.accel_noise.density_b(),
+                    accel_measured_b: self.inputs.accel_noise.density_b(),
                     gyro_bias_rw: n.gyro_bias_rw,
                     accel_bias_rw: n.accel_bias_rw,
                     target_accel: n.target_accel,

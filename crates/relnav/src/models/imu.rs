@@ -30,7 +30,7 @@ pub struct ImuNoise {
     pub accel: f64,
     /// Accelerometer noise measured in body x and y, m/s²/√Hz: used on an
     /// axis where it exceeds `accel` (0 = not measured).
-    pub accel_xy_measured: [f64; 2],
+    pub accel_measured_b: [f64; 2],
     /// Gyro bias random walk, rad/s²/√Hz.
     pub gyro_bias_rw: f64,
     /// Accelerometer bias random walk, m/s³/√Hz.
@@ -221,7 +221,7 @@ pub fn propagate(
     // Where the measured noise of a body axis exceeds the white noise, the
     // excess enters the velocity through the attitude: R diag(excess) Rᵀ.
     let excess = noise
-        .accel_xy_measured
+        .accel_measured_b
         .map(|d| (d * d - noise.accel * noise.accel).max(0.0) * dt);
     if excess.iter().any(|&e| e > 0.0) {
         let r_wb = x.q_wb.to_rotation_matrix();
