@@ -57,7 +57,8 @@ class Estimator:
         """What the engine learned: "range_bias" (calibrated, learned, held or
         off), "range_biases" (per pair: requester, responder, bias, sigma, m),
         "noise_estimated", "noise" ({sensor: {"sigma_factor", "measurements"}}),
-        "target_velocity"."""
+        "target_velocity", and "flow_scale" ({"factor", "sigma"}) when the
+        flow scale factor is a state."""
     def initialized(self) -> bool:
         """True once the filter has started."""
 

@@ -71,7 +71,8 @@ def format_counters(counters: Mapping[str, Mapping[str, int]]) -> str:
 def format_learned(learned: Mapping[str, Any]) -> str:
     """What the engine learned and used: the per-pair range biases (± σ)
     and how they were handled, the noise σ of each sensor as a factor of the
-    configured one, and whether the target's velocity was estimated."""
+    configured one, whether the target's velocity was estimated, and the
+    flow scale factor when it was."""
     mode = learned.get("range_bias", "off")
     how = {
         "calibrated": "not estimated: the rig's range_offsets are used",
@@ -108,6 +109,12 @@ def format_learned(learned: Mapping[str, Any]) -> str:
         "target velocity: "
         + ("estimated" if learned.get("target_velocity") else "not estimated (static target)")
     )
+    flow_scale = learned.get("flow_scale")
+    if flow_scale:
+        lines.append(
+            f"flow scale: × {flow_scale['factor']:.3f} ± {flow_scale['sigma']:.3f} of the rig's "
+            "(estimated online, used)"
+        )
     return "\n".join(lines)
 
 

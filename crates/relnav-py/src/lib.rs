@@ -101,6 +101,12 @@ fn learned_dict<'py>(
     }
     out.set_item("noise", noise)?;
     out.set_item("target_velocity", learned.target_velocity)?;
+    if let Some((factor, sigma)) = learned.flow_scale {
+        let d = PyDict::new_bound(py);
+        d.set_item("factor", factor)?;
+        d.set_item("sigma", sigma)?;
+        out.set_item("flow_scale", d)?;
+    }
     Ok(out)
 }
 

@@ -285,6 +285,8 @@ pub struct Learned {
     pub noise: [(f64, u64); Sensor::COUNT],
     /// The target's velocity was estimated.
     pub target_velocity: bool,
+    /// The factor on the rig's flow scale and its σ, when it is a state.
+    pub flow_scale: Option<(f64, f64)>,
 }
 
 /// The target's vertical velocity starts with this fraction of the

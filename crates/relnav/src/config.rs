@@ -204,6 +204,9 @@ pub struct Noise {
     /// Roughness of the terrain under the MAV: the terrain height is a
     /// random walk in the distance flown over the ground, m/√m.
     pub terrain_roughness: f64,
+    /// Random walk of the flow sensor's scale factor (with
+    /// `filter.estimate_flow_scale`), 1/√s.
+    pub flow_scale_rw: f64,
     /// UWB time difference of arrival, m: the core of a heavy-tailed
     /// noise (the robust loss `filter.tdoa_robust` handles the tails),
     /// widened for its correlation in time (docs/models.md).
@@ -243,6 +246,7 @@ impl Default for Noise {
             yaw_offset_rw: 0.002,
             target_velocity_rw: 1.0e-4,
             terrain_roughness: 0.005,
+            flow_scale_rw: 0.001,
             tdoa: 0.5,
             tdoa_link_correlated: 0.0,
             tdoa_link_correlation_time: 1.0,
@@ -313,6 +317,9 @@ pub struct FilterSettings {
     /// target's ground (the surface the rangefinder and the flow see), from
     /// the first rangefinder reading on.
     pub estimate_terrain: bool,
+    /// Estimate a factor on the rig's flow scale online (the flow sensor's
+    /// scale against the true flow, from the first flow reading on).
+    pub estimate_flow_scale: bool,
     /// How optical flow is fused.
     pub flow_model: FlowModel,
     /// Flow samples with a quality below this are invalid.
@@ -354,6 +361,7 @@ impl Default for FilterSettings {
             estimate_target_velocity: true,
             estimate_noise: true,
             estimate_terrain: true,
+            estimate_flow_scale: false,
             flow_model: FlowModel::Full,
             flow_min_quality: 0.0,
             flow_min_height: 0.2,
@@ -393,6 +401,9 @@ pub struct Initial {
     /// Terrain height under the MAV at its first rangefinder reading, m: how
     /// well `target_height` and the flatness of the ground are known.
     pub terrain_sigma: f64,
+    /// The flow scale factor at the first flow reading (around 1: the rig's
+    /// `flow_scale`), 1σ.
+    pub flow_scale_sigma: f64,
 }
 
 impl Default for Initial {
@@ -407,6 +418,7 @@ impl Default for Initial {
             range_bias_sigma: 0.3,
             target_velocity_sigma: 1.0,
             terrain_sigma: 0.05,
+            flow_scale_sigma: 0.2,
         }
     }
 }
@@ -925,6 +937,12 @@ pub static SCHEMA: &[Key] = &[
         "terrain height random walk per distance flown over the ground (with `filter.estimate_terrain`)"
     ),
     number!(
+        noise.flow_scale_rw,
+        NON_NEGATIVE,
+        "1/√s",
+        "random walk of the learned flow scale factor (with `filter.estimate_flow_scale`)"
+    ),
+    number!(
         noise.tdoa,
         POSITIVE,
         "m",
@@ -1015,6 +1033,10 @@ pub static SCHEMA: &[Key] = &[
     flag!(
         filter.estimate_terrain,
         "estimate the height of the ground under the MAV relative to the target's (what the rangefinder and the flow see) from the first rangefinder reading"
+    ),
+    flag!(
+        filter.estimate_flow_scale,
+        "estimate a factor on `flow_scale` online from the first flow reading: the flow sensor's scale against the true flow, when the rig's is not calibrated"
     ),
     choice!(
         filter.flow_model,
@@ -1128,6 +1150,12 @@ pub static SCHEMA: &[Key] = &[
         POSITIVE,
         "m",
         "terrain height under the MAV at its first rangefinder reading, 1σ (with `filter.estimate_terrain`)"
+    ),
+    number!(
+        initial.flow_scale_sigma,
+        POSITIVE,
+        "",
+        "factor on `flow_scale` at the first flow reading (prior 1), 1σ (with `filter.estimate_flow_scale`)"
     ),
 ];
 

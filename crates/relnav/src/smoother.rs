@@ -104,6 +104,7 @@ pub fn difference(a: &NominalState, b: &NominalState) -> ErrVec {
         .copy_from(&(a.b_a - b.b_a));
     d[idx::BARO_OFFSET] = a.b0 - b.b0;
     d[idx::TERRAIN] = a.terrain - b.terrain;
+    d[idx::FLOW_SCALE] = a.flow_scale - b.flow_scale;
     d.fixed_rows_mut::<3>(idx::TARGET_VEL)
         .copy_from(&(a.v_wt_w - b.v_wt_w));
     d[idx::YAW_OFFSET] = a.yaw_offset - b.yaw_offset;
@@ -475,6 +476,7 @@ mod tests {
         dx[idx::VEL + 1] = 0.5;
         dx[idx::POS + 2] = -0.3;
         dx[idx::YAW_OFFSET] = 0.05;
+        dx[idx::FLOW_SCALE] = -0.07;
         let mut b = a.clone();
         b.inject(&dx);
         assert!((difference(&b, &a) - dx).norm() < 1e-12);

@@ -1,7 +1,7 @@
 //! The nominal state and the error-state layout, defined once.
 //!
 //! The error state is a fixed-size vector (no allocation per event). Optional
-//! blocks (terrain height, target velocity, yaw offset, range biases) always have their slots;
+//! blocks (terrain height, flow scale, target velocity, yaw offset, range biases) always have their slots;
 //! when switched off their covariance rows and columns are zero, so they take
 //! no part in any update. Attitude error is a local (body-frame) rotation
 //! vector, right-multiplied: `q_wb = q̂_wb ⊗ Exp(δθ)`, `R_wb = R̂_wb (I + [δθ]×)`.
@@ -29,12 +29,14 @@ pub mod idx {
     pub const BARO_OFFSET: usize = 15;
     /// δg, terrain height error, m (1, optional).
     pub const TERRAIN: usize = 16;
+    /// δk, error of the flow sensor's scale factor, dimensionless (1, optional).
+    pub const FLOW_SCALE: usize = 17;
     /// δv_wt_w, target velocity error, m/s, world frame (3, optional).
-    pub const TARGET_VEL: usize = 17;
+    pub const TARGET_VEL: usize = 18;
     /// δψ_off, yaw offset of the external attitude source, rad (1).
-    pub const YAW_OFFSET: usize = 20;
+    pub const YAW_OFFSET: usize = 21;
     /// δΔ_k, online range bias of antenna pair k, m ([`super::MAX_BIAS_PAIRS`], optional).
-    pub const RANGE_BIAS: usize = 21;
+    pub const RANGE_BIAS: usize = 22;
 }
 
 /// Dimension of the error state.
@@ -67,6 +69,9 @@ pub struct NominalState {
     /// rangefinder and the flow see is `p_tb_w.z + target_height − terrain`
     /// above them.
     pub terrain: f64,
+    /// Factor on the rig's flow scale `s`: the flow sensor reads `k s` times
+    /// the model's flow (1 unless estimated).
+    pub flow_scale: f64,
     /// Target velocity over ground, in w, m/s (zero unless estimated).
     pub v_wt_w: Vector3<f64>,
     /// Yaw of the external attitude source's frame relative to w, rad.
@@ -85,6 +90,7 @@ impl Default for NominalState {
             b_a: Vector3::zeros(),
             b0: 0.0,
             terrain: 0.0,
+            flow_scale: 1.0,
             v_wt_w: Vector3::zeros(),
             yaw_offset: 0.0,
             range_bias: [0.0; MAX_BIAS_PAIRS],
@@ -103,6 +109,7 @@ impl NominalState {
         self.b_a += dx.fixed_rows::<3>(idx::ACCEL_BIAS);
         self.b0 += dx[idx::BARO_OFFSET];
         self.terrain += dx[idx::TERRAIN];
+        self.flow_scale += dx[idx::FLOW_SCALE];
         self.v_wt_w += dx.fixed_rows::<3>(idx::TARGET_VEL);
         self.yaw_offset += dx[idx::YAW_OFFSET];
         for (k, bias) in self.range_bias.iter_mut().enumerate() {
@@ -120,6 +127,7 @@ impl NominalState {
             && finite(self.b_a.as_slice())
             && self.b0.is_finite()
             && self.terrain.is_finite()
+            && self.flow_scale.is_finite()
             && finite(self.v_wt_w.as_slice())
             && self.yaw_offset.is_finite()
             && finite(&self.range_bias)

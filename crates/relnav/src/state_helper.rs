@@ -1,6 +1,7 @@
 //! Every change to the structure of the error-state covariance: the start's
 //! blocks with their cross terms, the blocks switched on later (barometer
-//! offset, yaw offset of the attitude source, per-responder TDoA offsets),
+//! offset, terrain height, flow scale, yaw offset of the attitude source,
+//! per-responder TDoA offsets),
 //! variances carried over a restart, and the monitor's inflation.
 //!
 //! The layout itself is fixed ([`crate::state::idx`]); what changes is which
@@ -30,6 +31,9 @@ pub struct Layout {
     /// The terrain height may become a state (at the first rangefinder
     /// reading).
     pub terrain: bool,
+    /// The flow scale factor may become a state (at the first flow
+    /// reading).
+    pub flow_scale: bool,
     /// The per-pair range biases are learned (`filter.estimate_range_bias`).
     pub range_bias: bool,
     /// Time-correlated errors `(σ, τ)` per pair, when modelled: of the
@@ -71,6 +75,7 @@ impl Layout {
             inertial: config.motion_model == MotionModel::Inertial,
             target_velocity: f.estimate_target_velocity,
             terrain: f.estimate_terrain,
+            flow_scale: f.estimate_flow_scale,
             range_bias,
             range_markov,
             tdoa_offsets,
@@ -106,6 +111,9 @@ pub struct Blocks {
     /// The terrain height is a state (since the first rangefinder reading
     /// after a start).
     pub terrain: bool,
+    /// The flow scale factor is a state (since the first flow reading after
+    /// a start).
+    pub flow_scale: bool,
     /// The attitude source's yaw offset is a state (since its first message
     /// after a start, or from the start with an AHRS and the kinematic model).
     pub yaw_offset: bool,
@@ -128,6 +136,8 @@ impl StateHelper {
             idx::YAW_OFFSET + 1
         } else if layout.target_velocity {
             idx::TARGET_VEL + 3
+        } else if blocks.flow_scale {
+            idx::FLOW_SCALE + 1
         } else if blocks.terrain {
             idx::TERRAIN + 1
         } else {
@@ -172,7 +182,8 @@ impl StateHelper {
         }
     }
 
-    /// The slowly changing states (IMU biases, barometer offset, pair slots)
+    /// The slowly changing states (IMU biases, barometer offset, terrain
+    /// height, flow scale, pair slots)
     /// keep their values and variances from `previous` over a restart; their
     /// cross terms with the new start are dropped.
     pub fn carry_slow_states(ekf: &mut Ekf, previous: &Ekf) {
@@ -180,8 +191,12 @@ impl StateHelper {
         ekf.x.b_a = previous.x.b_a;
         ekf.x.b0 = previous.x.b0;
         ekf.x.terrain = previous.x.terrain;
+        ekf.x.flow_scale = previous.x.flow_scale;
         ekf.x.range_bias = previous.x.range_bias;
-        let slow = [idx::GYRO_BIAS..idx::TERRAIN + 1, idx::RANGE_BIAS..ERR_DIM];
+        let slow = [
+            idx::GYRO_BIAS..idx::FLOW_SCALE + 1,
+            idx::RANGE_BIAS..ERR_DIM,
+        ];
         for range in slow {
             for k in range {
                 ekf.p[(k, k)] = previous.p[(k, k)];
@@ -211,6 +226,24 @@ impl StateHelper {
         if ekf.p[(idx::TERRAIN, idx::TERRAIN)] <= 0.0 {
             ekf.x.terrain = 0.0;
             ekf.p[(idx::TERRAIN, idx::TERRAIN)] = variance;
+        }
+        Self::update_active_dim(ekf, layout, blocks);
+    }
+
+    /// Switches the flow scale factor on at 1 (the rig's `flow_scale` until
+    /// the measurements say otherwise) with variance `variance`,
+    /// uncorrelated with the rest; a value carried over a restart keeps its
+    /// own.
+    pub fn switch_on_flow_scale(
+        ekf: &mut Ekf,
+        layout: &Layout,
+        blocks: &mut Blocks,
+        variance: f64,
+    ) {
+        blocks.flow_scale = true;
+        if ekf.p[(idx::FLOW_SCALE, idx::FLOW_SCALE)] <= 0.0 {
+            ekf.x.flow_scale = 1.0;
+            ekf.p[(idx::FLOW_SCALE, idx::FLOW_SCALE)] = variance;
         }
         Self::update_active_dim(ekf, layout, blocks);
     }
@@ -274,6 +307,7 @@ mod tests {
             inertial: true,
             target_velocity: false,
             terrain: false,
+            flow_scale: false,
             range_bias: false,
             range_markov: None,
             tdoa_offsets: true,

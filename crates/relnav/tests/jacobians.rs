@@ -50,6 +50,7 @@ fn random_state(rng: &mut impl Rng) -> NominalState {
         b_a: random_vec(rng, 0.3),
         b0: rng.gen_range(-5.0..5.0),
         terrain: rng.gen_range(-0.3..0.3),
+        flow_scale: rng.gen_range(0.7..1.3),
         v_wt_w: random_vec(rng, 0.5),
         yaw_offset: rng.gen_range(-3.0..3.0),
         range_bias,
@@ -317,6 +318,26 @@ fn augmented_flow_jacobian() {
             optical_flow::augmented_velocity(&x, &params, [predicted.x, predicted.y], 0.1).unwrap();
         assert!(nu.norm() < 1e-9);
         assert_eq!(h[(0, idx::VEL)], 1.0);
+        // The scale factor enters through the measured velocity alone: its
+        // column against finite differences at a fixed measured flow.
+        let z = [0.3, -0.2];
+        let (_, h, _) = optical_flow::augmented_velocity(&x, &params, z, 0.1).unwrap();
+        let nu_at = |y: &NominalState| {
+            optical_flow::augmented_velocity(y, &params, z, 0.1)
+                .unwrap()
+                .0
+        };
+        let k = idx::FLOW_SCALE;
+        let column =
+            -(nu_at(&perturbed(&x, k, EPS)) - nu_at(&perturbed(&x, k, -EPS))) / (2.0 * EPS);
+        for m in 0..3 {
+            assert!(
+                (h[(m, k)] - column[m]).abs() < TOL * (1.0 + column[m].abs()),
+                "augmented flow: H[{m},{k}] = {} but finite differences give {}",
+                h[(m, k)],
+                column[m]
+            );
+        }
     }
 }
 

@@ -1,7 +1,9 @@
 //! The optical-flow aid source: a reading below the quality threshold is
 //! skipped; otherwise it is fused with [`optical_flow`]'s full model (flow
 //! against the predicted flow) or its augmented form (a velocity), each
-//! skipping where the model does not hold (too low, too tilted).
+//! skipping where the model does not hold (too low, too tilted). The first
+//! reading after a start switches the flow scale factor on
+//! (`filter.estimate_flow_scale`).
 
 use nalgebra::SMatrix;
 
@@ -10,6 +12,8 @@ use crate::config::FlowModel;
 use crate::event::Sensor;
 use crate::filter::Outcome;
 use crate::models::optical_flow::{self, FlowParams};
+use crate::state::idx;
+use crate::state_helper::StateHelper;
 
 /// Flow beyond this is not a camera's, 1/s.
 const MAX_FLOW: f64 = 1000.0;
@@ -27,6 +31,19 @@ impl Engine {
             return Outcome::Skipped;
         }
         self.predict_to(t);
+        let layout = self.layout();
+        let primary = &mut self.primary;
+        let scale_on =
+            primary.blocks.flow_scale && primary.ekf.p[(idx::FLOW_SCALE, idx::FLOW_SCALE)] > 0.0;
+        if layout.flow_scale && !scale_on {
+            let sigma = self.config.initial.flow_scale_sigma;
+            StateHelper::switch_on_flow_scale(
+                &mut primary.ekf,
+                &layout,
+                &mut primary.blocks,
+                sigma * sigma,
+            );
+        }
         let params = FlowParams {
             target_height: self.config.target_height,
             scale: self.config.flow_scale,

@@ -131,6 +131,11 @@ impl Engine {
             noise_enabled: self.noise.enabled,
             noise,
             target_velocity: layout.target_velocity,
+            flow_scale: self.primary.blocks.flow_scale.then(|| {
+                let ekf = &self.primary.ekf;
+                let variance = ekf.p[(idx::FLOW_SCALE, idx::FLOW_SCALE)];
+                (ekf.x.flow_scale, variance.max(0.0).sqrt())
+            }),
         }
     }
 }

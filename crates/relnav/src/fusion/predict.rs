@@ -177,6 +177,11 @@ impl Engine {
             } else {
                 0.0
             },
+            flow_scale: if blocks.flow_scale {
+                n.flow_scale_rw
+            } else {
+                0.0
+            },
             target_velocity: if layout.target_velocity {
                 n.target_velocity_rw
             } else {

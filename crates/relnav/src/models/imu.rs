@@ -46,6 +46,8 @@ pub struct RandomWalks {
     pub baro_offset: f64,
     /// Terrain height, m/√s (0 when the state is off).
     pub terrain: f64,
+    /// Flow scale factor, 1/√s (0 when the state is off).
+    pub flow_scale: f64,
     /// Target velocity, m/s/√s (0 when off).
     pub target_velocity: f64,
     /// Yaw offset, rad/√s (0 when off).

@@ -51,6 +51,7 @@ pub fn propagate(ekf: &mut Ekf, dt: f64, noise: &KinematicNoise, walks: &RandomW
 pub fn add_random_walks(p: &mut ErrCov, walks: &RandomWalks, dt: f64) {
     p[(idx::BARO_OFFSET, idx::BARO_OFFSET)] += walks.baro_offset * walks.baro_offset * dt;
     p[(idx::TERRAIN, idx::TERRAIN)] += walks.terrain * walks.terrain * dt;
+    p[(idx::FLOW_SCALE, idx::FLOW_SCALE)] += walks.flow_scale * walks.flow_scale * dt;
     p[(idx::YAW_OFFSET, idx::YAW_OFFSET)] += walks.yaw_offset * walks.yaw_offset * dt;
     let q_vt = walks.target_velocity * walks.target_velocity * dt;
     for k in 0..3 {
