@@ -36,7 +36,10 @@ Per log, from the imported logs and the estimates under OUT:
   readings' 2-s mean);
 - touchdown: the filter's largest error in the 1.5 s after the airborne
   window and its σ_z there; the smoother's largest error in the last second
-  of the window.
+  of the window;
+- scale: the slope of the filter's and the smoother's horizontal position
+  (about its mean) and velocity against motion capture's, per world axis,
+  over the airborne window.
 """
 
 from __future__ import annotations
@@ -297,6 +300,33 @@ def touchdown_facts(out: Path, name: str, log, window: tuple[float, float]) -> s
     return "touchdown: " + ", ".join(parts) if parts else "touchdown: log ends with the window"
 
 
+def scale_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:
+    """Over the airborne window, the least-squares slope of each estimate's
+    horizontal position and velocity (w x, y) against motion capture's, the
+    position's about its own mean: above 1, the estimate makes the flight
+    wider or faster than it was."""
+    truth = log.truth
+    parts = []
+    for key in ("filter", "smoother"):
+        path = out / "estimates" / name / f"{key}.csv"
+        if not path.is_file():
+            return "scale: no estimates"
+        est, columns = read_estimate(path)
+        rows = truth[(truth[:, 0] >= window[0]) & (truth[:, 0] <= min(window[1], est[-1, 0]))]
+        slopes = []
+        for first in (columns.index("px"), columns.index("vx")):
+            for axis in range(2):
+                true = rows[:, first + axis]
+                estimated = np.interp(rows[:, 0], est[:, 0], est[:, first + axis])
+                true, estimated = true - true.mean(), estimated - estimated.mean()
+                slopes.append(true @ estimated / (true @ true))
+        parts.append(
+            f"{key} position x / y {slopes[0]:.3f} / {slopes[1]:.3f}, "
+            f"velocity {slopes[2]:.3f} / {slopes[3]:.3f}"
+        )
+    return "scale: " + "; ".join(parts)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("out", type=Path, help="the folder relnav reproduce wrote")
@@ -318,6 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         print("  " + imu_facts(log, window))
         if window is not None:
             print("  " + touchdown_facts(args.out, name, log, window))
+            print("  " + scale_facts(args.out, name, log, window))
     return 0
 
 

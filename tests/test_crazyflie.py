@@ -242,6 +242,57 @@ def test_flow_sign_and_scale_against_motion_capture(tmp_path: Path) -> None:
         assert 0.8 < scale < 1.1 and correlation > 0.45, (axis, scale, correlation)
 
 
+FLOW_DECK = [name for name in FLYING if "estFlow" in MANIFEST["logs"][name]["events"]]
+
+
+@needs_data
+@pytest.mark.parametrize("name", FLOW_DECK)
+def test_learning_the_flow_decks_scale_makes_the_smoother_better_and_more_honest(
+    tmp_path: Path, name: str
+) -> None:
+    # The deck reads 0.78-0.91 of motion capture's flow (the test above);
+    # the platform's settings learn a factor on it. Against the factor held
+    # at 1, the smoother is more accurate and its NEES lower on every
+    # flow-deck log, and the factor lies below 1 with a σ of a few percent
+    # (docs/models.md, "Flow scale").
+    import json
+
+    from relnav import config as _config
+    from relnav.evaluate import evaluate
+    from relnav.reproduce import _core
+
+    entry = MANIFEST["logs"][name]
+    folder, _, _, _ = crazyflie.import_log(
+        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
+    )
+    log = read_log(folder)
+    assert log.truth is not None
+    core = _core()
+    learning = json.loads(
+        _config.to_json(_config.engine_config(folder / "rig.yaml", None, has_imu=True))
+    )
+    assert learning["filter"]["estimate_flow_scale"] is True
+    held = json.loads(json.dumps(learning))
+    held["filter"]["estimate_flow_scale"] = False
+    t0 = log.truth[0, 0]
+    a, b = entry["airborne_window"]
+    scores = {}
+    for label, config in (("learning", learning), ("held", held)):
+        _, smoothed, counters = core.run_batch_smoothed(json.dumps(config), log.streams)
+        scores[label] = evaluate(
+            np.asarray(smoothed), list(core.ESTIMATE_COLUMNS), log.truth, [a - t0, b - t0]
+        )
+        scale = counters["learned"].get("flow_scale")
+        if label == "held":
+            assert scale is None
+        else:
+            assert scale is not None and 0.6 < scale["factor"] < 0.95 and scale["sigma"] < 0.05, (
+                scale
+            )
+    assert scores["learning"]["rmse_3d"] < scores["held"]["rmse_3d"], scores
+    assert scores["learning"]["nees_mean"] < scores["held"]["nees_mean"], scores
+
+
 @needs_data
 @pytest.mark.parametrize("name", FLYING)
 def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, baselines) -> None:
@@ -277,8 +328,8 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
         if key == "smoother":
             assert result["rmse_3d"] < eskf, (key, result["rmse_3d"], eskf)
         else:
-            # The filter's σ holds in flight: NEES 1.6-3.6 with the links'
-            # correlated errors modelled, 9.6-15.2 when the differences are
+            # The filter's σ holds in flight: NEES 1.2-3.8 with the links'
+            # correlated errors modelled, 6.7-12.6 when the differences are
             # taken as white noise (docs/models.md).
             assert 1.0 < result["nees_mean"] < 5.0, (key, result["nees_mean"])
         in_air = (log.truth[:, 0] >= a + 1.0) & (log.truth[:, 0] <= b - 1.0)

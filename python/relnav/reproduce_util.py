@@ -17,7 +17,9 @@ For every log of the manifest:
 
 ``results.json`` gets ``logs.NAME.{filter, smoother}`` (the evaluations of
 :func:`relnav.evaluate.evaluate`, as for the ICRA 2018 logs), plus
-``baseline.NAME`` with the ESKF's figures; ``report.md`` the tables
+``baseline.NAME`` with the ESKF's figures and ``learned.NAME`` with what
+the filter learned online (its range biases, noise factors and, with the
+platform's flow deck, the flow scale factor); ``report.md`` the tables
 (accuracy, then integrity: NEES, the share of rows whose error exceeds the
 protection level, the protection levels against the actual 99.9% errors).
 """
@@ -80,7 +82,7 @@ def reproduce_util(
     if not isinstance(logs, Mapping) or not logs:
         raise RelnavError("the manifest lists no logs", manifest_path)
     core = _core()
-    document: dict[str, Any] = {"logs": {}, "baseline": {}, "scenarios": {}}
+    document: dict[str, Any] = {"logs": {}, "baseline": {}, "learned": {}, "scenarios": {}}
     rows: list[tuple[str, Mapping[str, Any], dict[str, Any], tuple[float, float] | None]] = []
     anywhere: dict[str, Any] = {}
     bar = tqdm(total=len(logs), desc="reproduce", unit="log", disable=not progress)
@@ -91,7 +93,8 @@ def reproduce_util(
         log = read_log(folder)
         config = _config.engine_config(folder / "rig.yaml", settings_path, has_imu=True)
         config_json = _config.to_json(config)
-        filtered, smoothed, _ = core.run_batch_smoothed(config_json, log.streams)
+        filtered, smoothed, counters = core.run_batch_smoothed(config_json, log.streams)
+        document["learned"][name] = counters["learned"]
         columns = list(core.ESTIMATE_COLUMNS)
         estimates = {"filter": np.asarray(filtered), "smoother": np.asarray(smoothed)}
         for key, values in estimates.items():
@@ -125,7 +128,8 @@ def reproduce_util(
     if starts:
         document["start_anywhere"] = anywhere
     out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "report.md", _report(rows, document["baseline"], data, out, anywhere))
+    report = _report(rows, document["baseline"], data, out, anywhere, document["learned"])
+    write_text(out / "report.md", report)
     return document
 
 
@@ -139,6 +143,7 @@ def _report(
     data: Path,
     out: Path,
     anywhere: Mapping[str, Any] | None = None,
+    learned: Mapping[str, Any] | None = None,
 ) -> str:
     from relnav.integrity import format_integrity_table, format_start_anywhere
 
@@ -174,6 +179,19 @@ def _report(
             cells += [_axes(e["rmse"]), f"{e['rmse_3d']:.3f}", ratio, nees]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", *format_integrity_table({name: evals for name, _, evals, _ in rows})]
+    scales = []
+    for name, *_ in rows:
+        scale = ((learned or {}).get(name) or {}).get("flow_scale")
+        if scale:
+            scales.append(f"`{name}` ×{scale['factor']:.3f} ± {scale['sigma']:.3f}")
+    if scales:
+        lines += [
+            "",
+            (
+                "Flow scale learned online (the filter's factor on the rig's `flow_scale` at "
+                "the end of the log, ± 1σ): " + ", ".join(scales) + "."
+            ),
+        ]
     lines += [
         "",
         (

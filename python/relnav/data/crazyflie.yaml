@@ -42,6 +42,11 @@ initial:
   # the April-2021 UTIL platform (1-2.4 m/s^2 in body x on two flights).
   accel_bias_sigma: 1.0
 filter:
+  # The flow deck reads 0.78-0.91 of motion capture's flow, by flight
+  # (python scripts/util_sensor_facts.py OUT MANIFEST, its flow lines): a
+  # scale no constant of the firmware's flow model holds. The engine learns
+  # a factor on it from the first flow reading (prior 1, sigma 0.2).
+  estimate_flow_scale: true
   # The Loco system's time differences have metre outliers: a direct path
   # lost to the floor or to the vehicle itself (after a landing the
   # differences with the floor anchors are 2.9-3.2 m off; the ground lines
@@ -51,7 +56,7 @@ filter:
   # kalman_core/mm_tdoa_robust.c) weighs them with Geman-McClure, whose
   # pull falls back towards zero. Started anywhere on the UTIL flights
   # (relnav reproduce --starts 0 10 20 30 40 60, against the same with
-  # --config a file holding filter: {tdoa_robust: huber}): 32 rows
-  # confidently wrong -> none, the smoother more accurate on every flying
-  # log, the filter within 0.002 m.
+  # --config a file holding filter: {tdoa_robust: huber}): 91 rows
+  # confidently wrong (0426-traj1, 0425-traj17) -> none, the filter and the
+  # smoother more accurate on every flying log.
   tdoa_robust: geman_mcclure
