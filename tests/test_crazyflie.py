@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import struct
 import zlib
 from pathlib import Path
@@ -399,6 +400,15 @@ def test_reproduce_util_scores_integrity_and_every_start(
     # 1 s (0.12-0.37 on the UTIL flow logs; white noise would give ~0).
     lagged = flow.split("autocorrelation at 1 s ")[1].split(" / ")
     assert all(0.05 < float(v) < 0.6 for v in lagged), flow
+    # What the filter learned, in results and the report: the deck's scale.
+    scale = document["learned"][name]["flow_scale"]
+    assert 0.6 < scale["factor"] < 0.95, scale
+    assert f"`{name}` ×{scale['factor']:.3f} ± {scale['sigma']:.3f}" in report
+    # The estimates' position spans and speeds against motion capture's,
+    # x and y, filter and smoother: within a quarter of 1.
+    spans = next(line for line in printed if "scale:" in line)
+    values = [float(v) for v in re.findall(r"\d+\.\d+", spans)]
+    assert len(values) == 8 and all(0.8 < v < 1.25 for v in values), spans
 
 
 @needs_data
