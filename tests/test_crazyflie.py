@@ -412,6 +412,35 @@ def test_reproduce_util_scores_integrity_and_every_start(
 
 
 @needs_data
+@pytest.mark.parametrize("name", FLYING)
+def test_no_row_before_the_take_off_is_confidently_wrong(tmp_path: Path, name: str) -> None:
+    # On the April platform most time differences on the floor come by
+    # reflection and agree with one another: a start from them explained
+    # 62-64% of its burst from 0.5-4 m off (the true position 21-47%), and
+    # 0426-traj3 and 0426-traj5 sat there until the take-off, 317-451 rows
+    # confidently wrong. A TDoA start needs three quarters of its burst
+    # explained: the filter begins in the air, or on a clean floor.
+    from relnav import config as _config
+    from relnav.integrity import integrity_rows
+    from relnav.reproduce import _core
+
+    entry = MANIFEST["logs"][name]
+    folder, _, _, _ = crazyflie.import_log(
+        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
+    )
+    log = read_log(folder)
+    assert log.truth is not None
+    core = _core()
+    config = _config.engine_config(folder / "rig.yaml", None, has_imu=True)
+    rows, _ = core.run_batch(_config.to_json(config), log.streams)
+    scored = integrity_rows(np.asarray(rows), list(core.ESTIMATE_COLUMNS), log.truth, -np.inf)
+    before = scored["t"] < entry["airborne_window"][0]
+    off = np.linalg.norm(scored["error_w"], axis=1) > 0.3
+    outside = scored["nees"] > 16.266  # the 99.9% point of chi2 with 3 dof
+    assert not (before & off & outside).any(), int((before & off & outside).sum())
+
+
+@needs_data
 def test_no_start_on_a_util_flight_is_confidently_wrong(tmp_path: Path) -> None:
     # Every UTIL log cut to begin 0, 10, 20, 30, 40 and 60 s in, scored to
     # its end, landings included: at most 0.1% of a log's rows more than

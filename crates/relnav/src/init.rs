@@ -83,8 +83,12 @@ pub struct Start {
     /// Sensitivity of (p_tb_w, yaw) to a bias on each pair's ranges,
     /// `∂(p̂, ψ̂)/∂Δ_k` (column k is bias slot k; zero for ranges without a
     /// slot): a biased burst moves the start by `A Δ`, so its error is
-    /// correlated with the biases, `Cov[δp, δΔ] = −A Σ_Δ`.
+    /// correlated with the biases, `Cov[δp, δΔ] = −A Σ_Δ`. For a TDoA
+    /// start, the sensitivity to the error of each tag–anchor link in the
+    /// slots (a difference of anchors (a, b) carries `g_b − g_a`).
     pub bias_sensitivity: SMatrix<f64, 4, MAX_BIAS_PAIRS>,
+    /// The start is a TDoA multilateration's.
+    pub tdoa: bool,
     /// Sum of the inlier ranges' squared residuals, m².
     pub sum_sq: f64,
     /// How many of the burst's ranges are inliers.
@@ -402,6 +406,7 @@ fn refine(
         inlier_fraction: inliers as f64 / n,
         covariance,
         bias_sensitivity,
+        tdoa: false,
         sum_sq,
         inliers,
     }
@@ -548,11 +553,22 @@ pub fn multilaterate_tdoa(
     }
     let (mut sum_sq, mut inliers) = (0.0, 0usize);
     let mut information = nalgebra::Matrix3::<f64>::zeros();
-    for (r, g) in tdoa_residual_and_gradient(burst, q_ref, p) {
+    // Σ g (e_b − e_a)ᵀ over the inliers: how the links' errors in the slots
+    // enter the normal equations' right-hand side.
+    let mut link_gradient = SMatrix::<f64, 3, MAX_BIAS_PAIRS>::zeros();
+    for ((r, g), b) in tdoa_residual_and_gradient(burst, q_ref, p).zip(burst) {
         if r.abs() <= INLIER_THRESHOLD {
             sum_sq += r * r;
             inliers += 1;
             information += g * g.transpose();
+            if let Some((slot_a, slot_b)) = b.geometry.bias_slots {
+                if slot_a < MAX_BIAS_PAIRS && slot_b < MAX_BIAS_PAIRS {
+                    let mut column = link_gradient.column_mut(slot_b);
+                    column += g;
+                    let mut column = link_gradient.column_mut(slot_a);
+                    column -= g;
+                }
+            }
         }
     }
     let rms = (sum_sq / inliers.max(1) as f64).sqrt();
@@ -562,11 +578,15 @@ pub fn multilaterate_tdoa(
         information[(2, 2)] += 1.0 / (h.sigma * h.sigma);
     }
     let mut covariance = Matrix4::identity() * UNKNOWN_VARIANCE;
+    let mut bias_sensitivity = SMatrix::<f64, 4, MAX_BIAS_PAIRS>::zeros();
     if let Some(inv) = information
         .try_inverse()
         .filter(|c| c.iter().all(|v| v.is_finite()))
     {
         covariance.fixed_view_mut::<3, 3>(0, 0).copy_from(&inv);
+        bias_sensitivity
+            .fixed_view_mut::<3, MAX_BIAS_PAIRS>(0, 0)
+            .copy_from(&(inv * link_gradient / (sigma * sigma)));
     }
     Some(Start {
         p_tb_w: p,
@@ -574,7 +594,8 @@ pub fn multilaterate_tdoa(
         rms_residual: rms,
         inlier_fraction: inliers as f64 / burst.len() as f64,
         covariance,
-        bias_sensitivity: SMatrix::zeros(),
+        bias_sensitivity,
+        tdoa: true,
         sum_sq,
         inliers,
     })
@@ -836,15 +857,23 @@ pub fn start_filter(
     } else {
         markov_var
     };
-    if layout.range_bias && start.bias_sensitivity.iter().any(|a| *a != 0.0) {
-        // Unknown per-pair biases moved the start by A Δ: its error is
-        // −A Δ, correlated with the bias states (Cov = −A Σ_Δ), and its
+    // The slots' errors entered the burst: learned range biases, or the
+    // links' errors held as consider states under a TDoA start (a range
+    // start's Gauss–Markov range errors are left out: centimetres against
+    // the start's 0.1 m floor).
+    let coupled = layout.range_bias || (start.tdoa && layout.range_markov_considered().is_some());
+    if coupled && start.bias_sensitivity.iter().any(|a| *a != 0.0) {
+        // Unknown per-slot errors moved the start by A Δ: its error is
+        // −A Δ, correlated with the slot states (Cov = −A Σ_Δ), and its
         // variance grows by A Σ_Δ Aᵀ.
         let a = start.bias_sensitivity;
         inflated += a * a.transpose() * slot_var;
         bias_coupling = Some(-a * slot_var);
-        position_cap = START_UNBOUNDED_VARIANCE;
-        yaw_cap = core::f64::consts::PI.powi(2);
+        if layout.range_bias {
+            // Biases of any size: the start can be anywhere, at any yaw.
+            position_cap = START_UNBOUNDED_VARIANCE;
+            yaw_cap = core::f64::consts::PI.powi(2);
+        }
     }
     // The joint (p, yaw) block: its diagonal clamped, its off-diagonals
     // only where the bias coupling is modelled.
@@ -945,6 +974,53 @@ mod tests {
         }
         assert_eq!(burst.ranges().len(), BURST_CAPACITY);
         assert_eq!(burst.ranges()[0].pair_index, 1);
+    }
+
+    #[test]
+    fn a_tdoa_start_knows_how_the_links_errors_moved_it() {
+        // Eight anchors of a room, a tag inside; every ordered pair of
+        // distinct anchors once, each difference carrying its links' errors
+        // g_b − g_a. The start moves by its sensitivity times g.
+        let anchors = [
+            Vector3::new(-3.0, -4.0, 0.2),
+            Vector3::new(-3.2, 3.8, 2.9),
+            Vector3::new(3.7, 3.7, 0.2),
+            Vector3::new(4.1, -4.3, 3.2),
+            Vector3::new(-3.0, -4.4, 3.0),
+            Vector3::new(3.9, -3.8, 0.2),
+            Vector3::new(4.1, 3.9, 3.1),
+            Vector3::new(-3.2, 3.3, 0.2),
+        ];
+        let p_true = Vector3::new(0.4, -0.7, 1.3);
+        let g = [0.03, -0.02, 0.01, 0.04, -0.03, 0.02, -0.01, 0.0];
+        let burst: Vec<BurstTdoa> = (0..8)
+            .flat_map(|a| (0..8).filter(move |&b| b != a).map(move |b| (a, b)))
+            .map(|(a, b)| BurstTdoa {
+                geometry: crate::models::tdoa::TdoaGeometry {
+                    a_i_b: Vector3::zeros(),
+                    a_a_t: anchors[a],
+                    a_b_t: anchors[b],
+                    q_wt: UnitQuaternion::identity(),
+                    offset: 0.0,
+                    bias_slots: Some((a, b)),
+                },
+                responders: (a, b),
+                diff: (p_true - anchors[b]).norm() - (p_true - anchors[a]).norm() + g[b] - g[a],
+            })
+            .collect();
+        let start = multilaterate_tdoa(&burst, &UnitQuaternion::identity(), None).unwrap();
+        assert!(start.tdoa && start.inlier_fraction == 1.0);
+        let moved = start.p_tb_w - p_true;
+        let predicted = start.bias_sensitivity.fixed_view::<3, MAX_BIAS_PAIRS>(0, 0)
+            * nalgebra::SVector::<f64, MAX_BIAS_PAIRS>::from_column_slice(&g);
+        assert!(moved.norm() > 0.005, "{moved:?}");
+        assert!(
+            (moved - predicted).norm() < 1e-3,
+            "{moved:?} against {predicted:?}"
+        );
+        // A common error on every link cancels in every difference.
+        let common = start.bias_sensitivity * nalgebra::SVector::<f64, MAX_BIAS_PAIRS>::repeat(1.0);
+        assert!(common.norm() < 1e-9, "{common:?}");
     }
 
     #[test]

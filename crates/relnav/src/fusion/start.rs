@@ -14,6 +14,13 @@ use crate::init::{
 };
 use crate::state_helper::StateHelper;
 
+/// A TDoA start must explain at least this share of its burst within
+/// [`crate::init::INLIER_THRESHOLD`]. Time differences heard through
+/// reflections agree with one another: a tag on the floor among floor
+/// anchors hears most of them so, and a wrong position then explains more
+/// of them than the true one does, well above the 60% a range start needs.
+const TDOA_START_MIN_INLIERS: f64 = 0.75;
+
 impl Engine {
     /// The attitude to start from at `t`, and whether its yaw is known
     /// ([`reference_attitude`], with a magnetometer reading of the burst's
@@ -95,7 +102,7 @@ impl Engine {
         let Some(start) = multilaterate_tdoa(&burst, &q_ref, height) else {
             return;
         };
-        if !start.is_acceptable() {
+        if !start.is_acceptable() || start.inlier_fraction < TDOA_START_MIN_INLIERS {
             return;
         }
         self.begin(t, &start, q_ref);
