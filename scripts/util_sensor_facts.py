@@ -17,6 +17,9 @@ Per log, from the imported logs and the estimates under OUT:
   that is of the difference taken as (distance to the higher anchor −
   distance to the lower), measured − true (negative: the higher anchor
   seems nearer); |median r| for the others;
+- start support: the share of each 0.3 s burst of time differences that
+  motion capture's position explains within 0.5 m, median over the bursts
+  in the air (and its 5th percentile) and before the take-off;
 - baro: the spread of the change of (barometer − height) over 0.5, 1 and
   2 s, divided by the square root of the time (a random walk's density);
 - flow: the least-squares scale of the flow against motion capture's
@@ -233,6 +236,33 @@ SLOW_MEAN_TIME = 2.0
 """Time constant of the mean the online measure is taken about, s (the engine's)."""
 
 
+def support_facts(log, window: tuple[float, float]) -> str:
+    """The share of each 0.3 s burst of time differences (a TDoA start's
+    burst) that motion capture's position explains within 0.5 m (a start's
+    inliers), in the air and on the ground before the take-off."""
+    rows = log.streams["tdoa"]
+    t = rows[:, 0]
+    rows = rows[(t > log.truth[0, 0]) & (t < log.truth[-1, 0])]
+    explained = np.abs(_tdoa_residuals(log, rows[:, 0], rows)) < 0.5
+    air, ground = [], []
+    for begin in np.arange(log.truth[0, 0], log.truth[-1, 0] - 0.3, 0.3):
+        mine = (rows[:, 0] >= begin) & (rows[:, 0] < begin + 0.3)
+        if mine.sum() < 4:
+            continue
+        share = float(explained[mine].mean())
+        if window[0] + 0.5 < begin < window[1] - 0.5:
+            air.append(share)
+        elif begin + 0.3 < window[0]:
+            ground.append(share)
+    text = (
+        f"start support: in the air median {np.median(air):.2f} "
+        f"(5th percentile {np.percentile(air, 5):.2f}, {len(air)} bursts)"
+    )
+    if ground:
+        text += f", on the ground before the take-off median {np.median(ground):.2f}"
+    return text
+
+
 def _r_wb_at(truth: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Motion capture's R_wb at times ``t``, (n, 3, 3)."""
     return rotation_matrices(interp_quat(t, truth[:, 0], truth[:, 7:11]))
@@ -343,6 +373,7 @@ def main(argv: list[str] | None = None) -> int:
         print(name)
         if "tdoa" in log.streams and window is not None:
             print("  " + tdoa_facts(log, window))
+            print("  " + support_facts(log, window))
         print("  " + baro_facts(log))
         print("  " + flow_facts(log))
         print("  " + imu_facts(log, window))

@@ -329,8 +329,8 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
         if key == "smoother":
             assert result["rmse_3d"] < eskf, (key, result["rmse_3d"], eskf)
         else:
-            # The filter's σ holds in flight: NEES 1.2-3.8 with the links'
-            # correlated errors modelled, 6.7-12.6 when the differences are
+            # The filter's σ holds in flight: NEES 1.2-3.5 with the links'
+            # correlated errors modelled, 4.6-14.8 when the differences are
             # taken as white noise (docs/models.md).
             assert 1.0 < result["nees_mean"] < 5.0, (key, result["nees_mean"])
         in_air = (log.truth[:, 0] >= a + 1.0) & (log.truth[:, 0] <= b - 1.0)
@@ -400,6 +400,12 @@ def test_reproduce_util_scores_integrity_and_every_start(
     # 1 s (0.12-0.37 on the UTIL flow logs; white noise would give ~0).
     lagged = flow.split("autocorrelation at 1 s ")[1].split(" / ")
     assert all(0.05 < float(v) < 0.6 for v in lagged), flow
+    # A TDoA start's support: most of a burst in the air, a minority on the
+    # April platform's floor before the take-off (the 75% a start needs).
+    support = next(line for line in printed if "start support:" in line)
+    air = float(support.split("in the air median ")[1].split(" ")[0])
+    ground = float(support.split("before the take-off median ")[1])
+    assert ground < 0.75 < air, support
     # What the filter learned, in results and the report: the deck's scale.
     scale = document["learned"][name]["flow_scale"]
     assert 0.6 < scale["factor"] < 0.95, scale
@@ -448,7 +454,7 @@ def test_no_start_on_a_util_flight_is_confidently_wrong(tmp_path: Path) -> None:
     # hard part: the floor anchors' differences jump (the split), the
     # accelerometer's offset goes with the motors (its noise measured:
     # without, 18% of 0425-traj2's rows), and the first jumped differences
-    # pull (Geman-McClure's loss: with Huber's, 0.14% of 0426-traj1's).
+    # pull (Geman-McClure's loss: with Huber's, 0.12% of 0426-traj1's).
     from relnav.integrity import format_start_anywhere
     from relnav.reproduce_util import reproduce_util
 

@@ -56,7 +56,7 @@ filter:
   # kalman_core/mm_tdoa_robust.c) weighs them with Geman-McClure, whose
   # pull falls back towards zero. Started anywhere on the UTIL flights
   # (relnav reproduce --starts 0 10 20 30 40 60, against the same with
-  # --config a file holding filter: {tdoa_robust: huber}): 91 rows
+  # --config a file holding filter: {tdoa_robust: huber}): 78 rows
   # confidently wrong (0426-traj1, 0425-traj17) -> none, the filter and the
   # smoother more accurate on every flying log.
   tdoa_robust: geman_mcclure
