@@ -1,8 +1,8 @@
 //! Every change to the structure of the error-state covariance: the start's
 //! blocks with their cross terms, the blocks switched on later (barometer
 //! offset, terrain height, flow scale, yaw offset of the attitude source,
-//! per-responder TDoA offsets),
-//! variances carried over a restart, and the monitor's inflation.
+//! per-responder TDoA offsets), variances carried over a restart, and the
+//! monitor's inflation.
 //!
 //! The layout itself is fixed ([`crate::state::idx`]); what changes is which
 //! optional blocks take part. The blocks the configuration decides are in
