@@ -194,6 +194,22 @@ def test_import_needs_exactly_one_rig_source(tmp_path: Path, run_relnav) -> None
     assert "exactly one of --manifest" in result.stderr
 
 
+def _imported(name: str, tmp_path: Path):
+    """The manifest's log ``name`` imported with its anchors into
+    ``tmp_path``: the log read back and its engine configuration (the
+    defaults and the Crazyflie platform's settings) as JSON."""
+    from relnav import config as _config
+
+    entry = MANIFEST["logs"][name]
+    folder, _, _, _ = crazyflie.import_log(
+        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
+    )
+    log = read_log(folder)
+    assert log.truth is not None
+    config = _config.engine_config(folder / "rig.yaml", None, has_imu=True)
+    return log, _config.to_json(config)
+
+
 @needs_data
 @pytest.mark.parametrize("name", LOG_NAMES)
 def test_every_util_log_decodes_and_encodes_back_byte_for_byte(name: str) -> None:
@@ -258,20 +274,14 @@ def test_learning_the_flow_decks_scale_makes_the_smoother_better_and_more_honest
     # (docs/models.md, "Flow scale").
     import json
 
-    from relnav import config as _config
     from relnav.evaluate import evaluate
     from relnav.reproduce import _core
 
     entry = MANIFEST["logs"][name]
-    folder, _, _, _ = crazyflie.import_log(
-        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
-    )
-    log = read_log(folder)
+    log, config_json = _imported(name, tmp_path)
     assert log.truth is not None
     core = _core()
-    learning = json.loads(
-        _config.to_json(_config.engine_config(folder / "rig.yaml", None, has_imu=True))
-    )
+    learning = json.loads(config_json)
     assert learning["filter"]["estimate_flow_scale"] is True
     held = json.loads(json.dumps(learning))
     held["filter"]["estimate_flow_scale"] = False
@@ -305,19 +315,14 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
     # the vehicle leaves it, and on 0426-traj1 the smoother carries the
     # touchdown's outliers back to 2.0 m in the last second of the window
     # (docs/models.md, "Started anywhere on the UTIL flights").
-    from relnav import config as _config
     from relnav.evaluate import evaluate
     from relnav.reproduce import _core
 
     entry = MANIFEST["logs"][name]
-    folder, _, _, _ = crazyflie.import_log(
-        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
-    )
-    log = read_log(folder)
-    core = _core()
-    config = _config.engine_config(folder / "rig.yaml", None, has_imu=True)
-    filtered, smoothed, _ = core.run_batch_smoothed(_config.to_json(config), log.streams)
+    log, config_json = _imported(name, tmp_path)
     assert log.truth is not None
+    core = _core()
+    filtered, smoothed, _ = core.run_batch_smoothed(config_json, log.streams)
     t0 = log.truth[0, 0]
     a, b = entry["airborne_window"]
     columns = list(core.ESTIMATE_COLUMNS)
@@ -426,19 +431,14 @@ def test_no_row_before_the_take_off_is_confidently_wrong(tmp_path: Path, name: s
     # 0426-traj3 and 0426-traj5 sat there until the take-off, 317-451 rows
     # confidently wrong. A TDoA start needs three quarters of its burst
     # explained: the filter begins in the air, or on a clean floor.
-    from relnav import config as _config
     from relnav.integrity import integrity_rows
     from relnav.reproduce import _core
 
     entry = MANIFEST["logs"][name]
-    folder, _, _, _ = crazyflie.import_log(
-        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
-    )
-    log = read_log(folder)
+    log, config_json = _imported(name, tmp_path)
     assert log.truth is not None
     core = _core()
-    config = _config.engine_config(folder / "rig.yaml", None, has_imu=True)
-    rows, _ = core.run_batch(_config.to_json(config), log.streams)
+    rows, _ = core.run_batch(config_json, log.streams)
     scored = integrity_rows(np.asarray(rows), list(core.ESTIMATE_COLUMNS), log.truth, -np.inf)
     before = scored["t"] < entry["airborne_window"][0]
     off = np.linalg.norm(scored["error_w"], axis=1) > 0.3
@@ -477,17 +477,11 @@ def test_a_start_that_settles_far_away_keeps_the_range_biases_held(tmp_path: Pat
     # estimate's first minute, against 0.8-1.1 held).
     import json
 
-    from relnav import config as _config
     from relnav.integrity import cut_streams, integrity_rows
     from relnav.reproduce import _core
 
-    entry = MANIFEST["logs"]["0607-log00"]
-    folder, _, _, _ = crazyflie.import_log(
-        DATA / entry["file"], tmp_path / "log", manifest=DATA / "MANIFEST.yaml"
-    )
-    log = read_log(folder)
+    log, config = _imported("0607-log00", tmp_path)
     core = _core()
-    config = _config.to_json(_config.engine_config(folder / "rig.yaml", None, has_imu=True))
     est, info = core.run_batch(config, cut_streams(log.streams, 20.0))
     info = json.loads(info) if isinstance(info, str) else info
     assert info["learned"]["range_bias"] == "held", info["learned"]["range_bias"]
