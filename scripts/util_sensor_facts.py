@@ -344,10 +344,12 @@ def scale_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:
         est, columns = read_estimate(path)
         rows = truth[(truth[:, 0] >= window[0]) & (truth[:, 0] <= min(window[1], est[-1, 0]))]
         slopes = []
-        for first in (columns.index("px"), columns.index("vx")):
+        # truth.csv's columns: t, px, py, pz, vx, vy, vz, ...
+        for first, name_x in ((1, "px"), (4, "vx")):
             for axis in range(2):
                 true = rows[:, first + axis]
-                estimated = np.interp(rows[:, 0], est[:, 0], est[:, first + axis])
+                column = columns.index(name_x) + axis
+                estimated = np.interp(rows[:, 0], est[:, 0], est[:, column])
                 true, estimated = true - true.mean(), estimated - estimated.mean()
                 slopes.append(true @ estimated / (true @ true))
         parts.append(
