@@ -364,6 +364,7 @@ pub fn position_variance(
                     q_wt: state.q_wt,
                     offset: 0.0,
                     bias_slots: None,
+                    anchor_slots: None,
                 };
                 if let Some((_, h)) = relnav::models::tdoa::innovation(&ekf.x, &geometry, 0.0) {
                     inform(&mut ekf, &h, &r1(n.tdoa));

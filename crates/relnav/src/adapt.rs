@@ -319,14 +319,15 @@ const START_ROWS: [usize; 4] = [
 /// biases consistent with the variances the start kept: where a variance
 /// of `inflated` was clamped to `p`'s diagonal, its row and column (its
 /// correlations with the other three and its coupling to the biases) are
-/// scaled by `√(kept / computed)`. This is `D M D` with `D` diagonal and
+/// scaled by `√(kept / computed)` (in every one of `couplings`: the
+/// learned or considered slots' and the anchor offsets'). This is `D M D` with `D` diagonal and
 /// positive, so the joint covariance stays positive semi-definite; copying
 /// the unclamped off-diagonal terms beside clamped variances does not
 /// (a tag at the body origin leaves the yaw unknown to thousands of rad²,
 /// capped at π², and the start's covariance then was indefinite).
 pub fn scale_start_block(
     inflated: &mut nalgebra::Matrix4<f64>,
-    coupling: &mut SMatrix<f64, 4, MAX_BIAS_PAIRS>,
+    couplings: &mut [&mut SMatrix<f64, 4, MAX_BIAS_PAIRS>],
     p: &ErrCov,
 ) {
     let mut d = [1.0f64; 4];
@@ -340,8 +341,10 @@ pub fn scale_start_block(
         for c in 0..4 {
             inflated[(r, c)] *= d[r] * d[c];
         }
-        for k in 0..MAX_BIAS_PAIRS {
-            coupling[(r, k)] *= d[r];
+        for coupling in couplings.iter_mut() {
+            for k in 0..MAX_BIAS_PAIRS {
+                coupling[(r, k)] *= d[r];
+            }
         }
     }
 }
@@ -480,7 +483,7 @@ mod tests {
             .min();
         assert!(before < -1.0, "clamped alone: smallest eigenvalue {before}");
         // ... scaling its row and column with it does not.
-        scale_start_block(&mut inflated, &mut coupling, &p);
+        scale_start_block(&mut inflated, &mut [&mut coupling], &p);
         assert!((inflated[(3, 3)] - kept).abs() < 1e-9);
         let after = joint(&inflated, &coupling, var_bias)
             .symmetric_eigenvalues()

@@ -219,6 +219,12 @@ pub struct Noise {
     pub tdoa_link_correlated: f64,
     /// Correlation time of [`Noise::tdoa_link_correlated`], s.
     pub tdoa_link_correlation_time: f64,
+    /// UWB time differences, the constant part of each tag–anchor link's
+    /// error (the anchor's survey and antenna delay), m: one offset per
+    /// link held as a consider state, when the rig ranges by time
+    /// differences; a difference of anchors (a, b) carries link b's offset
+    /// minus link a's (0 = none).
+    pub tdoa_anchor_offset: f64,
 }
 
 impl Default for Noise {
@@ -250,6 +256,7 @@ impl Default for Noise {
             tdoa: 0.5,
             tdoa_link_correlated: 0.0,
             tdoa_link_correlation_time: 1.0,
+            tdoa_anchor_offset: 0.0,
         }
     }
 }
@@ -959,6 +966,12 @@ pub static SCHEMA: &[Key] = &[
         POSITIVE,
         "s",
         "correlation time of `noise.tdoa_link_correlated`"
+    ),
+    number!(
+        noise.tdoa_anchor_offset,
+        NON_NEGATIVE,
+        "m",
+        "UWB time differences, 1σ of each tag–anchor link's constant offset (the anchor's survey and antenna delay), held as consider states when the first UWB measurement is a time difference; a difference takes link b's minus link a's; needs at most 8 pairs and no learned TDoA offsets; 0 = none"
     ),
     number!(
         filter.lag,

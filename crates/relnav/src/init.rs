@@ -862,6 +862,17 @@ pub fn start_filter(
     // start's Gauss–Markov range errors are left out: centimetres against
     // the start's 0.1 m floor).
     let coupled = layout.range_bias || (start.tdoa && layout.range_markov_considered().is_some());
+    // A TDoA start's differences carry the links' constant offsets too.
+    let anchor_var = match layout.anchor_offset {
+        Some(sigma) if start.tdoa => sigma * sigma,
+        _ => 0.0,
+    };
+    let mut anchor_coupling = None;
+    if anchor_var > 0.0 && start.bias_sensitivity.iter().any(|a| *a != 0.0) {
+        let a = start.bias_sensitivity;
+        inflated += a * a.transpose() * anchor_var;
+        anchor_coupling = Some(-a * anchor_var);
+    }
     if coupled && start.bias_sensitivity.iter().any(|a| *a != 0.0) {
         // Unknown per-slot errors moved the start by A Δ: its error is
         // −A Δ, correlated with the slot states (Cov = −A Σ_Δ), and its
@@ -887,10 +898,14 @@ pub fn start_filter(
     for (k, &i) in StateHelper::START_STATES.iter().enumerate() {
         StateHelper::set_variance(&mut p, i, joint[(k, k)]);
     }
-    if let Some(coupling) = bias_coupling.as_mut() {
+    if bias_coupling.is_some() || anchor_coupling.is_some() {
         // The clamped variances' rows and columns scaled to match them, so
         // that the joint covariance stays positive semi-definite.
-        crate::adapt::scale_start_block(&mut inflated, coupling, &p);
+        let mut couplings: Vec<&mut SMatrix<f64, 4, MAX_BIAS_PAIRS>> = bias_coupling
+            .iter_mut()
+            .chain(anchor_coupling.iter_mut())
+            .collect();
+        crate::adapt::scale_start_block(&mut inflated, &mut couplings, &p);
         for r in 0..4 {
             for c in 0..4 {
                 if r != c {
@@ -919,9 +934,19 @@ pub fn start_filter(
             StateHelper::set_variance(&mut p, i, slot_var);
         }
     }
+    if anchor_var > 0.0 {
+        for i in layout.anchor_slots() {
+            StateHelper::set_variance(&mut p, i, anchor_var);
+        }
+    }
+    let states = StateHelper::START_STATES;
     if let Some(coupling) = bias_coupling {
-        let states = StateHelper::START_STATES;
         StateHelper::set_cross_with_slots(&mut p, &states, layout.pair_slots(), &coupling);
+    }
+    if let Some(coupling) = anchor_coupling {
+        StateHelper::set_cross_with_slots(&mut p, &states, layout.anchor_slots(), &coupling);
+    }
+    if bias_coupling.is_some() || anchor_coupling.is_some() {
         StateHelper::set_joint(&mut p, &states, &joint);
     }
     let mut ekf = Ekf::new(x, p);
@@ -1003,6 +1028,7 @@ mod tests {
                     q_wt: UnitQuaternion::identity(),
                     offset: 0.0,
                     bias_slots: Some((a, b)),
+                    anchor_slots: None,
                 },
                 responders: (a, b),
                 diff: (p_true - anchors[b]).norm() - (p_true - anchors[a]).norm() + g[b] - g[a],
@@ -1021,6 +1047,49 @@ mod tests {
         // A common error on every link cancels in every difference.
         let common = start.bias_sensitivity * nalgebra::SVector::<f64, MAX_BIAS_PAIRS>::repeat(1.0);
         assert!(common.norm() < 1e-9, "{common:?}");
+
+        // The filter started there holds the links' changing errors and
+        // their constant offsets, each correlated with the start as its
+        // sensitivity says (Cov = −A σ², the same clamping scale on both),
+        // and its covariance stays positive semi-definite.
+        let mut config = Config::with_antennas(
+            alloc::vec![[0.0; 3]],
+            anchors.iter().map(|a| [a.x, a.y, a.z]).collect(),
+        );
+        config.noise.tdoa_link_correlated = 0.16;
+        config.noise.tdoa_anchor_offset = 0.07;
+        let layout = Layout::of(&config, &crate::rig::Rig::from_config(&config), true);
+        let ekf = start_filter(&config, &layout, &start, &UnitQuaternion::identity(), None);
+        let p = &ekf.p;
+        let ratio = 0.07f64.powi(2) / 0.16f64.powi(2);
+        let mut coupled = 0;
+        for k in 0..MAX_BIAS_PAIRS {
+            assert!(
+                (p[(idx::ANCHOR_OFFSET + k, idx::ANCHOR_OFFSET + k)] - 0.07f64.powi(2)).abs()
+                    < 1e-15
+            );
+            assert!(
+                (p[(idx::RANGE_BIAS + k, idx::RANGE_BIAS + k)] - 0.16f64.powi(2)).abs() < 1e-15
+            );
+            for i in 0..3 {
+                let link = p[(idx::POS + i, idx::RANGE_BIAS + k)];
+                let offset = p[(idx::POS + i, idx::ANCHOR_OFFSET + k)];
+                assert!(
+                    (offset - ratio * link).abs() < 1e-12,
+                    "{offset} against {link}"
+                );
+                assert_eq!(offset, p[(idx::ANCHOR_OFFSET + k, idx::POS + i)]);
+                coupled += usize::from(offset.abs() > 1e-6);
+            }
+        }
+        assert!(
+            coupled > 12,
+            "{coupled} of 24 position-offset terms coupled"
+        );
+        let dim = idx::ANCHOR_OFFSET + MAX_BIAS_PAIRS;
+        let active = nalgebra::DMatrix::from_fn(dim, dim, |r, c| p[(r, c)]);
+        let smallest = active.symmetric_eigen().eigenvalues.min();
+        assert!(smallest > -1e-12, "smallest eigenvalue {smallest}");
     }
 
     #[test]
@@ -1034,6 +1103,7 @@ mod tests {
                 q_wt: UnitQuaternion::identity(),
                 offset: 0.0,
                 bias_slots: None,
+                anchor_slots: None,
             },
             responders,
             diff: 0.1,

@@ -110,6 +110,7 @@ pub fn difference(a: &NominalState, b: &NominalState) -> ErrVec {
     d[idx::YAW_OFFSET] = a.yaw_offset - b.yaw_offset;
     for k in 0..MAX_BIAS_PAIRS {
         d[idx::RANGE_BIAS + k] = a.range_bias[k] - b.range_bias[k];
+        d[idx::ANCHOR_OFFSET + k] = a.anchor_offset[k] - b.anchor_offset[k];
     }
     d
 }
@@ -126,6 +127,10 @@ pub struct Recorder {
     /// sensors move (not the time differences' links, held by every update,
     /// whose RTS covariance stands).
     add_considered: bool,
+    /// The time differences' constant link offsets are consider states: the
+    /// smoothed covariance carries the part of the filter's they explain
+    /// (a constant error is in the information before and after a time).
+    anchor_offsets: bool,
 }
 
 impl Recorder {
@@ -135,6 +140,7 @@ impl Recorder {
             steps: Vec::with_capacity(capacity),
             markov_time: None,
             add_considered: false,
+            anchor_offsets: false,
         }
     }
 
@@ -217,14 +223,23 @@ impl Recorder {
             let next = &self.steps[k + 1];
             let dt = next.t - step.t;
             let decay = self.markov_time.map(|tau| (-dt / tau).exp());
+            let considered = decay.is_some() || self.anchor_offsets;
             let (x_s, p_s) = if next.segment == step.segment {
-                backward_step(step, next, decay, &x_next, &p_next)
+                backward_step(step, next, decay, considered, &x_next, &p_next)
             } else {
                 // A new start: the run before it is smoothed from its own end.
                 (step.x_post.clone(), expand(&step.p_post, &step.active))
             };
             let reported = if self.add_considered {
-                p_s + considered_part(&expand(&step.p_post, &step.active))
+                p_s + considered_part(
+                    &expand(&step.p_post, &step.active),
+                    idx::RANGE_BIAS..ERR_DIM,
+                )
+            } else if self.anchor_offsets {
+                p_s + considered_part(
+                    &expand(&step.p_post, &step.active),
+                    idx::ANCHOR_OFFSET..ERR_DIM,
+                )
             } else {
                 p_s
             };
@@ -238,16 +253,18 @@ impl Recorder {
 }
 
 /// The part of the filter's covariance of the estimated states that the
-/// considered range errors explain, `P_xc P_cc⁻¹ P_cx` (zero outside the
-/// estimated block). The two-way ranges' errors vary slowly (τ of
-/// seconds), so the information before and after a time carries the same
-/// error: smoothing cannot average it away, and the smoother reports it on
-/// top of its own covariance. The time differences' link errors are held
-/// by every update and change within a second; their smoothed covariance
-/// is the RTS one (`tdoa_links` in relnav-sim's tests: NEES in band).
-fn considered_part(p: &ErrCov) -> ErrCov {
+/// consider states in `considered` explain, `P_xc P_cc⁻¹ P_cx` (zero
+/// outside the estimated block). The two-way ranges' errors vary slowly
+/// (τ of seconds) and the time differences' link offsets not at all, so
+/// the information before and after a time carries the same error:
+/// smoothing cannot average it away, and the smoother reports it on top
+/// of its own covariance. The time differences' changing link errors are
+/// held by every update and change within a second; their smoothed
+/// covariance is the RTS one (`tdoa_links` and `tdoa_anchor_offsets` in
+/// relnav-sim's tests: NEES in band).
+fn considered_part(p: &ErrCov, considered: core::ops::Range<usize>) -> ErrCov {
     let c0 = idx::RANGE_BIAS;
-    let slots: Vec<usize> = (c0..ERR_DIM)
+    let slots: Vec<usize> = considered
         .filter(|&i| p[(i, i)] > INACTIVE_VARIANCE)
         .collect();
     let mut out = ErrCov::zeros();
@@ -275,6 +292,7 @@ fn backward_step(
     step: &Step,
     next: &Step,
     decay: Option<f64>,
+    considered: bool,
     x_next: &NominalState,
     p_next: &ErrCov,
 ) -> (NominalState, ErrCov) {
@@ -285,7 +303,7 @@ fn backward_step(
     // The pair slots' Gauss–Markov decay φ over the step (the recorded
     // transition holds them constant; the filter decays them in P).
     if let Some(phi) = decay {
-        for c in idx::RANGE_BIAS..ERR_DIM {
+        for c in idx::RANGE_BIAS..idx::ANCHOR_OFFSET {
             for r in 0..ERR_DIM {
                 p_post_ft[(r, c)] *= phi;
             }
@@ -310,7 +328,7 @@ fn backward_step(
         p_next[(active[r], active[c])] - p_prior_next[(r, c)]
     });
     let mut gain_t = gain_t;
-    if decay.is_some() {
+    if considered {
         // Consider states: the filter never estimated them (their mean is
         // zero throughout), so the smoother does not either.
         for c in idx::RANGE_BIAS..ERR_DIM {
@@ -407,7 +425,8 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
         // (ranges or time differences), before any state is in them.
         recorder.markov_time = engine.range_markov_considered().map(|(_, tau)| tau);
         recorder.add_considered =
-            recorder.markov_time.is_some() && !engine.markov_held_by_every_update();
+            recorder.markov_time.is_some() && !engine.considered_by_every_update();
+        recorder.anchor_offsets = engine.anchor_offsets_considered();
         for (t, ekf) in updates.drain(..) {
             let made = recorder.observe_with(
                 t,
@@ -477,6 +496,7 @@ mod tests {
         dx[idx::POS + 2] = -0.3;
         dx[idx::YAW_OFFSET] = 0.05;
         dx[idx::FLOW_SCALE] = -0.07;
+        dx[idx::ANCHOR_OFFSET + 3] = 0.04;
         let mut b = a.clone();
         b.inject(&dx);
         assert!((difference(&b, &a) - dx).norm() < 1e-12);

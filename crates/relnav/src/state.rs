@@ -1,7 +1,7 @@
 //! The nominal state and the error-state layout, defined once.
 //!
 //! The error state is a fixed-size vector (no allocation per event). Optional
-//! blocks (terrain height, flow scale, target velocity, yaw offset, range biases) always have their slots;
+//! blocks (terrain height, flow scale, target velocity, yaw offset, range biases, anchor offsets) always have their slots;
 //! when switched off their covariance rows and columns are zero, so they take
 //! no part in any update. Attitude error is a local (body-frame) rotation
 //! vector, right-multiplied: `q_wb = q̂_wb ⊗ Exp(δθ)`, `R_wb = R̂_wb (I + [δθ]×)`.
@@ -37,10 +37,14 @@ pub mod idx {
     pub const YAW_OFFSET: usize = 21;
     /// δΔ_k, online range bias of antenna pair k, m ([`super::MAX_BIAS_PAIRS`], optional).
     pub const RANGE_BIAS: usize = 22;
+    /// δo_k, constant offset of the time differences' link k (its anchor's
+    /// survey and antenna delay), m ([`super::MAX_BIAS_PAIRS`], optional;
+    /// a consider state, never estimated).
+    pub const ANCHOR_OFFSET: usize = RANGE_BIAS + super::MAX_BIAS_PAIRS;
 }
 
 /// Dimension of the error state.
-pub const ERR_DIM: usize = idx::RANGE_BIAS + MAX_BIAS_PAIRS;
+pub const ERR_DIM: usize = idx::ANCHOR_OFFSET + MAX_BIAS_PAIRS;
 
 /// An error-state vector.
 pub type ErrVec = SVector<f64, ERR_DIM>;
@@ -78,6 +82,9 @@ pub struct NominalState {
     pub yaw_offset: f64,
     /// Online range bias Δ per antenna pair slot, m.
     pub range_bias: [f64; MAX_BIAS_PAIRS],
+    /// Constant offset of the time differences' link per pair slot, m
+    /// (a consider state: zero unless a caller sets it).
+    pub anchor_offset: [f64; MAX_BIAS_PAIRS],
 }
 
 impl Default for NominalState {
@@ -94,6 +101,7 @@ impl Default for NominalState {
             v_wt_w: Vector3::zeros(),
             yaw_offset: 0.0,
             range_bias: [0.0; MAX_BIAS_PAIRS],
+            anchor_offset: [0.0; MAX_BIAS_PAIRS],
         }
     }
 }
@@ -115,6 +123,9 @@ impl NominalState {
         for (k, bias) in self.range_bias.iter_mut().enumerate() {
             *bias += dx[idx::RANGE_BIAS + k];
         }
+        for (k, offset) in self.anchor_offset.iter_mut().enumerate() {
+            *offset += dx[idx::ANCHOR_OFFSET + k];
+        }
     }
 
     /// True when every component is finite.
@@ -131,5 +142,6 @@ impl NominalState {
             && finite(self.v_wt_w.as_slice())
             && self.yaw_offset.is_finite()
             && finite(&self.range_bias)
+            && finite(&self.anchor_offset)
     }
 }

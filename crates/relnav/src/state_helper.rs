@@ -43,6 +43,10 @@ pub struct Layout {
     /// The per-responder TDoA offsets may become states (asked for, and the
     /// rig's pairs fit the slots).
     pub tdoa_offsets: bool,
+    /// σ of the time differences' constant per-link offsets, held as
+    /// consider states in the anchor-offset slots, when modelled
+    /// (`noise.tdoa_anchor_offset` > 0 on a TDoA rig).
+    pub anchor_offset: Option<f64>,
     /// Antenna pairs of the rig, one slot each.
     pub pairs: usize,
 }
@@ -71,6 +75,12 @@ impl Layout {
                 .then_some((n.uwb_range_correlated, n.uwb_range_correlation_time));
             (config.range_biases_estimated(), markov)
         };
+        let anchor_offset = (tdoa
+            && n.tdoa_anchor_offset > 0.0
+            && f.estimate_range_bias != Some(true)
+            && !tdoa_offsets
+            && pairs <= MAX_BIAS_PAIRS)
+            .then_some(n.tdoa_anchor_offset);
         Self {
             inertial: config.motion_model == MotionModel::Inertial,
             target_velocity: f.estimate_target_velocity,
@@ -79,7 +89,26 @@ impl Layout {
             range_bias,
             range_markov,
             tdoa_offsets,
+            anchor_offset,
             pairs,
+        }
+    }
+
+    /// The anchor-offset slots of the rig's pairs.
+    pub fn anchor_slots(&self) -> Range<usize> {
+        idx::ANCHOR_OFFSET..idx::ANCHOR_OFFSET + self.pairs
+    }
+
+    /// The slots every update holds as consider states: the time
+    /// differences' link errors and anchor offsets (from the first pair
+    /// slot to the last anchor-offset slot in use), or none.
+    pub fn considered_by_every_update(&self, tdoa: bool) -> Range<usize> {
+        if self.anchor_offset.is_some() {
+            idx::RANGE_BIAS..idx::ANCHOR_OFFSET + self.pairs
+        } else if tdoa && self.range_markov_considered().is_some() {
+            self.pair_slots()
+        } else {
+            0..0
         }
     }
 
@@ -130,7 +159,9 @@ impl StateHelper {
     /// One past the last error state in use: the optional blocks sit at the
     /// end of the layout, so everything beyond is zero and can be skipped.
     pub fn active_dim(layout: &Layout, blocks: &Blocks) -> usize {
-        if layout.uses_pair_slots() || blocks.tdoa_offsets {
+        if layout.anchor_offset.is_some() {
+            idx::ANCHOR_OFFSET + layout.pairs
+        } else if layout.uses_pair_slots() || blocks.tdoa_offsets {
             idx::RANGE_BIAS + layout.pairs
         } else if blocks.yaw_offset {
             idx::YAW_OFFSET + 1
@@ -311,6 +342,7 @@ mod tests {
             range_bias: false,
             range_markov: None,
             tdoa_offsets: true,
+            anchor_offset: None,
             pairs,
         }
     }
@@ -350,6 +382,32 @@ mod tests {
         });
         assert!(biases.range_bias && biases.range_markov_considered().is_none());
         assert!(layout_of(9, true, links).range_markov.is_none());
+        // The links' constant offsets: consider states of every update in
+        // their own slots, beside the links' changing errors.
+        let both = layout_of(8, true, |c| {
+            links(c);
+            c.noise.tdoa_anchor_offset = 0.07;
+        });
+        assert_eq!(both.anchor_offset, Some(0.07));
+        assert_eq!(
+            both.anchor_slots(),
+            idx::ANCHOR_OFFSET..idx::ANCHOR_OFFSET + 8
+        );
+        assert_eq!(
+            both.considered_by_every_update(true),
+            idx::RANGE_BIAS..idx::ANCHOR_OFFSET + 8
+        );
+        assert_eq!(linked.considered_by_every_update(true), linked.pair_slots());
+        assert!(ranging.considered_by_every_update(false).is_empty());
+        let offsets_only = layout_of(5, true, |c| c.noise.tdoa_anchor_offset = 0.07);
+        assert_eq!(
+            StateHelper::active_dim(&offsets_only, &Blocks::default()),
+            idx::ANCHOR_OFFSET + 5
+        );
+        // Two-way ranges have no time differences' offsets.
+        assert!(layout_of(8, false, |c| c.noise.tdoa_anchor_offset = 0.07)
+            .anchor_offset
+            .is_none());
     }
 
     #[test]

@@ -54,6 +54,7 @@ fn random_state(rng: &mut impl Rng) -> NominalState {
         v_wt_w: random_vec(rng, 0.5),
         yaw_offset: rng.gen_range(-3.0..3.0),
         range_bias,
+        anchor_offset: core::array::from_fn(|_| rng.gen_range(-0.2..0.2)),
     }
 }
 
@@ -189,6 +190,7 @@ fn tdoa_jacobian() {
             q_wt: UnitQuaternion::from_euler_angles(0.05, -0.02, rng.gen_range(-3.0..3.0)),
             offset: 0.03,
             bias_slots: Some((a, b)),
+            anchor_slots: Some((a, b)),
         };
         let z = 0.7;
         let (_, h) = tdoa::innovation(&x, &geometry, z).unwrap();
@@ -197,6 +199,8 @@ fn tdoa_jacobian() {
         });
         assert_eq!(h[(0, idx::RANGE_BIAS + b)], 1.0);
         assert_eq!(h[(0, idx::RANGE_BIAS + a)], -1.0);
+        assert_eq!(h[(0, idx::ANCHOR_OFFSET + b)], 1.0);
+        assert_eq!(h[(0, idx::ANCHOR_OFFSET + a)], -1.0);
     }
 }
 
@@ -216,6 +220,7 @@ fn tdoa_sign_and_geometry() {
         q_wt: UnitQuaternion::identity(),
         offset: 0.0,
         bias_slots: None,
+        anchor_slots: None,
     };
     let (d, _, _) = tdoa::predict(&x, &geometry).unwrap();
     assert!((d - (4.0 - 1.0)).abs() < 1e-12, "{d}");

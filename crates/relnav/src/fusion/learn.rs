@@ -36,7 +36,7 @@ impl Engine {
         gate: f64,
     ) -> Outcome {
         let ranges_markov =
-            self.range_markov_considered().is_some() && !self.markov_held_by_every_update();
+            self.range_markov_considered().is_some() && !self.considered_by_every_update();
         let held = if ranges_markov {
             0..0
         } else {

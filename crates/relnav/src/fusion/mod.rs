@@ -288,11 +288,21 @@ impl Engine {
         self.layout().range_markov_considered()
     }
 
-    /// True when those consider states are the time differences' link
-    /// errors, held by the update of every sensor; false for the two-way
-    /// ranges' errors, which the other sensors move.
-    pub fn markov_held_by_every_update(&self) -> bool {
-        self.range_markov_considered().is_some() && self.uwb_tdoa == Some(true)
+    /// True when the time differences' constant link offsets are held as
+    /// consider states (`noise.tdoa_anchor_offset`).
+    pub fn anchor_offsets_considered(&self) -> bool {
+        self.layout().anchor_offset.is_some()
+    }
+
+    /// True when consider states hold the time differences' link errors or
+    /// their constant offsets, held by the update of every sensor; false for
+    /// the two-way ranges' errors, which the other sensors move, and when
+    /// nothing is considered.
+    pub fn considered_by_every_update(&self) -> bool {
+        !self
+            .layout()
+            .considered_by_every_update(self.uwb_tdoa == Some(true))
+            .is_empty()
     }
 
     /// Offers an event; fuses every buffered event that has left the lag

@@ -110,6 +110,12 @@ impl Engine {
     /// MAV that never moved.
     pub(super) fn held_biases(&mut self) -> Range<usize> {
         let layout = self.layout();
+        let considered = layout.considered_by_every_update(self.uwb_tdoa == Some(true));
+        if !considered.is_empty() {
+            // The time differences' link errors and offsets are never
+            // learned: consider states keep their uncertainty in every update.
+            return considered;
+        }
         if layout.range_markov_considered().is_some() {
             // Correlated range errors are never learned: a consider state
             // keeps their uncertainty in every update.

@@ -122,6 +122,7 @@ impl Engine {
                 || layout.range_markov_considered().is_some()
                 || self.tdoa_uses_range_biases(&layout))
             .then_some((pair_a, pair_b)),
+            anchor_slots: layout.anchor_offset.map(|_| (pair_a, pair_b)),
         })
     }
 }

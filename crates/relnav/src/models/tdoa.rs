@@ -45,6 +45,9 @@ pub struct TdoaGeometry {
     pub offset: f64,
     /// Offset slots of the two responders `(a, b)` when they are estimated.
     pub bias_slots: Option<(usize, usize)>,
+    /// Anchor-offset slots of the two links `(a, b)`, when their constant
+    /// offsets are considered (their nominal value is zero).
+    pub anchor_slots: Option<(usize, usize)>,
 }
 
 fn unit(v: Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
@@ -67,7 +70,13 @@ pub fn predict(
         }
         _ => 0.0,
     };
-    Some((d_b - d_a + bias + geometry.offset, u_a, u_b))
+    let anchor = match geometry.anchor_slots {
+        Some((a, b)) if a < MAX_BIAS_PAIRS && b < MAX_BIAS_PAIRS => {
+            x.anchor_offset[b] - x.anchor_offset[a]
+        }
+        _ => 0.0,
+    };
+    Some((d_b - d_a + bias + anchor + geometry.offset, u_a, u_b))
 }
 
 /// Innovation and Jacobian of a measured difference `diff` (m).
@@ -87,6 +96,12 @@ pub fn innovation(
         if a < MAX_BIAS_PAIRS && b < MAX_BIAS_PAIRS {
             h[(0, idx::RANGE_BIAS + b)] += 1.0;
             h[(0, idx::RANGE_BIAS + a)] -= 1.0;
+        }
+    }
+    if let Some((a, b)) = geometry.anchor_slots {
+        if a < MAX_BIAS_PAIRS && b < MAX_BIAS_PAIRS {
+            h[(0, idx::ANCHOR_OFFSET + b)] += 1.0;
+            h[(0, idx::ANCHOR_OFFSET + a)] -= 1.0;
         }
     }
     Some((SVector::<f64, 1>::new(diff - predicted), h))
