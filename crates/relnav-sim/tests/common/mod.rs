@@ -71,6 +71,7 @@ pub fn tdoa_events(
 /// tag–anchor link that is a first-order Gauss–Markov process of
 /// stationary σ and correlation time τ (multipath that changes as the tag
 /// moves): the difference of anchors (a, b) carries `g_b − g_a`.
+#[allow(dead_code)]
 pub fn tdoa_events_with_links(
     sim: &SimConfig,
     trajectory: &HarmonicTrajectory,
@@ -79,6 +80,29 @@ pub fn tdoa_events_with_links(
     links: Option<(f64, f64)>,
     seed: u64,
 ) -> Vec<Event> {
+    tdoa_events_with_errors(sim, trajectory, ring, fault, links, 0.0, seed)
+}
+
+/// As [`tdoa_events_with_links`], plus a constant offset on each link
+/// (the anchor's survey and antenna delay), drawn once per anchor with σ
+/// `offsets` from its own stream: the difference of anchors (a, b)
+/// carries `o_b − o_a`.
+pub fn tdoa_events_with_errors(
+    sim: &SimConfig,
+    trajectory: &HarmonicTrajectory,
+    ring: bool,
+    fault: Option<&TdoaFault>,
+    links: Option<(f64, f64)>,
+    offsets: f64,
+    seed: u64,
+) -> Vec<Event> {
+    let offset: Vec<f64> = {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x0ff5);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        (0..anchors().len())
+            .map(|_| offsets * unit.sample(&mut rng))
+            .collect()
+    };
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x7d0a);
     let noise = Normal::new(0.0, TDOA_SIGMA).unwrap();
     let unit = Normal::new(0.0, 1.0).unwrap();
@@ -110,7 +134,7 @@ pub fn tdoa_events_with_links(
             }
         }
         let mut diff = (p_a - r[b]).norm() - (p_a - r[a]).norm() + noise.sample(&mut rng);
-        diff += link[b] - link[a];
+        diff += link[b] - link[a] + offset[b] - offset[a];
         if let Some(f) = fault {
             if (a, b) == f.pair && f.during.contains(&t) {
                 diff += f.step;
