@@ -42,7 +42,17 @@ Per log, from the imported logs and the estimates under OUT:
   of the window;
 - scale: the slope of the filter's and the smoother's horizontal position
   (about its mean) and velocity against motion capture's, per world axis,
-  over the airborne window.
+  over the airborne window;
+- anchors: what the time differences say about the anchors, at motion
+  capture's positions over the airborne window (|r| < 1 m): per-anchor
+  constant offsets fitted to the pairs' median residuals (a difference of
+  anchors a, b carries o_b − o_a; their mean is not observable and is set
+  to 0), their RMS and largest; and the affine map of motion capture's
+  trajectory (about its mean) that the differences fit best (Huber
+  weights, 0.1 m), as its scale per axis, its rotation about z (degrees)
+  and its shift: errors of the anchors' survey and antennas that no
+  estimator of these anchors can remove, since they are in every
+  difference.
 """
 
 from __future__ import annotations
@@ -359,6 +369,74 @@ def scale_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:
     return "scale: " + "; ".join(parts)
 
 
+def _tdoa_at_truth(log, window: tuple[float, float]):
+    """The airborne window's time differences with |r| < 1 m: anchors a, b,
+    the difference, the tag's position by motion capture, the residual."""
+    rows = log.streams["tdoa"]
+    t = rows[:, 0]
+    inside = (t > window[0]) & (t < window[1]) & (t < log.truth[-1, 0])
+    rows = rows[inside]
+    r = _tdoa_residuals(log, rows[:, 0], rows)
+    good = np.abs(r) < 1.0
+    truth = log.truth
+    tag = np.asarray(log.rig["requesters_b"][0], dtype=float)
+    p = np.stack([np.interp(rows[:, 0], truth[:, 0], truth[:, 1 + k]) for k in range(3)], 1)
+    rows = rows[good]
+    return rows[:, 2].astype(int), rows[:, 3].astype(int), rows[:, 4], p[good] + tag, r[good]
+
+
+def anchor_facts(log, window: tuple[float, float]) -> str:
+    """Per-anchor offsets and the best-fitting affine map (module docstring)."""
+    anchors = np.asarray(log.rig["responders_t"], dtype=float)
+    a, b, diff, p, r = _tdoa_at_truth(log, window)
+    n = len(anchors)
+    design, medians = [], []
+    for i, j in sorted({(int(x), int(y)) for x, y in zip(a, b)}):
+        mine = (a == i) & (b == j)
+        if mine.sum() < 50:
+            continue
+        row = np.zeros(n)
+        row[j], row[i] = 1.0, -1.0
+        design.append(row)
+        medians.append(np.median(r[mine]))
+    if not design:
+        return "anchors: no pair with 50 differences"
+    design.append(np.ones(n))
+    offsets = np.linalg.lstsq(np.array(design), np.array(medians + [0.0]), rcond=None)[0]
+
+    centre = p.mean(axis=0)
+
+    def residual(theta: np.ndarray) -> np.ndarray:
+        q = (p - centre) @ (np.eye(3) + theta[:9].reshape(3, 3)).T + centre + theta[9:]
+        model = np.linalg.norm(q - anchors[b], axis=1) - np.linalg.norm(q - anchors[a], axis=1)
+        return diff - model
+
+    theta = np.zeros(12)
+    for _ in range(20):
+        e = residual(theta)
+        weight = np.minimum(1.0, 0.1 / np.maximum(np.abs(e), 1e-12))
+        jac = np.empty((len(e), 12))
+        for k in range(12):
+            step = np.zeros(12)
+            step[k] = 1e-6
+            jac[:, k] = (residual(theta + step) - e) / 1e-6
+        w = np.sqrt(weight)
+        delta = np.linalg.lstsq(jac * w[:, None], -e * w, rcond=None)[0]
+        theta += delta
+        if np.abs(delta).max() < 1e-7:
+            break
+    m = np.eye(3) + theta[:9].reshape(3, 3)
+    rotation = np.degrees(0.5 * (m[1, 0] - m[0, 1]))
+    return (
+        f"anchors: offsets RMS {np.sqrt(np.mean(offsets**2)):.3f} m, largest "
+        f"{np.abs(offsets).max():.3f} m; best affine map scale x / y / z "
+        + " / ".join(f"{v:.3f}" for v in np.diag(m))
+        + f", rotation about z {rotation:+.1f} deg, shift "
+        + " / ".join(f"{v:+.3f}" for v in theta[9:])
+        + " m"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("out", type=Path, help="the folder relnav reproduce wrote")
@@ -382,6 +460,8 @@ def main(argv: list[str] | None = None) -> int:
         if window is not None:
             print("  " + touchdown_facts(args.out, name, log, window))
             print("  " + scale_facts(args.out, name, log, window))
+        if "tdoa" in log.streams and window is not None:
+            print("  " + anchor_facts(log, window))
     return 0
 
 
