@@ -333,9 +333,13 @@ def test_util_flight_filter_and_smoother_bounds(tmp_path: Path, name: str, basel
         baselines.check("util", name, f"{key}_rmse_3d", result["rmse_3d"])
         if key == "smoother":
             assert result["rmse_3d"] < eskf, (key, result["rmse_3d"], eskf)
+            # Not too confident: NEES 0.5-4.1 with the links' errors and
+            # their constant offsets modelled; 6.2 on 0425-traj17 with the
+            # offsets left out, 9.2-34 with the differences taken as white.
+            assert result["nees_mean"] < 5.0, (key, result["nees_mean"])
         else:
-            # The filter's σ holds in flight: NEES 1.2-3.5 with the links'
-            # correlated errors modelled, 4.6-14.8 when the differences are
+            # The filter's σ holds in flight: NEES 1.0-3.1 with the links'
+            # errors and offsets modelled, 4.6-14.8 when the differences are
             # taken as white noise (docs/models.md).
             assert 1.0 < result["nees_mean"] < 5.0, (key, result["nees_mean"])
         in_air = (log.truth[:, 0] >= a + 1.0) & (log.truth[:, 0] <= b - 1.0)

@@ -37,6 +37,14 @@ noise:
   # small.
   tdoa_link_correlated: 0.16
   tdoa_link_correlation_time: 1.0
+  # m. Each link also carries a constant offset: its anchor's survey and
+  # antenna delay. Fitted to the pairs' median residuals against motion
+  # capture, the per-anchor offsets have an RMS of 0.039-0.094 m per UTIL
+  # log, 0.071 m pooled (scripts/util_sensor_facts.py, its anchors lines).
+  # They are in every difference, so no averaging removes them (the
+  # differences place the flight up to 0.13 m off motion capture's); held
+  # as consider states, they keep the smoother's sigma honest.
+  tdoa_anchor_offset: 0.07
 initial:
   # m/s^2. The in-flight offsets of the specific force reach 2.4 m/s^2 on
   # the April-2021 UTIL platform (1-2.4 m/s^2 in body x on two flights).
@@ -56,7 +64,7 @@ filter:
   # kalman_core/mm_tdoa_robust.c) weighs them with Geman-McClure, whose
   # pull falls back towards zero. Started anywhere on the UTIL flights
   # (relnav reproduce --starts 0 10 20 30 40 60, against the same with
-  # --config a file holding filter: {tdoa_robust: huber}): 78 rows
-  # confidently wrong (0426-traj1, 0425-traj17) -> none, the filter and the
-  # smoother more accurate on every flying log.
+  # --config a file holding filter: {tdoa_robust: huber}): 248 rows
+  # confidently wrong (0425-traj2 after its landing, 0426-traj1) -> none,
+  # the filter and the smoother more accurate on every flying log.
   tdoa_robust: geman_mcclure
