@@ -45,6 +45,9 @@ pub const INLIER_THRESHOLD: f64 = 0.5;
 const MIN_RANGE_SIGMA: f64 = 0.03;
 /// Variance reported for a direction the burst does not determine.
 const UNKNOWN_VARIANCE: f64 = 1.0e4;
+/// Information on a heading uniform on the circle, rad⁻²: 1/σ² with
+/// σ = π/√3.
+const UNIFORM_YAW_INFORMATION: f64 = 3.0 / (core::f64::consts::PI * core::f64::consts::PI);
 
 /// One range of the burst.
 #[derive(Clone, Copy, Debug)]
@@ -392,6 +395,15 @@ fn refine(
     let sigma = rms.max(MIN_RANGE_SIGMA);
     let mut information = information / (sigma * sigma);
     priors.add_to(&mut information, &mut Vector4::zeros(), &p, yaw, 1.0);
+    if priors.yaw_sigma.is_none() {
+        // A free heading is still an angle: uniform on the circle at worst
+        // (σ π/√3). Without that bound a yaw the lever arms barely see makes
+        // the normal equations singular (one antenna's yaw moves it along a
+        // circle of its lever arm's radius, as a translation would), and
+        // their inverse gives the position a σ of kilometres and the bias
+        // sensitivity nonsense.
+        information[(3, 3)] += UNIFORM_YAW_INFORMATION;
+    }
     let inverse = information
         .try_inverse()
         .filter(|c| c.iter().all(|v| v.is_finite()));
@@ -973,6 +985,53 @@ mod tests {
             pair_index,
             range: 3.0,
         }
+    }
+
+    #[test]
+    fn one_antennas_free_yaw_leaves_the_starts_position_bounded() {
+        // One tag 9 cm off the body origin, eight room anchors, no heading:
+        // the yaw moves the tag as a translation would, so the normal
+        // equations alone are singular. Bounded by a uniform heading, the
+        // start's position σ is the ranges' and the lever arm's, and its
+        // sensitivity to the biases stays that of the geometry.
+        let tag = Vector3::new(-0.0124, 0.0013, 0.0908);
+        let p_true = Vector3::new(1.37, 0.01, 0.14);
+        let anchors = [
+            [-3.04, -4.03, 0.21],
+            [-3.23, 3.76, 2.95],
+            [3.68, 3.72, 0.17],
+            [4.10, -4.27, 3.20],
+            [-3.04, -4.41, 3.04],
+            [3.92, -3.79, 0.20],
+        ];
+        let burst: Vec<BurstRange> = (0..24)
+            .map(|k| {
+                let j = k % anchors.len();
+                let a_j_t = Vector3::from(anchors[j]);
+                BurstRange {
+                    pair: PairGeometry {
+                        a_i_b: tag,
+                        a_j_t,
+                        q_wt: UnitQuaternion::identity(),
+                        offset: 0.0,
+                        bias_slot: Some(j),
+                    },
+                    pair_index: j,
+                    range: (p_true + tag - a_j_t).norm() + 0.01 * ((k * 7 % 5) as f64 - 2.0),
+                }
+            })
+            .collect();
+        let start = multilaterate(&burst, &UnitQuaternion::identity(), &Priors::default())
+            .expect("a start");
+        assert!((start.p_tb_w - p_true).norm() < 0.1, "{:?}", start.p_tb_w);
+        for k in 0..3 {
+            let sigma = start.covariance[(k, k)].sqrt();
+            assert!(sigma < 0.2, "axis {k}: σ {sigma} m");
+        }
+        // A bias on one pair moves it by less than the bias's own size
+        // times the geometry's dilution (a few), not by kilometres.
+        let worst = start.bias_sensitivity.fixed_rows::<3>(0).abs().max();
+        assert!(worst < 3.0, "{:?}", start.bias_sensitivity);
     }
 
     #[test]
