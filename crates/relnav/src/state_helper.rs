@@ -237,15 +237,25 @@ impl StateHelper {
 
     /// Switches the barometer offset on at the first reading `altitude` with
     /// noise variance `r`: `b0 = altitude − p_z`, so its error is the
-    /// reading's minus the height's, `Var = P_zz + r`, `Cov[b0, p_z] = −P_zz`.
-    /// The offset lies in the base block, so the active dimension stays.
+    /// reading's minus the height's, `Var = P_zz + r`, and it is correlated
+    /// with every state as the height is, negated (`Cov[b0, x] = −Cov[p_z,
+    /// x]`): without those terms the joint covariance is not positive
+    /// semi-definite once the height is correlated with other states (with
+    /// the ranges' biases, say). The offset lies in the base block, so the
+    /// active dimension stays.
     pub fn switch_on_baro_offset(ekf: &mut Ekf, blocks: &mut Blocks, altitude: f64, r: f64) {
         blocks.baro_offset = true;
         ekf.x.b0 = altitude - ekf.x.p_tb_w.z;
-        let p_zz = ekf.p[(idx::POS + 2, idx::POS + 2)];
-        ekf.p[(idx::BARO_OFFSET, idx::BARO_OFFSET)] = p_zz + r;
-        ekf.p[(idx::BARO_OFFSET, idx::POS + 2)] = -p_zz;
-        ekf.p[(idx::POS + 2, idx::BARO_OFFSET)] = -p_zz;
+        let (z, b) = (idx::POS + 2, idx::BARO_OFFSET);
+        let p_zz = ekf.p[(z, z)];
+        for j in 0..ERR_DIM {
+            if j != b {
+                let cross = -ekf.p[(z, j)];
+                ekf.p[(b, j)] = cross;
+                ekf.p[(j, b)] = cross;
+            }
+        }
+        ekf.p[(b, b)] = p_zz + r;
     }
 
     /// Switches the terrain height on at zero (the ground under the MAV is
@@ -427,6 +437,23 @@ mod tests {
             [0.05, -0.04, -0.04]
         );
         assert_eq!(ekf.active_dim, idx::BARO_OFFSET + 1);
+        // With the height correlated with other states the offset is too,
+        // and the joint covariance stays positive semi-definite.
+        let mut correlated = Ekf::new(NominalState::default(), ErrCov::identity() * 0.04);
+        for (i, c) in [
+            (idx::POS, 0.015),
+            (idx::RANGE_BIAS, -0.02),
+            (idx::VEL + 2, 0.01),
+        ] {
+            correlated.p[(idx::POS + 2, i)] = c;
+            correlated.p[(i, idx::POS + 2)] = c;
+        }
+        StateHelper::switch_on_baro_offset(&mut correlated, &mut Blocks::default(), 11.5, 0.01);
+        assert_eq!(correlated.p[(b, idx::RANGE_BIAS)], 0.02);
+        assert_eq!(correlated.p[(idx::POS, b)], -0.015);
+        let dense = nalgebra::DMatrix::from_fn(ERR_DIM, ERR_DIM, |r, c| correlated.p[(r, c)]);
+        let smallest = dense.symmetric_eigen().eigenvalues.min();
+        assert!(smallest > -1e-12, "smallest eigenvalue {smallest}");
         StateHelper::switch_on_yaw_offset(&mut ekf, &layout, &mut blocks, 0.3, 0.02);
         assert_eq!(ekf.x.yaw_offset, 0.3);
         assert_eq!(ekf.p[(idx::YAW_OFFSET, idx::YAW_OFFSET)], 0.02);
