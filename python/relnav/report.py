@@ -81,6 +81,12 @@ def format_learned(learned: Mapping[str, Any]) -> str:
         "1 m once its position was known to 1 m): their uncertainty is in the estimate",
         "off": "not estimated, and no range_offsets given",
     }.get(mode, mode)
+    if mode == "held" and learned.get("range_bias_common"):
+        how = (
+            "estimated online: each requester's common part learned, the pairs' own parts held "
+            "at their prior (the MAV never moved 1 m once its position was known to 1 m): their "
+            "uncertainty is in the estimate"
+        )
     lines = [f"range biases: {how}"]
     pairs = learned.get("range_biases") or []
     if pairs:

@@ -88,6 +88,7 @@ fn learned_dict<'py>(
         }
     }
     out.set_item("range_biases", pairs)?;
+    out.set_item("range_bias_common", learned.common_learned)?;
     out.set_item("noise_estimated", learned.noise_enabled)?;
     let noise = PyDict::new_bound(py);
     for sensor in Sensor::ALL {

@@ -33,7 +33,7 @@ use nalgebra::{SMatrix, SVector};
 use num_traits::Float;
 
 use crate::event::Sensor;
-use crate::filter::{Ekf, Outcome, RobustLoss};
+use crate::filter::{Ekf, Held, Outcome, RobustLoss};
 use crate::state::{ErrCov, ErrJac, ERR_DIM, MAX_BIAS_PAIRS};
 
 /// Weight of the configured noise as the prior of its scale, in
@@ -221,7 +221,7 @@ pub fn update<const M: usize>(
     extra: &SMatrix<f64, M, M>,
     gate: f64,
     loss: RobustLoss,
-    consider: core::ops::Range<usize>,
+    held: &Held,
 ) -> Outcome {
     let r = r0 * adapter.scale(sensor);
     let r_total = r + extra;
@@ -230,7 +230,7 @@ pub fn update<const M: usize>(
     let contribution = (learn && adapter.enabled)
         .then(|| NoiseAdapter::contribution(nu, h, &u, &r, &r_total, r0))
         .flatten();
-    let outcome = ekf.update_given_p_ht(nu, h, &u, &r_total, gate, loss, consider);
+    let outcome = ekf.update_given_p_ht(nu, h, &u, &r_total, gate, loss, held);
     if let (Outcome::Fused(_), Some(e)) = (outcome, contribution) {
         let floor = scale_floor(sensor, adapter.correlated_ranges);
         adapter.scales[sensor.index()].add(e, floor, scale_ceiling(sensor));
@@ -278,6 +278,9 @@ pub struct Learned {
     /// [`Learned::pairs`] entries when [`Learned::bias_mode`] is learned
     /// or held.
     pub biases: [(f64, f64); MAX_BIAS_PAIRS],
+    /// Each requester's common part of the biases is learned while the
+    /// pairs' own parts are held (`initial.range_bias_common_sigma`).
+    pub common_learned: bool,
     /// Noise scales were learned (`filter.estimate_noise`).
     pub noise_enabled: bool,
     /// Per sensor (indexed by [`Sensor::index`]): the σ factor `√λ` applied
@@ -395,7 +398,7 @@ mod tests {
                 &SMatrix::zeros(),
                 f64::INFINITY,
                 RobustLoss::None,
-                idx::RANGE_BIAS..idx::RANGE_BIAS + 1,
+                &Held::slots(idx::RANGE_BIAS..idx::RANGE_BIAS + 1),
             );
             assert!(matches!(outcome, Outcome::Fused(_)));
             ekf = prior.clone();

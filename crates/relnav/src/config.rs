@@ -401,8 +401,14 @@ pub struct Initial {
     pub gyro_bias_sigma: f64,
     /// Accelerometer bias, m/s².
     pub accel_bias_sigma: f64,
-    /// Range bias, m.
+    /// Range bias, m: of each pair, or, with
+    /// [`Initial::range_bias_common_sigma`], of each pair's own part.
     pub range_bias_sigma: f64,
+    /// Range biases, the part common to every range of one requester
+    /// antenna (its antenna delay), m (0 = none: the pairs' biases are
+    /// independent). Learned from the start, while the pairs' own parts
+    /// wait for the MAV to move.
+    pub range_bias_common_sigma: f64,
     /// Target velocity, m/s.
     pub target_velocity_sigma: f64,
     /// Terrain height under the MAV at its first rangefinder reading, m: how
@@ -423,6 +429,7 @@ impl Default for Initial {
             gyro_bias_sigma: 0.01,
             accel_bias_sigma: 0.1,
             range_bias_sigma: 0.3,
+            range_bias_common_sigma: 0.0,
             target_velocity_sigma: 1.0,
             terrain_sigma: 0.05,
             flow_scale_sigma: 0.2,
@@ -1150,7 +1157,13 @@ pub static SCHEMA: &[Key] = &[
         initial.range_bias_sigma,
         POSITIVE,
         "m",
-        "range bias, 1σ (with `filter.estimate_range_bias`)"
+        "range bias, 1σ (with `filter.estimate_range_bias`): of each pair, or of each pair's own part with `initial.range_bias_common_sigma`"
+    ),
+    number!(
+        initial.range_bias_common_sigma,
+        NON_NEGATIVE,
+        "m",
+        "range biases (two-way ranges, learned), 1σ of the part common to every range of one requester antenna (its antenna delay), learned from the start like a receiver's clock bias while the pairs' own parts are held until the MAV has moved; 0 = independent biases"
     ),
     number!(
         initial.target_velocity_sigma,

@@ -28,6 +28,36 @@ pub enum Outcome {
     Skipped,
 }
 
+/// The error states an update holds (Schmidt's consider update): their
+/// uncertainty enters `S` and their correlations with the others are kept,
+/// but their gain rows are zero, so they are neither corrected nor made more
+/// certain; or, in groups, all but the group's common mode.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Held {
+    /// The held error states.
+    pub slots: core::ops::Range<usize>,
+    /// 0, or the size of the consecutive groups `slots` fall in: each
+    /// group's common mode is learned (every row of the group gets the
+    /// group's mean gain row, the gain restricted to moving the group's
+    /// states together), the rest held.
+    pub common_group: usize,
+}
+
+impl Held {
+    /// The states `slots`, held entirely.
+    pub fn slots(slots: core::ops::Range<usize>) -> Self {
+        Self {
+            slots,
+            common_group: 0,
+        }
+    }
+
+    /// Nothing held.
+    pub fn none() -> Self {
+        Self::default()
+    }
+}
+
 /// A robust loss for the measurement update: iteratively reweighted least
 /// squares on the normalised innovation, inflating `R` by `1/w`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -271,7 +301,7 @@ impl Ekf {
         consider: core::ops::Range<usize>,
     ) -> Outcome {
         let u = self.p_ht(h);
-        self.update_given_p_ht(innovation, h, &u, r, gate, loss, consider)
+        self.update_given_p_ht(innovation, h, &u, r, gate, loss, &Held::slots(consider))
     }
 
     /// `U = P Hᵀ` of this filter's covariance ([`p_ht`] over the active
@@ -291,7 +321,7 @@ impl Ekf {
         r: &SMatrix<f64, M, M>,
         gate: f64,
         loss: RobustLoss,
-        consider: core::ops::Range<usize>,
+        held: &Held,
     ) -> Outcome {
         if !all_finite(innovation.as_slice()) || !all_finite(h.as_slice()) {
             return Outcome::Invalid;
@@ -344,8 +374,28 @@ impl Ekf {
         let mut k_t = u.transpose();
         chol.solve_mut(&mut k_t.columns_mut(0, dim));
         let mut k: SMatrix<f64, ERR_DIM, M> = k_t.transpose();
-        for i in consider.start..consider.end.min(ERR_DIM) {
-            k.row_mut(i).fill(0.0);
+        let slots = held.slots.start..held.slots.end.min(ERR_DIM);
+        if held.common_group > 0 {
+            // Each group's states move together by the group's mean gain:
+            // a gain like any other, so the Joseph form below stays exact.
+            let n = held.common_group;
+            let mut start = slots.start;
+            while start < slots.end {
+                let group = start..(start + n).min(slots.end);
+                let mut mean = SMatrix::<f64, 1, M>::zeros();
+                for i in group.clone() {
+                    mean += k.row(i);
+                }
+                mean /= group.len() as f64;
+                for i in group.clone() {
+                    k.row_mut(i).copy_from(&mean);
+                }
+                start = group.end;
+            }
+        } else {
+            for i in slots {
+                k.row_mut(i).fill(0.0);
+            }
         }
         // P − K Uᵀ − U Kᵀ + K S Kᵀ = P − K Uᵀ − A Kᵀ with A = U − K S.
         let a: SMatrix<f64, ERR_DIM, M> = u - k * s;
@@ -504,6 +554,50 @@ mod tests {
                 && free.p[(idx::RANGE_BIAS, idx::RANGE_BIAS)]
                     < p0[(idx::RANGE_BIAS, idx::RANGE_BIAS)]
         );
+    }
+
+    #[test]
+    fn a_held_groups_common_mode_moves_its_states_together_by_their_mean_gain() {
+        let p0 = random_spd(5) * 0.01;
+        let mut h = ErrJac::<1>::zeros();
+        for (j, v) in [(6, 0.6), (7, -0.3), (8, 0.74), (idx::RANGE_BIAS + 1, 1.0)] {
+            h[(0, j)] = v;
+        }
+        let r = SMatrix::<f64, 1, 1>::new(0.0009);
+        let nu = SVector::<f64, 1>::new(0.05);
+        // Two groups of four slots: the update's slot is in the first.
+        let held = Held {
+            slots: idx::RANGE_BIAS..idx::RANGE_BIAS + 8,
+            common_group: 4,
+        };
+        let mut ekf = Ekf::new(NominalState::default(), p0);
+        let u = ekf.p_ht(&h);
+        let outcome =
+            ekf.update_given_p_ht(&nu, &h, &u, &r, f64::INFINITY, RobustLoss::None, &held);
+        assert!(matches!(outcome, Outcome::Fused(_)));
+        // Dense reference: each group's gain rows replaced by their mean.
+        let s = (h * p0 * h.transpose() + r)[(0, 0)];
+        let mut k = p0 * h.transpose() / s;
+        for group in [0..4, 4..8] {
+            let rows = group.clone().map(|g| idx::RANGE_BIAS + g);
+            let mean = rows.clone().map(|i| k[(i, 0)]).sum::<f64>() / 4.0;
+            for i in rows {
+                k[(i, 0)] = mean;
+            }
+        }
+        let i_kh = ErrCov::identity() - k * h;
+        let expected = i_kh * p0 * i_kh.transpose() + k * r * k.transpose();
+        assert!((ekf.p - expected).abs().max() < 1e-12);
+        // Each group moved as one, the first by more than nothing.
+        let b = ekf.x.range_bias;
+        assert!(
+            b[0] != 0.0 && b[..4].iter().all(|&v| (v - b[0]).abs() < 1e-15),
+            "{b:?}"
+        );
+        assert!(b[4..8].iter().all(|&v| (v - b[4]).abs() < 1e-15), "{b:?}");
+        // A Joseph form of some gain: the covariance stays positive semi-definite.
+        let dense = nalgebra::DMatrix::from_fn(ERR_DIM, ERR_DIM, |r, c| ekf.p[(r, c)]);
+        assert!(dense.symmetric_eigen().eigenvalues.min() > -1e-12);
     }
 
     #[test]

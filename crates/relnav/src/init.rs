@@ -12,7 +12,7 @@
 //! weights so a few outliers in the burst do not decide the start.
 
 use alloc::vec::Vec;
-use nalgebra::{Matrix4, SMatrix, UnitQuaternion, Vector3, Vector4};
+use nalgebra::{Matrix4, SMatrix, SVector, UnitQuaternion, Vector3, Vector4};
 #[cfg(not(feature = "std"))]
 use num_traits::Float;
 
@@ -847,6 +847,24 @@ pub fn start_filter(
     q_ref: &UnitQuaternion<f64>,
     carried: Option<&Ekf>,
 ) -> Ekf {
+    // Learned biases carried over a restart: the burst's ranges carried
+    // them too, so the start is corrected by them to first order
+    // (−A Δ̂), and what is left of them is their carried uncertainty.
+    let carried_biases = carried.filter(|_| layout.range_bias && !start.tdoa);
+    let mut start = *start;
+    if let Some(previous) = carried_biases {
+        let biases = SVector::<f64, MAX_BIAS_PAIRS>::from_fn(|k, _| {
+            if k < layout.pairs {
+                previous.x.range_bias[k]
+            } else {
+                0.0
+            }
+        });
+        let shift = start.bias_sensitivity * biases;
+        start.p_tb_w -= shift.fixed_rows::<3>(0);
+        start.yaw -= shift[3];
+    }
+    let start = &start;
     let x = NominalState {
         q_wb: yaw_rotation(start.yaw) * q_ref,
         p_tb_w: start.p_tb_w,
@@ -869,6 +887,20 @@ pub fn start_filter(
     } else {
         markov_var
     };
+    // The slots' prior covariance: `slot_var` each, plus a requester's
+    // common part shared by its slots when modelled.
+    let slot_cov = match carried_biases {
+        Some(previous) => SMatrix::<f64, MAX_BIAS_PAIRS, MAX_BIAS_PAIRS>::from_fn(|k, l| {
+            if k < layout.pairs && l < layout.pairs {
+                previous.p[(idx::RANGE_BIAS + k, idx::RANGE_BIAS + l)]
+            } else {
+                0.0
+            }
+        }),
+        None => SMatrix::<f64, MAX_BIAS_PAIRS, MAX_BIAS_PAIRS>::from_fn(|k, l| {
+            layout.pair_prior(k, l, slot_var)
+        }),
+    };
     // The slots' errors entered the burst: learned range biases, or the
     // links' errors held as consider states under a TDoA start (a range
     // start's Gauss–Markov range errors are left out: centimetres against
@@ -890,8 +922,13 @@ pub fn start_filter(
         // −A Δ, correlated with the slot states (Cov = −A Σ_Δ), and its
         // variance grows by A Σ_Δ Aᵀ.
         let a = start.bias_sensitivity;
-        inflated += a * a.transpose() * slot_var;
-        bias_coupling = Some(-a * slot_var);
+        if layout.range_bias_common.is_some() || carried_biases.is_some() {
+            inflated += a * slot_cov * a.transpose();
+            bias_coupling = Some(-a * slot_cov);
+        } else {
+            inflated += a * a.transpose() * slot_var;
+            bias_coupling = Some(-a * slot_var);
+        }
         if layout.range_bias {
             // Biases of any size: the start can be anywhere, at any yaw.
             position_cap = START_UNBOUNDED_VARIANCE;
@@ -942,8 +979,10 @@ pub fn start_filter(
         }
     }
     if layout.uses_pair_slots() {
-        for i in layout.pair_slots() {
-            StateHelper::set_variance(&mut p, i, slot_var);
+        for (k, i) in layout.pair_slots().enumerate() {
+            for (l, j) in layout.pair_slots().enumerate() {
+                p[(i, j)] = slot_cov[(k, l)];
+            }
         }
     }
     if anchor_var > 0.0 {
@@ -965,6 +1004,15 @@ pub fn start_filter(
     if let Some(previous) = carried {
         // Biases learned before a restart stay learned.
         StateHelper::carry_slow_states(&mut ekf, previous);
+        if carried_biases.is_some() {
+            // The start's coupling to the biases is to their carried
+            // covariance: their correlations stay with it.
+            for i in layout.pair_slots() {
+                for j in layout.pair_slots() {
+                    ekf.p[(i, j)] = previous.p[(i, j)];
+                }
+            }
+        }
     }
     ekf
 }

@@ -47,6 +47,12 @@ pub struct Layout {
     /// consider states in the anchor-offset slots, when modelled
     /// (`noise.tdoa_anchor_offset` > 0 on a TDoA rig).
     pub anchor_offset: Option<f64>,
+    /// `(σ, responders)` of the learned range biases' part common to every
+    /// range of one requester antenna, when modelled
+    /// (`initial.range_bias_common_sigma` > 0 on a ranging rig whose biases
+    /// are learned): the pair slots fall in groups of `responders`, one
+    /// group per requester.
+    pub range_bias_common: Option<(f64, usize)>,
     /// Antenna pairs of the rig, one slot each.
     pub pairs: usize,
 }
@@ -81,6 +87,11 @@ impl Layout {
             && !tdoa_offsets
             && pairs <= MAX_BIAS_PAIRS)
             .then_some(n.tdoa_anchor_offset);
+        let range_bias_common =
+            (!tdoa && range_bias && config.initial.range_bias_common_sigma > 0.0).then_some((
+                config.initial.range_bias_common_sigma,
+                rig.responders_t.len(),
+            ));
         Self {
             inertial: config.motion_model == MotionModel::Inertial,
             target_velocity: f.estimate_target_velocity,
@@ -90,7 +101,24 @@ impl Layout {
             range_markov,
             tdoa_offsets,
             anchor_offset,
+            range_bias_common,
             pairs,
+        }
+    }
+
+    /// The prior covariance of pair slots `k` and `l` whose own parts have
+    /// variance `own`: with a common part per requester
+    /// ([`Layout::range_bias_common`]) the slots of one requester share its
+    /// variance.
+    pub fn pair_prior(&self, k: usize, l: usize, own: f64) -> f64 {
+        let common = match self.range_bias_common {
+            Some((sigma, responders)) if k / responders == l / responders => sigma * sigma,
+            _ => 0.0,
+        };
+        if k == l {
+            own + common
+        } else {
+            common
         }
     }
 
@@ -353,6 +381,7 @@ mod tests {
             range_markov: None,
             tdoa_offsets: true,
             anchor_offset: None,
+            range_bias_common: None,
             pairs,
         }
     }

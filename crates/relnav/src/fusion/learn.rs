@@ -2,8 +2,6 @@
 //! ([`crate::adapt`]) through the updates of the aid sources, and the
 //! report of it and of the per-pair range biases.
 
-use core::ops::Range;
-
 use nalgebra::{SMatrix, SVector};
 #[cfg(not(feature = "std"))]
 use num_traits::Float;
@@ -11,7 +9,7 @@ use num_traits::Float;
 use super::Engine;
 use crate::adapt::{self, BiasMode, Learned};
 use crate::event::Sensor;
-use crate::filter::{Outcome, RobustLoss};
+use crate::filter::{Held, Outcome, RobustLoss};
 use crate::state::{idx, ErrJac, MAX_BIAS_PAIRS};
 
 impl Engine {
@@ -38,7 +36,7 @@ impl Engine {
         let ranges_markov =
             self.range_markov_considered().is_some() && !self.considered_by_every_update();
         let held = if ranges_markov {
-            0..0
+            Held::none()
         } else {
             self.held_biases()
         };
@@ -67,7 +65,7 @@ impl Engine {
         extra: &SMatrix<f64, M, M>,
         gate: f64,
         loss: RobustLoss,
-        held: Range<usize>,
+        held: Held,
     ) -> Outcome {
         let learn = self.learning_noise();
         adapt::update(
@@ -81,7 +79,7 @@ impl Engine {
             extra,
             gate,
             loss,
-            held,
+            &held,
         )
     }
 
@@ -128,6 +126,7 @@ impl Engine {
             bias_mode,
             pairs,
             biases,
+            common_learned: layout.range_bias_common.is_some() && layout.range_bias && ranged,
             noise_enabled: self.noise.enabled,
             noise,
             target_velocity: layout.target_velocity,

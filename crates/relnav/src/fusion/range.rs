@@ -3,14 +3,12 @@
 //! [`uwb_range`], the pair slots held as consider states until the MAV has
 //! moved, and a run of gated ranges restarts the filter.
 
-use core::ops::Range;
-
 use nalgebra::{SMatrix, Vector3};
 
 use super::monitor::UwbPair;
 use super::Engine;
 use crate::event::Sensor;
-use crate::filter::Outcome;
+use crate::filter::{Held, Outcome};
 use crate::init::BurstRange;
 use crate::models::uwb_range::{self, PairGeometry};
 use crate::state::idx;
@@ -108,21 +106,21 @@ impl Engine {
     /// own convergence, not travel: a start a few metres uncertain that
     /// settles more than a metre away must not release the biases of a
     /// MAV that never moved.
-    pub(super) fn held_biases(&mut self) -> Range<usize> {
+    pub(super) fn held_biases(&mut self) -> Held {
         let layout = self.layout();
         let considered = layout.considered_by_every_update(self.uwb_tdoa == Some(true));
         if !considered.is_empty() {
             // The time differences' link errors and offsets are never
             // learned: consider states keep their uncertainty in every update.
-            return considered;
+            return Held::slots(considered);
         }
         if layout.range_markov_considered().is_some() {
             // Correlated range errors are never learned: a consider state
             // keeps their uncertainty in every update.
-            return layout.pair_slots();
+            return Held::slots(layout.pair_slots());
         }
         let Some(from) = self.primary.bias_hold_from else {
-            return 0..0;
+            return Held::none();
         };
         let p = &self.primary.ekf.p;
         let widest = (0..3)
@@ -135,9 +133,17 @@ impl Engine {
             self.primary.bias_hold_from = Some(here);
         } else if (here - from).norm() >= BIAS_LEARNING_TRAVEL {
             self.primary.bias_hold_from = None;
-            return 0..0;
+            return Held::none();
         }
-        layout.pair_slots()
+        // A requester's common part trades with no position when enough
+        // responders surround it (a receiver's clock bias): it is learned
+        // while the pairs' own parts wait.
+        Held {
+            slots: layout.pair_slots(),
+            common_group: layout
+                .range_bias_common
+                .map_or(0, |(_, responders)| responders),
+        }
     }
 
     /// Counts a UWB outcome (a range or a time difference) towards a
