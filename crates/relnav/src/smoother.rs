@@ -45,7 +45,7 @@ use num_traits::Float;
 
 use crate::config::{Config, ConfigError};
 use crate::event::{Event, Sensor};
-use crate::filter::Ekf;
+use crate::filter::{Ekf, Held};
 use crate::fusion::{Counters, Engine, EstimateRow, IntegrityCounters};
 use crate::math::log_so3;
 use crate::state::{idx, ErrCov, ErrVec, NominalState, ERR_DIM, MAX_BIAS_PAIRS};
@@ -67,6 +67,9 @@ struct Step {
     active: Vec<usize>,
     p_prior: DMatrix<f64>,
     p_post: DMatrix<f64>,
+    /// The slots the filter held in this step's update (its bias hold):
+    /// the backward pass holds them too.
+    held: Held,
 }
 
 fn active_indices(prior: &ErrCov, post: &ErrCov) -> Vec<usize> {
@@ -131,6 +134,9 @@ pub struct Recorder {
     /// smoothed covariance carries the part of the filter's they explain
     /// (a constant error is in the information before and after a time).
     anchor_offsets: bool,
+    /// What the filter holds now ([`Engine::held_now`]), for the steps
+    /// recorded next.
+    held: Held,
 }
 
 impl Recorder {
@@ -141,6 +147,7 @@ impl Recorder {
             markov_time: None,
             add_considered: false,
             anchor_offsets: false,
+            held: Held::none(),
         }
     }
 
@@ -204,6 +211,7 @@ impl Recorder {
             active,
             x_prior,
             x_post: ekf.x.clone(),
+            held: self.held.clone(),
         });
         true
     }
@@ -240,6 +248,10 @@ impl Recorder {
                     &expand(&step.p_post, &step.active),
                     idx::ANCHOR_OFFSET..ERR_DIM,
                 )
+            } else if !step.held.slots.is_empty() {
+                // Slots the filter held are as constant an error as the
+                // anchors' offsets: their part is reported on top.
+                p_s + considered_part(&expand(&step.p_post, &step.active), step.held.slots.clone())
             } else {
                 p_s
             };
@@ -283,6 +295,36 @@ fn considered_part(p: &ErrCov, considered: core::ops::Range<usize>) -> ErrCov {
         }
     }
     out
+}
+
+/// The smoother's gain `gain_t` (one column per error state) with the
+/// columns of `held` as the filter's update made them ([`Held`]): zero, or
+/// each group's mean.
+fn hold_gain(gain_t: &mut DMatrix<f64>, held: &Held) {
+    let slots = held.slots.start..held.slots.end.min(ERR_DIM);
+    if slots.is_empty() {
+        return;
+    }
+    let group = if held.common_group > 0 {
+        held.common_group
+    } else {
+        slots.len()
+    };
+    let mut start = slots.start;
+    while start < slots.end {
+        let members = start..(start + group).min(slots.end);
+        let mut mean = DVector::zeros(gain_t.nrows());
+        if held.common_group > 0 {
+            for c in members.clone() {
+                mean += gain_t.column(c);
+            }
+            mean /= members.len() as f64;
+        }
+        for c in members.clone() {
+            gain_t.set_column(c, &mean);
+        }
+        start = members.end;
+    }
 }
 
 /// One RTS step: the smoothed state at `step` from the smoothed state of
@@ -336,6 +378,11 @@ fn backward_step(
                 gain_t[(r, c)] = 0.0;
             }
         }
+    } else {
+        // What the filter held until the MAV moved the smoother holds too:
+        // from a MAV that had not moved, the slots cannot be told from the
+        // position in either direction of time.
+        hold_gain(&mut gain_t, &step.held);
     }
     let correction = gain_t.transpose() * &delta; // ERR_DIM
     let mut dx = ErrVec::zeros();
@@ -427,6 +474,7 @@ pub fn run(mut config: Config, mut events: Vec<Event>) -> Result<SmoothedResult,
         recorder.add_considered =
             recorder.markov_time.is_some() && !engine.considered_by_every_update();
         recorder.anchor_offsets = engine.anchor_offsets_considered();
+        recorder.held = engine.held_now();
         for (t, ekf) in updates.drain(..) {
             let made = recorder.observe_with(
                 t,

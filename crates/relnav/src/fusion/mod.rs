@@ -59,7 +59,7 @@ pub use range::{BIAS_LEARNING_TRAVEL, MAX_RANGE};
 use crate::adapt::NoiseAdapter;
 use crate::config::{Config, ConfigError, RobustKind};
 use crate::event::{Event, Measurement, Sensor};
-use crate::filter::{Ekf, Outcome, RobustLoss};
+use crate::filter::{Ekf, Held, Outcome, RobustLoss};
 use crate::gating::chi2_threshold;
 use crate::init::{RangeBurst, TdoaBurst};
 use crate::rig::Rig;
@@ -286,6 +286,29 @@ impl Engine {
     /// without `filter.estimate_range_bias`); `None` otherwise.
     pub fn range_markov_considered(&self) -> Option<(f64, f64)> {
         self.layout().range_markov_considered()
+    }
+
+    /// The pair slots the primary filter holds at this moment because the
+    /// MAV has not yet moved ([`Held`]: the learned range biases or TDoA
+    /// offsets, a requester's common part learned when modelled); nothing
+    /// once they are learned, and nothing for the slots every update holds
+    /// as consider states (the links' errors and offsets, the ranges'
+    /// Gauss–Markov errors), which the caller knows from the layout.
+    pub fn held_now(&self) -> Held {
+        let layout = self.layout();
+        let tdoa = self.uwb_tdoa == Some(true);
+        if self.primary.bias_hold_from.is_none()
+            || !layout.considered_by_every_update(tdoa).is_empty()
+            || layout.range_markov_considered().is_some()
+        {
+            return Held::none();
+        }
+        Held {
+            slots: layout.pair_slots(),
+            common_group: layout
+                .range_bias_common
+                .map_or(0, |(_, responders)| responders),
+        }
     }
 
     /// True when the time differences' constant link offsets are held as
