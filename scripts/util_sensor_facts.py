@@ -52,7 +52,15 @@ Per log, from the imported logs and the estimates under OUT:
   weights, 0.1 m), as its scale per axis, its rotation about z (degrees)
   and its shift: errors of the anchors' survey and antennas that no
   estimator of these anchors can remove, since they are in every
-  difference.
+  difference;
+- ranges (two-way ranging logs): per anchor, the median of measured −
+  true range at motion capture's positions (|r| < 1 m; the tag's lever arm
+  with motion capture's attitude), split into their mean (the part common
+  to every range: the tag's antenna delay) and the anchors' deviations
+  from it (RMS, largest), and each anchor's with its height; and how far from motion capture's mean position
+  the per-anchor median ranges put the tag, the height held at motion
+  capture's, by least squares with and without a common offset as an
+  unknown.
 """
 
 from __future__ import annotations
@@ -437,6 +445,52 @@ def anchor_facts(log, window: tuple[float, float]) -> str:
     )
 
 
+def range_facts(log) -> str:
+    """Per-anchor range offsets and what they do to a fix (module docstring)."""
+    rows = log.streams["uwb"]
+    truth = log.truth
+    t = rows[:, 0]
+    inside = (t >= truth[0, 0]) & (t <= truth[-1, 0])
+    rows, t = rows[inside], t[inside]
+    anchors = np.asarray(log.rig["responders_t"], dtype=float)
+    tag_b = np.asarray(log.rig["requesters_b"][0], dtype=float)
+    p = np.stack([np.interp(t, truth[:, 0], truth[:, 1 + k]) for k in range(3)], 1)
+    tag_w = p + np.einsum(
+        "nij,j->ni", rotation_matrices(interp_quat(t, truth[:, 0], truth[:, 7:11])), tag_b
+    )
+    responder = rows[:, 2].astype(int)
+    r = rows[:, 3] - np.linalg.norm(tag_w - anchors[responder], axis=1)
+    heard = [
+        k for k in range(len(anchors)) if np.count_nonzero((responder == k) & (np.abs(r) < 1)) >= 50
+    ]
+    if len(heard) < 4:
+        return "ranges: fewer than four anchors with 50 ranges"
+    offsets = np.array([np.median(r[(responder == k) & (np.abs(r) < 1)]) for k in heard])
+    deviations = offsets - offsets.mean()
+    measured = np.array([np.median(rows[responder == k, 3]) for k in heard])
+    where = tag_w.mean(axis=0)
+    fixes = []
+    for common in (False, True):
+        x, bias = where.copy(), 0.0
+        for _ in range(20):
+            d = np.linalg.norm(x - anchors[heard], axis=1)
+            jac = ((x - anchors[heard]) / d[:, None])[:, :2]
+            if common:
+                jac = np.column_stack([jac, np.ones(len(heard))])
+            step = np.linalg.lstsq(jac, measured - d - bias, rcond=None)[0]
+            x[:2] += step[:2]
+            if common:
+                bias += step[2]
+        fixes.append(np.linalg.norm(x[:2] - where[:2]))
+    return (
+        f"ranges: {len(heard)} anchors, common offset {offsets.mean():+.3f} m, anchors' deviations "
+        f"RMS {np.sqrt(np.mean(deviations**2)):.3f} m, largest {np.abs(deviations).max():.3f} m; "
+        f"a fix from the median ranges, height known, is {fixes[0]:.3f} m off without a common "
+        f"offset, {fixes[1]:.3f} m with it; per anchor (height): "
+        + ", ".join(f"{o:+.3f} ({anchors[k, 2]:.1f} m)" for k, o in zip(heard, offsets))
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("out", type=Path, help="the folder relnav reproduce wrote")
@@ -462,6 +516,8 @@ def main(argv: list[str] | None = None) -> int:
             print("  " + scale_facts(args.out, name, log, window))
         if "tdoa" in log.streams and window is not None:
             print("  " + anchor_facts(log, window))
+        if "uwb" in log.streams and len(log.streams["uwb"]):
+            print("  " + range_facts(log))
     return 0
 
 

@@ -492,3 +492,28 @@ def test_a_start_that_settles_far_away_keeps_the_range_biases_held(tmp_path: Pat
     est = np.asarray(est)
     rows = integrity_rows(est, list(core.ESTIMATE_COLUMNS), log.truth, float(est[0, 0]))
     assert np.median(rows["nees"]) < 5.0, np.median(rows["nees"])
+
+
+@needs_data
+def test_a_grounded_tag_learns_its_ranges_common_offset(tmp_path: Path, baselines) -> None:
+    # 0607-log00's ranges over-read by -0.29 m in common (the tag's antenna
+    # delay) and by 0.05 m RMS more per anchor; the vehicle never moves, so
+    # the anchors' own parts stay held. The common part is learned from the
+    # start (initial.range_bias_common_sigma): the filter is 0.076 m off,
+    # 0.182 m with the biases all held as independent, and its σ holds.
+    from relnav.evaluate import evaluate
+    from relnav.reproduce import _core
+
+    log, config_json = _imported("0607-log00", tmp_path)
+    assert log.truth is not None
+    core = _core()
+    filtered, smoothed, counters = core.run_batch_smoothed(config_json, log.streams)
+    assert counters["learned"]["range_bias"] == "held"
+    biases = [b["bias"] for b in counters["learned"]["range_biases"]]
+    assert max(biases) - min(biases) < 1e-9 and -0.35 < biases[0] < -0.22, biases
+    columns = list(core.ESTIMATE_COLUMNS)
+    for key, rows in (("filter", filtered), ("smoother", smoothed)):
+        result = evaluate(np.asarray(rows), columns, log.truth, None)
+        baselines.check("util", "0607-log00", f"{key}_rmse_3d", result["rmse_3d"])
+        assert result["rmse_3d"] < 0.13, (key, result["rmse_3d"])
+        assert 1.0 < result["nees_mean"] < 5.0, (key, result["nees_mean"])

@@ -49,6 +49,16 @@ initial:
   # m/s^2. The in-flight offsets of the specific force reach 2.4 m/s^2 on
   # the April-2021 UTIL platform (1-2.4 m/s^2 in body x on two flights).
   accel_bias_sigma: 1.0
+  # m. A two-way range's offset is mostly the tag's antenna delay, common
+  # to every range of the tag, and a little each anchor's: on 0607-log00
+  # the anchors' median offsets are -0.292 m in common, deviations of
+  # 0.049 m RMS about it (scripts/util_sensor_facts.py, its ranges line),
+  # and the time differences' per-anchor offsets are 0.071 m RMS (above).
+  # The common part is learned from the start, as a receiver's clock bias
+  # is (the anchors around the tag tell it from the position); each pair's
+  # own part waits for the vehicle to move.
+  range_bias_common_sigma: 0.5
+  range_bias_sigma: 0.07
 filter:
   # The flow deck reads 0.78-0.91 of motion capture's flow, by flight
   # (python scripts/util_sensor_facts.py OUT MANIFEST, its flow lines): a
