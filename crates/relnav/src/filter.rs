@@ -56,6 +56,22 @@ impl Held {
     pub fn none() -> Self {
         Self::default()
     }
+
+    /// The held states below `dim`, in their groups: consecutive runs of
+    /// [`Held::common_group`] states (the last may be shorter), or, with
+    /// no common mode, one run of all of them.
+    pub fn groups(&self, dim: usize) -> impl Iterator<Item = core::ops::Range<usize>> {
+        let slots = self.slots.start..self.slots.end.min(dim);
+        let size = if self.common_group > 0 {
+            self.common_group
+        } else {
+            slots.len().max(1)
+        };
+        slots
+            .clone()
+            .step_by(size)
+            .map(move |start| start..(start + size).min(slots.end))
+    }
 }
 
 /// A robust loss for the measurement update: iteratively reweighted least
@@ -374,27 +390,19 @@ impl Ekf {
         let mut k_t = u.transpose();
         chol.solve_mut(&mut k_t.columns_mut(0, dim));
         let mut k: SMatrix<f64, ERR_DIM, M> = k_t.transpose();
-        let slots = held.slots.start..held.slots.end.min(ERR_DIM);
-        if held.common_group > 0 {
-            // Each group's states move together by the group's mean gain:
-            // a gain like any other, so the Joseph form below stays exact.
-            let n = held.common_group;
-            let mut start = slots.start;
-            while start < slots.end {
-                let group = start..(start + n).min(slots.end);
-                let mut mean = SMatrix::<f64, 1, M>::zeros();
+        // Held rows get no gain; a group whose common mode is learned moves
+        // together by its mean gain row, a gain like any other, so the
+        // Joseph form below stays exact.
+        for group in held.groups(ERR_DIM) {
+            let mut mean = SMatrix::<f64, 1, M>::zeros();
+            if held.common_group > 0 {
                 for i in group.clone() {
                     mean += k.row(i);
                 }
                 mean /= group.len() as f64;
-                for i in group.clone() {
-                    k.row_mut(i).copy_from(&mean);
-                }
-                start = group.end;
             }
-        } else {
-            for i in slots {
-                k.row_mut(i).fill(0.0);
+            for i in group {
+                k.row_mut(i).copy_from(&mean);
             }
         }
         // P − K Uᵀ − U Kᵀ + K S Kᵀ = P − K Uᵀ − A Kᵀ with A = U − K S.

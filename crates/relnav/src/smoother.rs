@@ -301,29 +301,17 @@ fn considered_part(p: &ErrCov, considered: core::ops::Range<usize>) -> ErrCov {
 /// columns of `held` as the filter's update made them ([`Held`]): zero, or
 /// each group's mean.
 fn hold_gain(gain_t: &mut DMatrix<f64>, held: &Held) {
-    let slots = held.slots.start..held.slots.end.min(ERR_DIM);
-    if slots.is_empty() {
-        return;
-    }
-    let group = if held.common_group > 0 {
-        held.common_group
-    } else {
-        slots.len()
-    };
-    let mut start = slots.start;
-    while start < slots.end {
-        let members = start..(start + group).min(slots.end);
+    for group in held.groups(ERR_DIM) {
         let mut mean = DVector::zeros(gain_t.nrows());
         if held.common_group > 0 {
-            for c in members.clone() {
+            for c in group.clone() {
                 mean += gain_t.column(c);
             }
-            mean /= members.len() as f64;
+            mean /= group.len() as f64;
         }
-        for c in members.clone() {
+        for c in group {
             gain_t.set_column(c, &mean);
         }
-        start = members.end;
     }
 }
 

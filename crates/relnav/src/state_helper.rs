@@ -16,7 +16,7 @@ use core::ops::Range;
 use nalgebra::{Matrix4, SMatrix};
 
 use crate::config::{Config, MotionModel};
-use crate::filter::Ekf;
+use crate::filter::{Ekf, Held};
 use crate::rig::Rig;
 use crate::state::{idx, ErrCov, ERR_DIM, MAX_BIAS_PAIRS};
 
@@ -156,6 +156,19 @@ impl Layout {
     /// The error states of the pair slots.
     pub fn pair_slots(&self) -> Range<usize> {
         idx::RANGE_BIAS..idx::RANGE_BIAS + self.pairs
+    }
+
+    /// The pair slots as held until the MAV has moved: every one of them,
+    /// but each requester's common part learned when it is modelled (it
+    /// trades with no position when enough responders surround the
+    /// requester, as a receiver's clock bias does not).
+    pub fn held_pair_slots(&self) -> Held {
+        Held {
+            slots: self.pair_slots(),
+            common_group: self
+                .range_bias_common
+                .map_or(0, |(_, responders)| responders),
+        }
     }
 }
 

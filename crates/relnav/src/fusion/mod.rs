@@ -303,12 +303,7 @@ impl Engine {
         {
             return Held::none();
         }
-        Held {
-            slots: layout.pair_slots(),
-            common_group: layout
-                .range_bias_common
-                .map_or(0, |(_, responders)| responders),
-        }
+        layout.held_pair_slots()
     }
 
     /// True when the time differences' constant link offsets are held as

@@ -135,15 +135,7 @@ impl Engine {
             self.primary.bias_hold_from = None;
             return Held::none();
         }
-        // A requester's common part trades with no position when enough
-        // responders surround it (a receiver's clock bias): it is learned
-        // while the pairs' own parts wait.
-        Held {
-            slots: layout.pair_slots(),
-            common_group: layout
-                .range_bias_common
-                .map_or(0, |(_, responders)| responders),
-        }
+        layout.held_pair_slots()
     }
 
     /// Counts a UWB outcome (a range or a time difference) towards a
