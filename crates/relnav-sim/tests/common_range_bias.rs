@@ -7,11 +7,14 @@
 //! receiver's clock bias is, and the anchors' own parts, held, the fix is
 //! as good as the anchors' parts allow, and its σ still holds.
 
-use relnav::metrics::score;
-use relnav::{smoother, Config};
+mod common;
+
+use common::{anchors, filter_and_smoother, ranging_in_turn, room_flight};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use relnav::Config;
 use relnav_sim::synthetic;
 use relnav_sim::{simulate_trajectory, HarmonicTrajectory, PathShape, SimConfig};
-use relnav_sim::{UwbSchedule, UwbStep};
 
 const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
 const DURATION: f64 = 60.0;
@@ -22,51 +25,22 @@ const COMMON: f64 = -0.3;
 /// σ of each anchor's own offset, m.
 const OWN: f64 = 0.06;
 
-/// Eight anchors at the corners of a 7 m × 8 m room, low and high; one tag
-/// off the room's centre at 0.3 m, near the low anchors' height (a few
-/// centimetres of height wander), ranging them in turn; its ranges over-read by [`COMMON`] plus an offset per anchor
-/// drawn from `seed` (σ [`OWN`]).
+/// The room's tag hovering at 0.3 m, off the room's centre and near the
+/// low anchors' height (a grounded tag's geometry), ranging the anchors in
+/// turn; its ranges over-read by [`COMMON`] plus an offset per anchor drawn
+/// from `seed` (σ [`OWN`]).
 fn hovering_tag(seed: u64) -> SimConfig {
-    let mut sim = SimConfig {
-        duration: DURATION,
-        ..SimConfig::default()
-    };
-    sim.rig.requesters_b = vec![[0.0, 0.0, 0.05]];
-    let mut anchors = Vec::new();
-    for (x, y) in [(-3.5, -4.0), (3.5, -4.0), (3.5, 4.0), (-3.5, 4.0)] {
-        anchors.push([x, y, 0.2]);
-        anchors.push([x * 0.95, y * 0.95, 2.8]);
-    }
-    sim.rig.responders_t = anchors;
-    let step = 0.116 / 8.0;
-    sim.uwb_schedule = UwbSchedule {
-        cycle: 0.116,
-        steps: (0..8)
-            .map(|j| UwbStep {
-                offset: j as f64 * step,
-                pairs: vec![[0, j]],
-            })
-            .collect(),
-    };
+    let mut sim = room_flight(DURATION);
+    sim.sensors.uwb = true;
+    sim.uwb_schedule = ranging_in_turn(anchors().len());
     sim.trajectory.shape = PathShape::Hover;
     sim.trajectory.center = [1.4, 0.0];
     sim.trajectory.altitude = 0.3;
-    // A deterministic draw per seed (Box–Muller on a splitmix sequence).
-    let mut state = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0x0c0f_fee0;
-    let mut uniform = || {
-        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let own: Vec<f64> = (0..8)
-        .map(|_| {
-            let (u, v) = (uniform().max(1e-12), uniform());
-            OWN * (-2.0 * u.ln()).sqrt() * (core::f64::consts::TAU * v).cos()
-        })
-        .collect();
-    sim.systematic.range_bias = vec![own.iter().map(|o| COMMON + o).collect()];
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0xb1a5);
+    let own = Normal::new(0.0, OWN).unwrap();
+    sim.systematic.range_bias = vec![(0..anchors().len())
+        .map(|_| COMMON + own.sample(&mut rng))
+        .collect()];
     sim
 }
 
@@ -79,18 +53,24 @@ fn learning(sim: &SimConfig) -> Config {
     config
 }
 
-/// `(3D RMSE, NEES)` of the filter and the smoother over the seeds.
+/// `(3D RMSE, NEES)` of the filter and the smoother over the seeds (the
+/// RMSE the root of the seeds' mean square).
 fn run(config: impl Fn(&SimConfig) -> Config) -> [(f64, f64); 2] {
     let mut out = [(0.0, 0.0); 2];
     for seed in SEEDS {
         let sim = hovering_tag(seed);
         let trajectory = HarmonicTrajectory::from_config(&sim.trajectory);
         let log = simulate_trajectory(&sim, &trajectory, seed);
-        let result = smoother::run(config(&sim), synthetic::events(&log)).unwrap();
-        for (k, rows) in [&result.filtered, &result.smoothed].into_iter().enumerate() {
-            let s = score(rows, &log.truth, SETTLE, DURATION).expect("the filter started");
-            out[k].0 += s.rmse.iter().map(|v| v * v).sum::<f64>() / SEEDS.len() as f64;
-            out[k].1 += s.nees_mean / SEEDS.len() as f64;
+        let scores = filter_and_smoother(
+            &log,
+            synthetic::events(&log),
+            config(&sim),
+            SETTLE,
+            DURATION,
+        );
+        for (k, (rmse, nees)) in scores.into_iter().enumerate() {
+            out[k].0 += rmse * rmse / SEEDS.len() as f64;
+            out[k].1 += nees / SEEDS.len() as f64;
         }
     }
     out.map(|(ms, nees)| (ms.sqrt(), nees))
@@ -110,8 +90,9 @@ fn a_common_range_offset_is_learned_while_the_anchors_own_wait() {
     }
     let [(f_ind, _), (s_ind, _)] = independent;
     let [(f, nf), (s, ns)] = common;
-    // Held independent, the biases leave the common offset in the fix.
-    assert!(f_ind > 0.1, "independent biases: filter {f_ind:.4} m");
+    // Held independent, the biases leave the common offset in the fix:
+    // more than the anchors' own parts would.
+    assert!(f_ind > OWN, "independent biases: filter {f_ind:.4} m");
     // Learned, the common part leaves the anchors' own parts.
     assert!(f < 0.6 * f_ind, "filter {f:.4} m against {f_ind:.4} m");
     assert!(s < 0.6 * s_ind, "smoother {s:.4} m against {s_ind:.4} m");

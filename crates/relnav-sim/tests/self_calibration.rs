@@ -11,14 +11,15 @@
 //! The runs matched to the simulation in every setting
 //! (`synthetic::estimator_config`) are printed beside them.
 
+mod common;
+
 use relnav::config::MotionModel;
 use relnav::metrics::{score, Scores};
 use relnav::{batch, Config};
 use relnav_sim::crlb::ConstantVelocityTarget;
 use relnav_sim::robustness::pair_biases;
 use relnav_sim::synthetic;
-use relnav_sim::{simulate_trajectory, HarmonicTrajectory, SimConfig, Trajectory};
-use relnav_sim::{PathShape, UwbSchedule, UwbStep};
+use relnav_sim::{simulate_trajectory, HarmonicTrajectory, PathShape, SimConfig, Trajectory};
 
 const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
 const DURATION: f64 = 60.0;
@@ -281,16 +282,7 @@ fn anchored_room() -> SimConfig {
         anchors.push([x * 0.95, y * 0.95, 2.8]);
     }
     sim.rig.responders_t = anchors;
-    let step = 0.116 / 8.0;
-    sim.uwb_schedule = UwbSchedule {
-        cycle: 0.116,
-        steps: (0..8)
-            .map(|j| UwbStep {
-                offset: j as f64 * step,
-                pairs: vec![[0, j]],
-            })
-            .collect(),
-    };
+    sim.uwb_schedule = common::ranging_in_turn(8);
     sim.trajectory.shape = PathShape::RoundedSquare;
     sim.trajectory.center = [0.5, -0.5];
     sim.trajectory.altitude = 1.2;

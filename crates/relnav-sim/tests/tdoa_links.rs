@@ -7,11 +7,9 @@
 
 mod common;
 
-use common::{room_flight, tdoa_events_with_links, TDOA_SIGMA};
+use common::{filter_and_smoother, room_flight, tdoa_events_with_links, TDOA_SIGMA};
 use relnav::event::{Event, Sensor};
 use relnav::fusion::Engine;
-use relnav::metrics::score;
-use relnav::smoother;
 use relnav::Config;
 use relnav_sim::scenarios::SETTLE;
 use relnav_sim::synthetic;
@@ -51,12 +49,7 @@ fn links_flight(seconds: f64, seed: u64, modelled: bool) -> (SimLog, Vec<Event>,
 fn run(seed: u64, modelled: bool) -> [(f64, f64); 2] {
     let seconds = 60.0;
     let (log, events, config) = links_flight(seconds, seed, modelled);
-    let result = smoother::run(config, events).unwrap();
-    [&result.filtered, &result.smoothed].map(|rows| {
-        let scores = score(rows, &log.truth, SETTLE, seconds).unwrap();
-        let rmse = scores.rmse.iter().map(|v| v * v).sum::<f64>().sqrt();
-        (rmse, scores.nees_mean)
-    })
+    filter_and_smoother(&log, events, config, SETTLE, seconds)
 }
 
 #[test]

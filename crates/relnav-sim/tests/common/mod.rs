@@ -1,14 +1,17 @@
-//! A fixed-anchor room for the integration tests that fly time differences:
-//! eight anchors around the flight (the UTIL room's layout), one tag near
-//! the body origin, and the time differences of a TDoA2 ring or TDoA3
-//! pairs along the truth.
+//! A fixed-anchor room for the integration tests that fly time differences
+//! or range to anchors: eight anchors around the flight (the UTIL room's
+//! layout), one tag near the body origin, the time differences of a TDoA2
+//! ring or TDoA3 pairs along the truth, the two-way ranges' schedule, and
+//! the filter's and the smoother's scores.
 
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use relnav::event::{Event, Measurement};
 use relnav::fusion::EstimateRow;
-use relnav_sim::{HarmonicTrajectory, SimConfig, SimLog, Trajectory};
+use relnav::metrics::score;
+use relnav::{smoother, Config};
+use relnav_sim::{HarmonicTrajectory, SimConfig, SimLog, Trajectory, UwbSchedule, UwbStep};
 
 /// σ of the simulated time differences, m.
 pub const TDOA_SIGMA: f64 = 0.1;
@@ -31,6 +34,8 @@ pub fn anchors() -> Vec<[f64; 3]> {
 
 /// The flight: the paper's square, one tag near the body origin, the anchors
 /// as a static target's responders, every sensor but UWB ranging.
+// Each test binary compiles this module; not every one calls this.
+#[allow(dead_code)]
 pub fn room_flight(seconds: f64) -> SimConfig {
     let mut sim = SimConfig {
         duration: seconds,
@@ -40,6 +45,41 @@ pub fn room_flight(seconds: f64) -> SimConfig {
     sim.rig.responders_t = anchors();
     sim.sensors.uwb = false;
     sim
+}
+
+/// Two-way ranges from the one tag to each of `anchors` anchors in turn,
+/// over a 0.116 s cycle (a room-anchored rig's schedule).
+#[allow(dead_code)]
+pub fn ranging_in_turn(anchors: usize) -> UwbSchedule {
+    let cycle = 0.116;
+    let step = cycle / anchors as f64;
+    UwbSchedule {
+        cycle,
+        steps: (0..anchors)
+            .map(|j| UwbStep {
+                offset: j as f64 * step,
+                pairs: vec![[0, j]],
+            })
+            .collect(),
+    }
+}
+
+/// `(3D RMSE, mean NEES)` of the filter and of the RTS smoother run over
+/// `events` with `config`, scored against `log`'s truth over `[from, to]`.
+#[allow(dead_code)]
+pub fn filter_and_smoother(
+    log: &SimLog,
+    events: Vec<Event>,
+    config: Config,
+    from: f64,
+    to: f64,
+) -> [(f64, f64); 2] {
+    let result = smoother::run(config, events).unwrap();
+    [&result.filtered, &result.smoothed].map(|rows| {
+        let scores = score(rows, &log.truth, from, to).expect("the filter started");
+        let rmse = scores.rmse.iter().map(|v| v * v).sum::<f64>().sqrt();
+        (rmse, scores.nees_mean)
+    })
 }
 
 /// A step added to one anchor pair's differences over a time interval.
