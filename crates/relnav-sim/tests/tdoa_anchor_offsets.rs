@@ -112,4 +112,6 @@ fn no_sensor_moves_the_considered_offsets() {
     }
     assert!(engine.counters().get(Sensor::Flow).fused > 100);
     assert!(engine.counters().get(Sensor::Tdoa).fused > 1000);
+    // The offsets were modelled: held at zero, not absent.
+    assert!(engine.anchor_offsets_considered());
 }
