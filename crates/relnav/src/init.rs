@@ -1002,17 +1002,17 @@ pub fn start_filter(
     }
     let mut ekf = Ekf::new(x, p);
     if let Some(previous) = carried {
-        // Biases learned before a restart stay learned.
-        StateHelper::carry_slow_states(&mut ekf, previous);
-        if carried_biases.is_some() {
-            // The start's coupling to the biases is to their carried
-            // covariance: their correlations stay with it.
-            for i in layout.pair_slots() {
-                for j in layout.pair_slots() {
-                    ekf.p[(i, j)] = previous.p[(i, j)];
-                }
-            }
+        // Biases learned before a restart stay learned, with their joint
+        // covariance; the start is correlated with them through the slots
+        // its burst's errors coupled it to.
+        let mut coupled: Vec<usize> = Vec::new();
+        if bias_coupling.is_some() {
+            coupled.extend(layout.pair_slots());
         }
+        if anchor_coupling.is_some() {
+            coupled.extend(layout.anchor_slots());
+        }
+        StateHelper::carry_slow_states(&mut ekf, previous, &coupled);
     }
     ekf
 }
@@ -1108,11 +1108,10 @@ mod tests {
         assert_eq!(burst.ranges()[0].pair_index, 1);
     }
 
-    #[test]
-    fn a_tdoa_start_knows_how_the_links_errors_moved_it() {
-        // Eight anchors of a room, a tag inside; every ordered pair of
-        // distinct anchors once, each difference carrying its links' errors
-        // g_b − g_a. The start moves by its sensitivity times g.
+    /// Eight anchors of a room, a tag inside; every ordered pair of
+    /// distinct anchors once, each difference carrying its links' errors
+    /// `g_b − g_a`: the anchors, the tag's position and the burst.
+    fn room_burst(g: [f64; 8]) -> ([Vector3<f64>; 8], Vector3<f64>, Vec<BurstTdoa>) {
         let anchors = [
             Vector3::new(-3.0, -4.0, 0.2),
             Vector3::new(-3.2, 3.8, 2.9),
@@ -1124,7 +1123,6 @@ mod tests {
             Vector3::new(-3.2, 3.3, 0.2),
         ];
         let p_true = Vector3::new(0.4, -0.7, 1.3);
-        let g = [0.03, -0.02, 0.01, 0.04, -0.03, 0.02, -0.01, 0.0];
         let burst: Vec<BurstTdoa> = (0..8)
             .flat_map(|a| (0..8).filter(move |&b| b != a).map(move |b| (a, b)))
             .map(|(a, b)| BurstTdoa {
@@ -1141,6 +1139,14 @@ mod tests {
                 diff: (p_true - anchors[b]).norm() - (p_true - anchors[a]).norm() + g[b] - g[a],
             })
             .collect();
+        (anchors, p_true, burst)
+    }
+
+    #[test]
+    fn a_tdoa_start_knows_how_the_links_errors_moved_it() {
+        // The start moves by its sensitivity times the links' errors g.
+        let g = [0.03, -0.02, 0.01, 0.04, -0.03, 0.02, -0.01, 0.0];
+        let (anchors, p_true, burst) = room_burst(g);
         let start = multilaterate_tdoa(&burst, &UnitQuaternion::identity(), None).unwrap();
         assert!(start.tdoa && start.inlier_fraction == 1.0);
         let moved = start.p_tb_w - p_true;
@@ -1195,6 +1201,79 @@ mod tests {
         );
         let dim = idx::ANCHOR_OFFSET + MAX_BIAS_PAIRS;
         let active = nalgebra::DMatrix::from_fn(dim, dim, |r, c| p[(r, c)]);
+        let smallest = active.symmetric_eigen().eigenvalues.min();
+        assert!(smallest > -1e-12, "smallest eigenvalue {smallest}");
+    }
+
+    #[test]
+    fn a_restart_keeps_the_slow_states_joint_covariance() {
+        // A filter that learned an accelerometer bias and a barometer
+        // offset that move together (correlation 0.9), and a bias in body x
+        // correlated with one link's error, restarts from a TDoA burst.
+        let (anchors, _, burst) = room_burst([0.03, -0.02, 0.01, 0.04, -0.03, 0.02, -0.01, 0.0]);
+        let start = multilaterate_tdoa(&burst, &UnitQuaternion::identity(), None).unwrap();
+        let mut config = Config::with_antennas(
+            alloc::vec![[0.0; 3]],
+            anchors.iter().map(|a| [a.x, a.y, a.z]).collect(),
+        );
+        config.noise.tdoa_link_correlated = 0.16;
+        config.noise.tdoa_anchor_offset = 0.07;
+        let layout = Layout::of(&config, &crate::rig::Rig::from_config(&config), true);
+        let fresh = start_filter(&config, &layout, &start, &UnitQuaternion::identity(), None);
+        let mut previous = Ekf::new(NominalState::default(), ErrCov::zeros());
+        for k in 0..idx::RANGE_BIAS {
+            previous.p[(k, k)] = 0.01;
+        }
+        for k in layout.pair_slots().chain(layout.anchor_slots()) {
+            previous.p[(k, k)] = fresh.p[(k, k)];
+        }
+        let (bz, b0, bx, link) = (
+            idx::ACCEL_BIAS + 2,
+            idx::BARO_OFFSET,
+            idx::ACCEL_BIAS,
+            idx::RANGE_BIAS,
+        );
+        previous.p[(bz, bz)] = 0.04;
+        previous.p[(b0, b0)] = 0.25;
+        previous.p[(bz, b0)] = 0.9 * 0.2 * 0.5;
+        previous.p[(b0, bz)] = previous.p[(bz, b0)];
+        previous.p[(bx, bx)] = 0.04;
+        previous.p[(bx, link)] = 0.5 * 0.2 * 0.16;
+        previous.p[(link, bx)] = previous.p[(bx, link)];
+        previous.x.b_a = Vector3::new(0.3, 0.0, -0.1);
+
+        let ekf = start_filter(
+            &config,
+            &layout,
+            &start,
+            &UnitQuaternion::identity(),
+            Some(&previous),
+        );
+        let p = &ekf.p;
+        assert_eq!(ekf.x.b_a, previous.x.b_a);
+        let slow: Vec<usize> = (idx::GYRO_BIAS..idx::FLOW_SCALE + 1)
+            .chain(layout.pair_slots())
+            .chain(layout.anchor_slots())
+            .collect();
+        for &i in &slow {
+            for &j in &slow {
+                assert_eq!(p[(i, j)], previous.p[(i, j)], "({i}, {j})");
+            }
+        }
+        // The bias in body x is correlated with the start through the link
+        // the burst carried: Cov[s, b] = Cov[s, c] σ_c⁻² Cov[c, b].
+        let through = previous.p[(bx, link)] / previous.p[(link, link)];
+        let mut coupled = 0;
+        for i in 0..3 {
+            let expected = p[(idx::POS + i, link)] * through;
+            assert!((p[(idx::POS + i, bx)] - expected).abs() < 1e-15);
+            coupled += usize::from(expected.abs() > 1e-6);
+        }
+        assert!(coupled > 0, "the link moved the start");
+        let active =
+            nalgebra::DMatrix::from_fn(crate::state::ERR_DIM, crate::state::ERR_DIM, |r, c| {
+                p[(r, c)]
+            });
         let smallest = active.symmetric_eigen().eigenvalues.min();
         assert!(smallest > -1e-12, "smallest eigenvalue {smallest}");
     }

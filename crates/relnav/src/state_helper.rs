@@ -11,9 +11,12 @@
 //! [`Ekf::active_dim`]. The fusion code never writes covariance entries by
 //! index itself; it asks [`StateHelper`].
 
+use alloc::vec::Vec;
 use core::ops::Range;
 
-use nalgebra::{Matrix4, SMatrix};
+use nalgebra::{DMatrix, Matrix4, SMatrix};
+#[cfg(not(feature = "std"))]
+use num_traits::Float;
 
 use crate::config::{Config, MotionModel};
 use crate::filter::{Ekf, Held};
@@ -255,23 +258,74 @@ impl StateHelper {
     }
 
     /// The slowly changing states (IMU biases, barometer offset, terrain
-    /// height, flow scale, pair slots)
-    /// keep their values and variances from `previous` over a restart; their
-    /// cross terms with the new start are dropped.
-    pub fn carry_slow_states(ekf: &mut Ekf, previous: &Ekf) {
+    /// height, flow scale, pair and anchor-offset slots) keep their values
+    /// and their joint covariance from `previous` over a restart. The new
+    /// start's position and yaw are independent of them except through the
+    /// slots `coupled` (the errors its burst carried, whose block in
+    /// `ekf.p` the start was coupled to): a slow state correlated with
+    /// those slots is correlated with the start through them,
+    /// `Cov[s, f] = Cov[s, c] Σ_cc⁻¹ Σ_cf` (the regression of `f` on the
+    /// slots, its residual independent of the start), which keeps the
+    /// joint covariance positive semi-definite. Dropping the carried cross
+    /// terms instead would keep each variance but not the variance of a
+    /// combination: two biases known to cancel would be reported known
+    /// only one at a time, two known to add up known too well.
+    pub fn carry_slow_states(ekf: &mut Ekf, previous: &Ekf, coupled: &[usize]) {
         ekf.x.b_g = previous.x.b_g;
         ekf.x.b_a = previous.x.b_a;
         ekf.x.b0 = previous.x.b0;
         ekf.x.terrain = previous.x.terrain;
         ekf.x.flow_scale = previous.x.flow_scale;
         ekf.x.range_bias = previous.x.range_bias;
-        let slow = [
-            idx::GYRO_BIAS..idx::FLOW_SCALE + 1,
-            idx::RANGE_BIAS..ERR_DIM,
-        ];
-        for range in slow {
-            for k in range {
-                ekf.p[(k, k)] = previous.p[(k, k)];
+        ekf.x.anchor_offset = previous.x.anchor_offset;
+        let slow: Vec<usize> = (idx::GYRO_BIAS..idx::FLOW_SCALE + 1)
+            .chain(idx::RANGE_BIAS..ERR_DIM)
+            .collect();
+        // The start was coupled to the slots' block in `ekf.p`; the carried
+        // cross terms belong with the carried block, so they are carried
+        // only where the two agree (learned biases carried, consider
+        // states at their prior), else the slots keep the start's block.
+        let same_block = coupled.iter().all(|&i| {
+            coupled.iter().all(|&j| {
+                let (a, b) = (ekf.p[(i, j)], previous.p[(i, j)]);
+                (a - b).abs() <= 1e-9 * (ekf.p[(i, i)] * ekf.p[(j, j)]).sqrt()
+            })
+        });
+        let free: Vec<usize> = slow
+            .iter()
+            .copied()
+            .filter(|k| !coupled.contains(k))
+            .collect();
+        let kept: &[usize] = if same_block { &slow } else { &free };
+        for &i in kept {
+            for &j in kept {
+                ekf.p[(i, j)] = previous.p[(i, j)];
+            }
+        }
+        if coupled.is_empty() || !same_block {
+            return;
+        }
+        let n = coupled.len();
+        let s_cc = DMatrix::from_fn(n, n, |r, c| previous.p[(coupled[r], coupled[c])]);
+        let s_cf = DMatrix::from_fn(n, free.len(), |r, c| previous.p[(coupled[r], free[c])]);
+        let Some(chol) = s_cc.cholesky() else {
+            // Slots that determine one another: their cross terms with the
+            // other slow states are dropped, as before a restart kept none.
+            for &i in &free {
+                for &j in coupled {
+                    ekf.p[(i, j)] = 0.0;
+                    ekf.p[(j, i)] = 0.0;
+                }
+            }
+            return;
+        };
+        let states = Self::START_STATES;
+        let p_sc = DMatrix::from_fn(states.len(), n, |r, c| ekf.p[(states[r], coupled[c])]);
+        let cross = p_sc * chol.solve(&s_cf);
+        for (r, &i) in states.iter().enumerate() {
+            for (c, &j) in free.iter().enumerate() {
+                ekf.p[(i, j)] = cross[(r, c)];
+                ekf.p[(j, i)] = cross[(r, c)];
             }
         }
     }
