@@ -1,13 +1,16 @@
 """The range error model fit (relnav.errormodel, ``relnav calibrate
 --error-model``) against simulated flights whose error model is known: the
-simulator's white and Gauss-Markov range errors are recovered, and a flight
-without correlated errors fits none."""
+simulator's white and Gauss-Markov range errors are recovered, a flight
+without correlated errors fits none, and an error every pair shares is
+measured apart from the pairs' own."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from conftest import paper_noise
@@ -54,3 +57,39 @@ def test_calibrate_writes_the_error_model(tmp_path: Path, run_relnav) -> None:
     assert "pooled" in result.stdout
     written = yaml.safe_load((tmp_path / "rig.yaml").read_text())
     assert written["noise"]["uwb_range_correlated"] == pytest.approx(0.03, rel=0.35)
+
+
+def test_an_error_every_pair_shares_is_measured_apart(tmp_path: Path) -> None:
+    noise = {"uwb_range": 0.01, "uwb_range_correlated": 0.02, "uwb_range_correlation_time": 5.0}
+    logs = [read_log(_flight(tmp_path / f"log{s}", noise, s)) for s in (1, 2, 3)]
+    independent = fit_error_model(logs)
+    # One Gauss-Markov process (σ 0.03 m, τ 5 s) added to every range of a
+    # flight, whichever its pair.
+    rng = np.random.default_rng(7)
+    shared_logs = []
+    for log in logs:
+        uwb = log.streams["uwb"].copy()
+        g, t_last = 0.03 * rng.standard_normal(), uwb[0, 0]
+        for row in uwb:
+            phi = np.exp(-(row[0] - t_last) / 5.0)
+            g = phi * g + 0.03 * np.sqrt(1.0 - phi * phi) * rng.standard_normal()
+            t_last = row[0]
+            row[3] += g
+        shared_logs.append(dataclasses.replace(log, streams={**log.streams, "uwb": uwb}))
+    shared = fit_error_model(shared_logs)
+    print(format_error_model(shared))
+    assert independent.uwb_correlated_common < 0.3 * independent.uwb_correlated
+    assert shared.uwb_correlated_common == pytest.approx(0.03, rel=0.3)
+    assert shared.uwb_correlated == pytest.approx(np.hypot(0.02, 0.03), rel=0.25)
+
+
+def test_a_late_truth_is_measured(tmp_path: Path) -> None:
+    noise = {"uwb_range": 0.01, "uwb_range_correlated": 0.02}
+    log = read_log(_flight(tmp_path / "log", noise, 5))
+    assert log.truth is not None
+    on_time = fit_error_model([log]).per_log[0]["truth_lag"]
+    truth = log.truth.copy()
+    truth[:, 0] += 0.12  # each pose stamped 0.12 s after it was true
+    late = fit_error_model([dataclasses.replace(log, truth=truth)]).per_log[0]["truth_lag"]
+    assert abs(on_time) <= 0.02
+    assert late == pytest.approx(0.12, abs=0.03)

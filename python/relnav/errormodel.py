@@ -12,7 +12,22 @@ A range's error against the truth, with the rig's calibration applied
   about zero, so that the calibration's own error on that flight counts,
   with the correlation time ``τ = ∫ ρ(l) dl`` (the integral of the slow
   part's autocorrelation, that of a first-order Gauss–Markov process, up to
-  its first zero or ``MAX_LAG``).
+  its first zero or ``MAX_LAG``). The part of it common to every pair is
+  the mean product of two different pairs' errors, taken at the same times (each
+  pair's series interpolated to a common grid: the white parts of two
+  pairs are independent, so only what they share is left). It is
+  reported, not a key of the model: the engine's correlated errors are
+  independent per pair (``docs/models.md``, "Time-correlated range
+  errors", says what modelling the common part did on the paper's
+  flights).
+
+The truth's latency against the ranges is reported too: the shift of the
+truth's stamps, within ``±MAX_TRUTH_LAG`` in steps of ``TRUTH_LAG_STEP``,
+that fits the ranges best (the least mean square of the residuals, each
+pair's median removed, each clipped at ``NLOS_EXCESS``); positive when the
+truth is late (a pose stamped ``t`` held at ``t − lag``). It is a property
+of the recording, not of the ranges: a late truth makes every estimator
+look ahead of it by the velocity times the lag.
 
 The kinematic model's white acceleration (``noise.kinematic_accel``) is
 fitted from the truth's velocity: ``σ_a² = E[|Δv|²] / (3 Δt)`` over steps of
@@ -23,13 +38,14 @@ flights: the root mean square of the variances, the median of ``τ``.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from relnav.calibrate import _range_rows, _window_mask
+from relnav.calibrate import _range_rows, _RangeRows, _window_mask
 from relnav.logio import Log
 
 __all__ = ["ErrorModel", "fit_error_model", "format_error_model"]
@@ -42,6 +58,10 @@ ACCEL_STEP = 1.0
 """Velocity step of the acceleration fit, s."""
 NLOS_EXCESS = 0.3
 """A range this much longer than the truth counts as NLOS, m."""
+MAX_TRUTH_LAG = 0.3
+"""Largest truth latency tried, s."""
+TRUTH_LAG_STEP = 0.01
+"""Step of the truth latencies tried, s."""
 _MIN_PAIR_SAMPLES = 50
 
 
@@ -52,6 +72,7 @@ class ErrorModel:
     uwb_white: float
     uwb_correlated: float
     correlation_time: float
+    uwb_correlated_common: float
     kinematic_accel: float | None
     tail_share: float
     nlos_share: float
@@ -93,6 +114,63 @@ def _pair_fit(t: np.ndarray, r: np.ndarray) -> tuple[float, float, float, int] |
     return white, square, tau, r.size
 
 
+def _common_square(rows: _RangeRows, residual: np.ndarray) -> float:
+    """Mean product of two pairs' residuals at the same times (each pair's
+    series interpolated to a grid of ``GRID`` over the span all of them
+    cover), m², over the pairs that share neither antenna when the rig has
+    such pairs (what two pairs of one antenna share besides is that
+    antenna's, not every pair's), else over every two pairs; 0 with fewer
+    than two pairs."""
+    pairs = [
+        p for p in np.unique(rows.pair) if np.count_nonzero(rows.pair == p) >= _MIN_PAIR_SAMPLES
+    ]
+    if len(pairs) < 2:
+        return 0.0
+    series: list[np.ndarray] = []
+    antennas: list[tuple[int, int]] = []
+    for p in pairs:
+        mine = rows.pair == p
+        order = np.argsort(rows.t[mine])
+        series.append(np.column_stack([rows.t[mine][order], residual[mine][order]]))
+        antennas.append((int(rows.requester[mine][0]), int(rows.responder[mine][0])))
+    start = max(s[0, 0] for s in series)
+    stop = min(s[-1, 0] for s in series)
+    if stop - start < 10 * GRID:
+        return 0.0
+    grid = np.arange(start, stop, GRID)
+    values = [np.interp(grid, s[:, 0], s[:, 1]) for s in series]
+    two = [(a, b) for a in range(len(pairs)) for b in range(a + 1, len(pairs))]
+    apart = [
+        (a, b)
+        for a, b in two
+        if antennas[a][0] != antennas[b][0] and antennas[a][1] != antennas[b][1]
+    ]
+    return float(np.mean([np.mean(values[a] * values[b]) for a, b in apart or two]))
+
+
+def _truth_lag(log: Log, window: tuple[float, float] | None) -> float:
+    """The truth's latency against the ranges, s (module docstring)."""
+    assert log.truth is not None
+    responders_t = np.asarray(log.rig["responders_t"], dtype=np.float64)
+    lags = np.arange(-MAX_TRUTH_LAG, MAX_TRUTH_LAG + TRUTH_LAG_STEP / 2, TRUTH_LAG_STEP)
+    costs = []
+    for lag in lags:
+        truth = log.truth.copy()
+        truth[:, 0] -= lag
+        # The window is from the first truth row: it moves with the stamps.
+        moved = None if window is None else (window[0] + lag, window[1] + lag)
+        rows = _range_rows([dataclasses.replace(log, truth=truth)], [moved])
+        if rows.t.size == 0:
+            costs.append(np.inf)
+            continue
+        residual = rows.measured - rows.distance(responders_t)
+        for p in np.unique(rows.pair):
+            mine = rows.pair == p
+            residual[mine] -= np.median(residual[mine])
+        costs.append(float(np.mean(np.clip(residual, -NLOS_EXCESS, NLOS_EXCESS) ** 2)))
+    return float(lags[int(np.argmin(costs))])
+
+
 def _fit_one(log: Log, window: tuple[float, float] | None) -> dict[str, Any]:
     rows = _range_rows([log], [window])
     responders_t = np.asarray(log.rig["responders_t"], dtype=np.float64)
@@ -114,6 +192,7 @@ def _fit_one(log: Log, window: tuple[float, float] | None) -> dict[str, Any]:
     white = float(np.average([f[0] for f in fits], weights=weights))
     square = float(np.average([f[1] for f in fits], weights=weights))
     slow = max(square - white, 0.0)
+    common = min(max(_common_square(rows, residual), 0.0), slow)
     tau = float(np.average([f[2] for f in fits], weights=weights))
     median = float(np.median(residual))
     robust = 1.4826 * float(np.median(np.abs(residual - median)))
@@ -122,10 +201,12 @@ def _fit_one(log: Log, window: tuple[float, float] | None) -> dict[str, Any]:
         "ranges": int(residual.size),
         "uwb_white": float(np.sqrt(white)),
         "uwb_correlated": float(np.sqrt(slow)),
+        "uwb_correlated_common": float(np.sqrt(common)),
         "correlation_time": tau,
         "tail_share": float(np.mean(np.abs(residual - median) > 4.0 * robust)),
         "nlos_share": float(np.mean(residual > NLOS_EXCESS)),
         "kinematic_accel": None,
+        "truth_lag": _truth_lag(log, window),
     }
     truth = log.truth
     if truth is not None and truth.shape[0] > 2:
@@ -155,6 +236,9 @@ def fit_error_model(
     return ErrorModel(
         uwb_white=float(np.sqrt(np.mean([f["uwb_white"] ** 2 for f in per_log]))),
         uwb_correlated=float(np.sqrt(np.mean([f["uwb_correlated"] ** 2 for f in per_log]))),
+        uwb_correlated_common=float(
+            np.sqrt(np.mean([f["uwb_correlated_common"] ** 2 for f in per_log]))
+        ),
         correlation_time=float(np.median([f["correlation_time"] for f in per_log])),
         kinematic_accel=float(np.sqrt(np.mean(np.square(accels)))) if accels else None,
         tail_share=float(np.mean([f["tail_share"] for f in per_log])),
@@ -165,17 +249,25 @@ def fit_error_model(
 
 def format_error_model(model: ErrorModel) -> str:
     """A few lines saying what was fitted, per flight and pooled."""
-    lines = ["range error against the truth (white / correlated σ, m; τ, s; tails, NLOS %):"]
+    header = (
+        "range error against the truth (white / correlated σ, m, and of the correlated the "
+        "part common to every pair; τ, s; tails, NLOS %; the truth's latency against the "
+        "ranges):"
+    )
+    lines = [header]
     for f in model.per_log:
         accel = "" if f["kinematic_accel"] is None else f"; accel {f['kinematic_accel']:.3f}"
         lines.append(
-            f"  {f['log']}: {f['uwb_white']:.4f} / {f['uwb_correlated']:.4f}, "
+            f"  {f['log']}: {f['uwb_white']:.4f} / {f['uwb_correlated']:.4f} "
+            f"({f['uwb_correlated_common']:.4f} common), "
             f"τ {f['correlation_time']:.1f}, {100 * f['tail_share']:.2f} / "
-            f"{100 * f['nlos_share']:.2f}{accel} ({f['ranges']} ranges)"
+            f"{100 * f['nlos_share']:.2f}{accel}; truth late by "
+            f"{1000 * f['truth_lag']:.0f} ms ({f['ranges']} ranges)"
         )
     accel = "" if model.kinematic_accel is None else f"; accel {model.kinematic_accel:.3f}"
     lines.append(
-        f"  pooled: {model.uwb_white:.4f} / {model.uwb_correlated:.4f}, "
+        f"  pooled: {model.uwb_white:.4f} / {model.uwb_correlated:.4f} "
+        f"({model.uwb_correlated_common:.4f} common), "
         f"τ {model.correlation_time:.1f}, {100 * model.tail_share:.2f} / "
         f"{100 * model.nlos_share:.2f}{accel}"
     )
