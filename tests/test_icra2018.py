@@ -12,6 +12,7 @@ CSVs.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -118,7 +119,39 @@ def test_reproduce_reports_the_fitted_error_model(reproduced):
     assert 0.01 < noise["uwb_range"] < 0.04
     assert 0.01 < noise["uwb_range_correlated"] < 0.05
     assert 1.0 < noise["uwb_range_correlation_time"] < 60.0
-    assert "Range error model" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "Range error model" in report
+    # Each flight's share of the correlated error common to every pair, and
+    # the truth's latency against the ranges, are reported beside it.
+    for name in LOG_NAMES:
+        line = next(row for row in report.splitlines() if row.startswith(f"  {name}: "))
+        correlated = float(line.split(" / ")[1].split(" ")[0])
+        common = float(line.split("(")[1].split(" common")[0])
+        assert 0.0 <= common <= correlated, line
+        assert abs(float(line.split("truth late by ")[1].split(" ms")[0])) <= 300, line
+
+
+@needs_data
+def test_the_nees_split_along_the_covariance_axes_adds_up(reproduced):
+    """scripts/nees_axes.py, which docs/models.md quotes, splits the NEES
+    `reproduce` reports; its parts sum to it."""
+    document, out = reproduced
+    spec = importlib.util.spec_from_file_location("nees_axes", REPO / "scripts" / "nees_axes.py")
+    assert spec is not None and spec.loader is not None
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    manifest = yaml.safe_load((DATA / "MANIFEST.yaml").read_text())["logs"]
+    for name in LOG_NAMES:
+        truth = np.loadtxt(out / "logs" / name / "truth.csv", delimiter=",", skiprows=1)
+        since = truth[:, 0] - truth[0, 0]
+        a, b = manifest[name]["window"]
+        for kind in ("filter", "smoother"):
+            sigma, nees = script.axes(
+                out / "estimates" / name / f"{kind}.csv", truth, (since >= a) & (since <= b)
+            )
+            assert np.all(np.diff(sigma) >= 0.0), sigma
+            reported = document["logs"][name][kind]["nees_mean"]
+            assert nees.sum() == pytest.approx(reported, rel=0.01), (name, kind)
 
 
 @needs_data
