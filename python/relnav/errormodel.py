@@ -148,8 +148,9 @@ def _common_square(rows: _RangeRows, residual: np.ndarray) -> float:
     return float(np.mean([np.mean(values[a] * values[b]) for a, b in apart or two]))
 
 
-def _truth_lag(log: Log, window: tuple[float, float] | None) -> float:
-    """The truth's latency against the ranges, s (module docstring)."""
+def _truth_lag(log: Log, window: tuple[float, float] | None) -> float | None:
+    """The truth's latency against the ranges, s (module docstring), or
+    None when no shift leaves ranges inside the truth's span."""
     assert log.truth is not None
     responders_t = np.asarray(log.rig["responders_t"], dtype=np.float64)
     lags = np.arange(-MAX_TRUTH_LAG, MAX_TRUTH_LAG + TRUTH_LAG_STEP / 2, TRUTH_LAG_STEP)
@@ -168,7 +169,8 @@ def _truth_lag(log: Log, window: tuple[float, float] | None) -> float:
             mine = rows.pair == p
             residual[mine] -= np.median(residual[mine])
         costs.append(float(np.mean(np.clip(residual, -NLOS_EXCESS, NLOS_EXCESS) ** 2)))
-    return float(lags[int(np.argmin(costs))])
+    best = int(np.argmin(costs))
+    return float(lags[best]) if np.isfinite(costs[best]) else None
 
 
 def _fit_one(log: Log, window: tuple[float, float] | None) -> dict[str, Any]:
@@ -257,12 +259,12 @@ def format_error_model(model: ErrorModel) -> str:
     lines = [header]
     for f in model.per_log:
         accel = "" if f["kinematic_accel"] is None else f"; accel {f['kinematic_accel']:.3f}"
+        lag = "" if f["truth_lag"] is None else f"; truth late by {1000 * f['truth_lag']:.0f} ms"
         lines.append(
             f"  {f['log']}: {f['uwb_white']:.4f} / {f['uwb_correlated']:.4f} "
             f"({f['uwb_correlated_common']:.4f} common), "
             f"τ {f['correlation_time']:.1f}, {100 * f['tail_share']:.2f} / "
-            f"{100 * f['nlos_share']:.2f}{accel}; truth late by "
-            f"{1000 * f['truth_lag']:.0f} ms ({f['ranges']} ranges)"
+            f"{100 * f['nlos_share']:.2f}{accel}{lag} ({f['ranges']} ranges)"
         )
     accel = "" if model.kinematic_accel is None else f"; accel {model.kinematic_accel:.3f}"
     lines.append(
