@@ -22,6 +22,11 @@ Per log, from the imported logs and the estimates under OUT:
   in the air (and its 5th percentile) and before the take-off;
 - baro: the spread of the change of (barometer − height) over 0.5, 1 and
   2 s, divided by the square root of the time (a random walk's density);
+- tof: motion capture's height less the rangefinder's reading times the
+  cosine of the tilt (what the reading misses of the body origin's
+  height), median in the air (2 s inside the window, readings under 3.5 m)
+  and its spread (1.4826 MAD), per band of height (0.3 m), and the same
+  before the take-off;
 - flow: the least-squares scale of the flow against motion capture's
   (body velocity / height), per axis, the spread of the residual (flow −
   motion capture's) and the autocorrelation of its 0.1 s means at 1 s;
@@ -188,6 +193,39 @@ def baro_facts(log) -> str:
         + " / ".join(f"{v:.2f}" for v in densities)
         + " m/sqrt(s)"
     )
+
+
+def tof_facts(log, window: tuple[float, float] | None) -> str:
+    if "rangefinder" not in log.streams:
+        return "tof: none"
+    truth, rows = log.truth, log.streams["rangefinder"]
+    t = rows[:, 0]
+    keep = (t > truth[0, 0]) & (t < truth[-1, 0]) & (rows[:, 1] < 3.5)
+    t, reading = t[keep], rows[keep, 1]
+    height = np.interp(t, truth[:, 0], truth[:, 3])
+    missed = height - reading * _r_wb_at(truth, t)[:, 2, 2]
+
+    def spread(x: np.ndarray) -> str:
+        median = np.median(x)
+        return f"{median:.3f} ± {1.4826 * np.median(np.abs(x - median)):.3f}"
+
+    parts = []
+    if window is not None:
+        air = (t > window[0] + 2.0) & (t < window[1] - 2.0)
+        if air.any():
+            parts.append(f"in the air {spread(missed[air])} m")
+            bands = []
+            for low in np.arange(0.0, 3.0, 0.3):
+                band = air & (height >= low) & (height < low + 0.3)
+                if np.count_nonzero(band) > 30:
+                    bands.append(f"{low:.1f}-{low + 0.3:.1f} m {np.median(missed[band]):.3f}")
+            parts.append("by height " + ", ".join(bands))
+        before = t < window[0]
+    else:
+        before = np.ones_like(t, dtype=bool)
+    if before.any():
+        parts.append(f"before the take-off {spread(missed[before])} m")
+    return "tof: height less reading " + "; ".join(parts)
 
 
 def flow_facts(log) -> str:
@@ -509,6 +547,7 @@ def main(argv: list[str] | None = None) -> int:
             print("  " + tdoa_facts(log, window))
             print("  " + support_facts(log, window))
         print("  " + baro_facts(log))
+        print("  " + tof_facts(log, window))
         print("  " + flow_facts(log))
         print("  " + imu_facts(log, window))
         if window is not None:
