@@ -409,6 +409,12 @@ def test_reproduce_util_scores_integrity_and_every_start(
     # 1 s (0.12-0.37 on the UTIL flow logs; white noise would give ~0).
     lagged = flow.split("autocorrelation at 1 s ")[1].split(" / ")
     assert all(0.05 < float(v) < 0.6 for v in lagged), flow
+    # The flow deck's rangefinder reads a few centimetres short of the body
+    # origin's height in flight (0.033-0.040 m on the UTIL flights with a
+    # ToF; docs/models.md, "Terrain height").
+    tof = next(line for line in printed if "tof:" in line)
+    missed = float(tof.split("in the air ")[1].split(" ")[0])
+    assert 0.02 < missed < 0.06, tof
     # A TDoA start's support: most of a burst in the air, a minority on the
     # April platform's floor before the take-off (the 75% a start needs).
     support = next(line for line in printed if "start support:" in line)
