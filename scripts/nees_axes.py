@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-_COVARIANCE = {"cov_pxpy": (0, 1), "cov_pxpz": (0, 2), "cov_pypz": (1, 2)}
+from relnav.integrity import integrity_rows
+from relnav.logio import read_estimate, read_truth
 
 
 def _window(entry: dict, t: np.ndarray) -> np.ndarray | None:
@@ -37,22 +38,11 @@ def _window(entry: dict, t: np.ndarray) -> np.ndarray | None:
 
 def axes(estimate: Path, truth: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean σ (m) and mean normalised squared error along the principal
-    axes, smallest first."""
-    e = np.genfromtxt(estimate, delimiter=",", names=True)
-    t = truth[:, 0]
-    keep = keep & (t >= e["t"][0]) & (t <= e["t"][-1])
-
-    def at(name: str) -> np.ndarray:
-        return np.interp(t[keep], e["t"], e[name])
-
-    error = truth[keep, 1:4] - np.stack([at(c) for c in ("px", "py", "pz")], 1)
-    p = np.zeros((int(keep.sum()), 3, 3))
-    for i, c in enumerate(("var_px", "var_py", "var_pz")):
-        p[:, i, i] = at(c)
-    for c, (i, j) in _COVARIANCE.items():
-        p[:, i, j] = p[:, j, i] = at(c)
-    variance, vectors = np.linalg.eigh(p)
-    along = np.einsum("nji,nj->ni", vectors, error)
+    axes, smallest first, over the truth rows ``keep`` selects."""
+    values, columns = read_estimate(estimate)
+    rows = integrity_rows(values, columns, truth[keep])
+    variance, vectors = np.linalg.eigh(rows["p_w"])
+    along = np.einsum("nji,nj->ni", vectors, rows["error_w"])
     return np.sqrt(variance.mean(0)), (along**2 / variance).mean(0)
 
 
@@ -67,7 +57,7 @@ def main() -> None:
         folder = args.out / "estimates" / name
         if not folder.is_dir():
             continue
-        truth = np.loadtxt(args.out / "logs" / name / "truth.csv", delimiter=",", skiprows=1)
+        truth = read_truth(args.out / "logs" / name / "truth.csv")
         keep = _window(entry, truth[:, 0])
         if keep is None:
             continue

@@ -77,13 +77,18 @@ def integrity_rows(
     est: np.ndarray, columns: Sequence[str], truth: np.ndarray, since: float | None = None
 ) -> dict[str, np.ndarray]:
     """Per truth row inside the estimate's span (and from time ``since``,
-    absolute s, when given): the error ``e_w`` (truth − estimate, m), its
-    NEES against the interpolated position covariance, and ``hpl``, ``vpl``
-    (m) when the estimate has them."""
+    absolute s, when given): the error ``e_w`` (truth − estimate, m), the
+    interpolated position covariance ``p_w`` (m², w), the error's NEES
+    against it, and ``hpl``, ``vpl`` (m) when the estimate has them."""
     index = {str(name): k for k, name in enumerate(columns)}
     est = np.asarray(est, dtype=np.float64)
     truth = np.asarray(truth, dtype=np.float64)
-    empty = {"t": np.zeros(0), "error_w": np.zeros((0, 3)), "nees": np.zeros(0)}
+    empty = {
+        "t": np.zeros(0),
+        "error_w": np.zeros((0, 3)),
+        "p_w": np.zeros((0, 3, 3)),
+        "nees": np.zeros(0),
+    }
     if len(est) == 0 or len(truth) == 0:
         return empty
     t_est = est[:, index["t"]]
@@ -110,7 +115,7 @@ def integrity_rows(
     if good.any():
         solved = np.linalg.solve(p_w[good], error_w[good][:, :, None])[:, :, 0]
         nees[good] = np.einsum("ni,ni->n", error_w[good], solved)
-    out = {"t": t, "error_w": error_w, "nees": nees}
+    out = {"t": t, "error_w": error_w, "p_w": p_w, "nees": nees}
     hpl, vpl = ESTIMATE_PROTECTION_COLUMNS
     if hpl in interp and vpl in interp:
         out["hpl"] = interp[hpl]
