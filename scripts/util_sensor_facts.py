@@ -58,6 +58,13 @@ Per log, from the imported logs and the estimates under OUT:
   and its shift: errors of the anchors' survey and antennas that no
   estimator of these anchors can remove, since they are in every
   difference;
+- lost paths: each link's error (tag to anchor) fitted to the residuals
+  of every 0.1 s of the airborne window at motion capture's positions
+  (|r| < 3 m; a difference of anchors a, b carries link b's error less
+  link a's; least squares, less the median link's): the share of the
+  links' time they are 0.3 m or more longer than the median link (and
+  0.6 m or more), the median and 90th percentile of how long such a run
+  lasts, and the share of the differences that take part in one;
 - ranges (two-way ranging logs): per anchor, the median of measured −
   true range at motion capture's positions (|r| < 1 m; the tag's lever arm
   with motion capture's attitude), split into their mean (the part common
@@ -431,6 +438,45 @@ def _tdoa_at_truth(log, window: tuple[float, float]):
     return rows[:, 2].astype(int), rows[:, 3].astype(int), rows[:, 4], p[good] + tag, r[good]
 
 
+def lost_facts(log, window: tuple[float, float]) -> str:
+    """Links longer than the median link's (module docstring)."""
+    rows = log.streams["tdoa"]
+    t = rows[:, 0]
+    inside = (t > window[0]) & (t < window[1]) & (t < log.truth[-1, 0])
+    rows, t = rows[inside], t[inside]
+    r = _tdoa_residuals(log, t, rows)
+    a, b = rows[:, 2].astype(int), rows[:, 3].astype(int)
+    n = len(log.rig["responders_t"])
+    bins = np.floor((t - t[0]) / 0.1).astype(int)
+    excess = np.full((bins.max() + 1, n), np.nan)
+    for k in np.unique(bins):
+        mine = np.flatnonzero((bins == k) & (np.abs(r) < 3.0))
+        links = np.unique(np.concatenate([a[mine], b[mine]]))
+        if len(mine) < 4 or len(links) < 4:
+            continue
+        design = np.zeros((len(mine) + 1, n))
+        design[np.arange(len(mine)), b[mine]] = 1.0
+        design[np.arange(len(mine)), a[mine]] = -1.0
+        design[-1, links] = 1.0
+        fit = np.linalg.lstsq(design, np.append(r[mine], 0.0), rcond=None)[0]
+        excess[k, links] = fit[links] - np.median(fit[links])
+    seen = ~np.isnan(excess)
+    long3 = np.where(seen, excess, 0.0) >= 0.3
+    long6 = np.where(seen, excess, 0.0) >= 0.6
+    runs = []
+    for link in range(n):
+        edges = np.diff(np.concatenate([[0], long3[:, link].astype(int), [0]]))
+        runs += list(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1))
+    touched = long3[bins, a] | long3[bins, b]
+    spans = 0.1 * np.array(runs) if runs else np.array([0.0])
+    return (
+        f"lost paths: links 0.3 m or more long {long3.sum() / seen.sum():.1%} of the time "
+        f"(0.6 m or more {long6.sum() / seen.sum():.1%}), runs of median "
+        f"{np.median(spans):.1f} s (90th percentile {np.percentile(spans, 90):.1f} s), "
+        f"in {touched.mean():.0%} of the differences"
+    )
+
+
 def anchor_facts(log, window: tuple[float, float]) -> str:
     """Per-anchor offsets and the best-fitting affine map (module docstring)."""
     anchors = np.asarray(log.rig["responders_t"], dtype=float)
@@ -555,6 +601,7 @@ def main(argv: list[str] | None = None) -> int:
             print("  " + scale_facts(args.out, name, log, window))
         if "tdoa" in log.streams and window is not None:
             print("  " + anchor_facts(log, window))
+            print("  " + lost_facts(log, window))
         if "uwb" in log.streams and len(log.streams["uwb"]):
             print("  " + range_facts(log))
     return 0
