@@ -47,6 +47,7 @@ fn counters_dict<'py>(
     )?;
     i.set_item("tdoa_bursts", integrity.tdoa_bursts)?;
     i.set_item("tdoa_resumed", integrity.tdoa_resumed)?;
+    i.set_item("tdoa_screened", integrity.tdoa_screened)?;
     for sensor in Sensor::ALL {
         let c = counters.get(sensor);
         let d = PyDict::new_bound(py);

@@ -356,6 +356,12 @@ pub struct FilterSettings {
     /// Estimate one TDoA offset per responder online (a pair's offset is
     /// the difference of its two responders'), in the range-bias slots.
     pub estimate_tdoa_offsets: bool,
+    /// The link screen of time differences, m: a link whose error, fitted
+    /// to the last tenth of a second of the differences' innovations, is
+    /// this much above the median link's has lost its direct path, and
+    /// the differences it takes part in are skipped while it is (0 = no
+    /// screen).
+    pub tdoa_link_screen: f64,
 }
 
 impl Default for FilterSettings {
@@ -381,6 +387,7 @@ impl Default for FilterSettings {
             tdoa_robust: RobustKind::Huber,
             tdoa_robust_threshold: 2.5,
             estimate_tdoa_offsets: false,
+            tdoa_link_screen: 0.0,
         }
     }
 }
@@ -1126,6 +1133,12 @@ pub static SCHEMA: &[Key] = &[
     flag!(
         filter.estimate_tdoa_offsets,
         "estimate one TDoA offset per responder online (a pair's offset is the difference of its two)"
+    ),
+    number!(
+        filter.tdoa_link_screen,
+        NON_NEGATIVE,
+        "m",
+        "skip the time differences of a link whose error, fitted to the last 0.1 s of innovations, is this much above the median link's (a lost direct path); 0 = none"
     ),
     number!(
         initial.position_sigma,

@@ -11,6 +11,7 @@ use nalgebra::Vector3;
 #[cfg(not(feature = "std"))]
 use num_traits::Float;
 
+use super::link_screen::LinkScreen;
 use super::tdoa_fault::BurstTest;
 use super::Engine;
 use crate::event::Event;
@@ -69,6 +70,8 @@ pub(super) struct Hypothesis {
     /// The burst test of its time differences, and whether it coasts
     /// without them ([`super::tdoa_fault`]).
     pub burst: BurstTest,
+    /// The link screen of its time differences ([`super::link_screen`]).
+    pub links: LinkScreen,
 }
 
 impl Hypothesis {
@@ -84,6 +87,7 @@ impl Hypothesis {
             weak_since: None,
             failed: false,
             burst: BurstTest::default(),
+            links: LinkScreen::default(),
         }
     }
 }

@@ -64,4 +64,8 @@ pub struct IntegrityCounters {
     /// failed) whose differences became consistent again and were fused
     /// from then on.
     pub tdoa_resumed: u64,
+    /// Time differences skipped because the link screen took one of their
+    /// links as having lost its direct path (also counted as the sensor's
+    /// `skipped`).
+    pub tdoa_screened: u64,
 }

@@ -31,6 +31,7 @@ mod baro;
 mod counters;
 mod flow;
 mod learn;
+mod link_screen;
 mod mag;
 mod monitor;
 mod output;

@@ -5,12 +5,14 @@
 
 use nalgebra::SMatrix;
 
+use super::link_screen::ScreenSettings;
 use super::monitor::UwbPair;
 use super::{Engine, MAX_RANGE};
 use crate::event::Sensor;
 use crate::filter::Outcome;
 use crate::init::BurstTdoa;
 use crate::models::tdoa::{self, TdoaGeometry};
+use crate::state::idx;
 use crate::state_helper::{Layout, StateHelper};
 
 impl Engine {
@@ -71,13 +73,19 @@ impl Engine {
                 h.bias_hold_from = Some(h.ekf.x.p_tb_w);
             }
         }
+        let geometry_links = (
+            self.rig.pair(requester, responder_a),
+            self.rig.pair(requester, responder_b),
+        );
         let Some((nu, h)) = tdoa::innovation(&self.primary.ekf.x, &geometry, diff) else {
             return Outcome::Invalid;
         };
         let sigma = self.config.noise.tdoa;
         let r = SMatrix::<f64, 1, 1>::new(sigma * sigma);
-        if self.tdoa_suspended() {
-            // Coasting: the difference is tested against the state, not fused.
+        if self.link_screened(t, geometry_links, &geometry, nu[0]) || self.tdoa_suspended() {
+            // A screened link, or coasting: the difference is tested
+            // against the state (the burst test sees it as a gated one),
+            // not fused.
             let s = (h * self.primary.ekf.p_ht(&h))[(0, 0)] + r[(0, 0)];
             self.tdoa_burst_test(nu[0] * nu[0] / s, &crate::state::ErrVec::zeros());
             return Outcome::Skipped;
@@ -92,6 +100,45 @@ impl Engine {
         self.tdoa_updated(outcome, &before);
         self.count_for_restart(outcome);
         outcome
+    }
+
+    /// The link screen ([`super::link_screen`]) takes the difference's
+    /// innovation `nu` against the state; true when it skips the
+    /// difference, one of whose links has lost its direct path.
+    fn link_screened(
+        &mut self,
+        t: f64,
+        links: (Option<usize>, Option<usize>),
+        geometry: &TdoaGeometry,
+        nu: f64,
+    ) -> bool {
+        let limit = self.config.filter.tdoa_link_screen;
+        let (Some(a), Some(b)) = links else {
+            return false;
+        };
+        if limit <= 0.0 {
+            return false;
+        }
+        let Some((_, u_a, u_b)) = tdoa::predict(&self.primary.ekf.x, geometry) else {
+            return false;
+        };
+        let settings = ScreenSettings {
+            limit,
+            link_sigma: self.config.noise.tdoa_link_correlated,
+            position_cov: self
+                .primary
+                .ekf
+                .p
+                .fixed_view::<3, 3>(idx::POS, idx::POS)
+                .into_owned(),
+        };
+        let screen = &mut self.primary.links;
+        screen.observe(t, (a, u_a), (b, u_b), nu, &settings);
+        let screened = screen.screens(a, b);
+        if screened && !self.bank.running_alternative {
+            self.integrity.tdoa_screened += 1;
+        }
+        screened
     }
 
     /// Time differences take the range-bias slots as their offsets only when
