@@ -78,3 +78,16 @@ filter:
   # confidently wrong (0425-traj2 after its landing, 0426-traj1) -> none,
   # the filter and the smoother more accurate on every flying log.
   tdoa_robust: geman_mcclure
+  # m. A link loses its direct path now and then (the tag's own body, a
+  # person, the room in between): for a while it reads long, and so does
+  # every difference it takes part in, the two of the TDoA2 ring with
+  # opposite signs. Against motion capture the UTIL links are 0.3 m or
+  # more longer than the median link 5-13% of the time, 0.6 m or more
+  # 0.6-5% (python scripts/util_sensor_facts.py OUT MANIFEST, its lost
+  # lines). The robust loss weighs each difference alone, against a
+  # sigma widened for the links' correlation, and keeps most of such a
+  # pull. The link screen fits every link's error to the last 0.1 s of
+  # differences and skips the differences of a link 0.3 m (about twice
+  # the links' sigma, 0.16 m) longer than the rest explain
+  # (docs/models.md, "The link screen").
+  tdoa_link_screen: 0.3
