@@ -424,6 +424,13 @@ def test_reproduce_util_scores_integrity_and_every_start(
     tof = next(line for line in printed if "tof:" in line)
     missed = float(tof.split("in the air ")[1].split(" ")[0])
     assert 0.02 < missed < 0.06, tof
+    # Links lose their direct path now and then: 0.3 m or more long 5-13%
+    # of the time on the UTIL flights (13.3% on this one), 0.6 m or more
+    # less often (docs/models.md, "The link screen").
+    lost = next(line for line in printed if "lost paths:" in line)
+    long3 = float(lost.split("long ")[1].split("%")[0])
+    long6 = float(lost.split("(0.6 m or more ")[1].split("%")[0])
+    assert 5.0 < long3 < 20.0 and 0.5 < long6 < long3, lost
     # A TDoA start's support: most of a burst in the air, a minority on the
     # April platform's floor before the take-off (the 75% a start needs).
     support = next(line for line in printed if "start support:" in line)
