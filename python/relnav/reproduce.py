@@ -338,7 +338,14 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "results.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
     write_rig(out / "error_model.yaml", {"noise": model.noise_keys()})
-    write_text(out / "report.md", _report(results, manifest, calibrate, data, out, model, anywhere))
+    rerun = f"relnav reproduce --data {data} --out {out}"
+    if settings_path is not None:
+        rerun += f" --config {settings_path}"
+    if starts:
+        rerun += " --starts " + " ".join(f"{s:g}" for s in starts)
+    write_text(
+        out / "report.md", _report(results, manifest, calibrate, data, out, model, anywhere, rerun)
+    )
     return document
 
 
@@ -358,7 +365,11 @@ def _report(
     out: Path,
     model: ErrorModel,
     anywhere: Mapping[str, Any] | None = None,
+    rerun: str | None = None,
 ) -> str:
+    """The report; ``rerun`` is the command that reruns it (by default
+    ``relnav reproduce --data DATA --out OUT``)."""
+    rerun = rerun or f"relnav reproduce --data {data} --out {out}"
     lines = [
         "# Real flights: relnav against the estimator that flew",
         "",
@@ -449,7 +460,7 @@ def _report(
             "the onboard one: `logs/NAME/onboard.csv`."
         ),
         "",
-        f"Rerun: `relnav reproduce --data {data} --out {out}`",
+        f"Rerun: `{rerun}`",
         "",
     ]
     if anywhere:

@@ -128,7 +128,9 @@ def reproduce_util(
     if starts:
         document["start_anywhere"] = anywhere
     out.mkdir(parents=True, exist_ok=True)
-    report = _report(rows, document["baseline"], data, out, anywhere, document["learned"])
+    report = _report(
+        rows, document["baseline"], data, out, anywhere, document["learned"], settings_path
+    )
     write_text(out / "report.md", report)
     return document
 
@@ -144,6 +146,7 @@ def _report(
     out: Path,
     anywhere: Mapping[str, Any] | None = None,
     learned: Mapping[str, Any] | None = None,
+    settings_path: str | os.PathLike[str] | None = None,
 ) -> str:
     from relnav.integrity import format_integrity_table, format_start_anywhere
 
@@ -202,6 +205,8 @@ def _report(
         "",
     ]
     rerun = f"relnav reproduce --data {data} --no-scenarios --out {out}"
+    if settings_path is not None:
+        rerun += f" --config {settings_path}"
     if anywhere:
         starts = sorted({s["start"] for r in anywhere.values() for s in r["starts"]})
         rerun += " --starts " + " ".join(f"{s:g}" for s in starts)

@@ -42,7 +42,11 @@ def register(commands: Any) -> argparse.ArgumentParser:
         "--config",
         metavar="FILE",
         type=Path,
-        help="engine settings instead of relnav's packaged icra2018.yaml",
+        help=(
+            "engine settings: for the ICRA 2018 logs instead of relnav's packaged "
+            "icra2018.yaml; for the UTIL logs merged over each imported rig.yaml "
+            "(the Crazyflie platform's settings)"
+        ),
     )
     reproduce.add_argument(
         "--no-calibration", action="store_true", help="run without the leave-one-out calibration"
