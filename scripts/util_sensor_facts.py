@@ -45,6 +45,9 @@ Per log, from the imported logs and the estimates under OUT:
 - touchdown: the filter's largest error in the 1.5 s after the airborne
   window and its σ_z there; the smoother's largest error in the last second
   of the window;
+- air: the filter's and the smoother's largest error from 1 s after the
+  take-off to 1 s before the landing (the span tests/test_crazyflie.py
+  holds under 0.75 m), with σ_z there;
 - scale: the slope of the filter's and the smoother's horizontal position
   (about its mean) and velocity against motion capture's, per world axis,
   over the airborne window;
@@ -64,7 +67,9 @@ Per log, from the imported logs and the estimates under OUT:
   link a's; least squares, less the median link's): the share of the
   links' time they are 0.3 m or more longer than the median link (and
   0.6 m or more), the median and 90th percentile of how long such a run
-  lasts, and the share of the differences that take part in one;
+  lasts, the share of the differences that take part in one, and the
+  longest run (its link, its start in seconds from the first truth row,
+  its length and its largest excess);
 - ranges (two-way ranging logs): per anchor, the median of measured −
   true range at motion capture's positions (|r| < 1 m; the tag's lever arm
   with motion capture's attitude), split into their mean (the part common
@@ -368,29 +373,48 @@ def _slow_accel_noise(log, window: tuple[float, float]) -> tuple[float, float]:
     return truth_density, online_density
 
 
-def touchdown_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:
+def _largest_error(out: Path, name: str, log, key: str, since: float, until: float):
+    """The estimate ``key``'s largest error over the truth rows in [since,
+    until] and its σ_z there; ``None`` without estimates or rows."""
+    path = out / "estimates" / name / f"{key}.csv"
+    if not path.is_file():
+        return None
+    est, columns = read_estimate(path)
     truth = log.truth
+    rows = truth[(truth[:, 0] >= since) & (truth[:, 0] <= min(until, est[-1, 0]))]
+    if not len(rows):
+        return None
+    error = np.stack(
+        [rows[:, 1 + k] - np.interp(rows[:, 0], est[:, 0], est[:, 1 + k]) for k in range(3)],
+        axis=1,
+    )
+    norm = np.linalg.norm(error, axis=1)
+    worst = int(np.argmax(norm))
+    sigma_z = np.sqrt(np.interp(rows[worst, 0], est[:, 0], est[:, columns.index("var_pz")]))
+    return norm[worst], sigma_z
+
+
+def touchdown_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:
+    if not (out / "estimates" / name / "filter.csv").is_file():
+        return "touchdown: no estimates"
     parts = []
     for key, since, until in (
         ("filter", window[1], window[1] + 1.5),
         ("smoother", window[1] - 1.0, window[1]),
     ):
-        path = out / "estimates" / name / f"{key}.csv"
-        if not path.is_file():
-            return "touchdown: no estimates"
-        est, columns = read_estimate(path)
-        rows = truth[(truth[:, 0] >= since) & (truth[:, 0] <= min(until, est[-1, 0]))]
-        if not len(rows):
-            continue
-        error = np.stack(
-            [rows[:, 1 + k] - np.interp(rows[:, 0], est[:, 0], est[:, 1 + k]) for k in range(3)],
-            axis=1,
-        )
-        norm = np.linalg.norm(error, axis=1)
-        worst = int(np.argmax(norm))
-        sigma_z = np.sqrt(np.interp(rows[worst, 0], est[:, 0], est[:, columns.index("var_pz")]))
-        parts.append(f"{key} {norm[worst]:.2f} m (σ_z {sigma_z:.2f} m)")
+        found = _largest_error(out, name, log, key, since, until)
+        if found is not None:
+            parts.append(f"{key} {found[0]:.2f} m (σ_z {found[1]:.2f} m)")
     return "touchdown: " + ", ".join(parts) if parts else "touchdown: log ends with the window"
+
+
+def air_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:
+    parts = []
+    for key in ("filter", "smoother"):
+        found = _largest_error(out, name, log, key, window[0] + 1.0, window[1] - 1.0)
+        if found is not None:
+            parts.append(f"{key} {found[0]:.2f} m (σ_z {found[1]:.2f} m)")
+    return "air: largest error " + ", ".join(parts) if parts else "air: no estimates"
 
 
 def scale_facts(out: Path, name: str, log, window: tuple[float, float]) -> str:
@@ -466,15 +490,25 @@ def lost_facts(log, window: tuple[float, float]) -> str:
     runs = []
     for link in range(n):
         edges = np.diff(np.concatenate([[0], long3[:, link].astype(int), [0]]))
-        runs += list(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        runs += [(link, int(a0), int(e - a0)) for a0, e in zip(starts, ends)]
     touched = long3[bins, a] | long3[bins, b]
-    spans = 0.1 * np.array(runs) if runs else np.array([0.0])
-    return (
+    spans = 0.1 * np.array([length for _, _, length in runs]) if runs else np.array([0.0])
+    text = (
         f"lost paths: links 0.3 m or more long {long3.sum() / seen.sum():.1%} of the time "
         f"(0.6 m or more {long6.sum() / seen.sum():.1%}), runs of median "
         f"{np.median(spans):.1f} s (90th percentile {np.percentile(spans, 90):.1f} s), "
         f"in {touched.mean():.0%} of the differences"
     )
+    if runs:
+        link, first, length = max(runs, key=lambda run: run[2])
+        largest = np.nanmax(excess[first : first + length, link])
+        start = t[0] + 0.1 * first - log.truth[0, 0]
+        text += (
+            f"; longest: link {link} from {start:.1f} s for {0.1 * length:.1f} s, "
+            f"up to {largest:.2f} m"
+        )
+    return text
 
 
 def anchor_facts(log, window: tuple[float, float]) -> str:
@@ -598,6 +632,7 @@ def main(argv: list[str] | None = None) -> int:
         print("  " + imu_facts(log, window))
         if window is not None:
             print("  " + touchdown_facts(args.out, name, log, window))
+            print("  " + air_facts(args.out, name, log, window))
             print("  " + scale_facts(args.out, name, log, window))
         if "tdoa" in log.streams and window is not None:
             print("  " + anchor_facts(log, window))
