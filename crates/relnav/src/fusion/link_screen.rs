@@ -102,7 +102,7 @@ pub(super) struct LinkScreen {
     residual: [f64; SCREEN_LINKS],
     onset_mean: [f64; SCREEN_LINKS],
     t_onset: f64,
-    pub(super) screened: u32,
+    screened: u32,
 }
 
 impl Default for LinkScreen {
@@ -115,6 +115,16 @@ impl Default for LinkScreen {
             t_onset: f64::NEG_INFINITY,
             screened: 0,
         }
+    }
+}
+
+/// The weight of a new value in a running mean of time constant `tau` last
+/// updated `since` ago (1 for the first value, `since` infinite).
+fn running_weight(since: f64, tau: f64) -> f64 {
+    if since.is_finite() {
+        1.0 - (-since.max(0.0) / tau).exp()
+    } else {
+        1.0
     }
 }
 
@@ -150,13 +160,7 @@ impl LinkScreen {
             }
         };
         let pair = &mut self.pairs[slot];
-        let since = t - pair.last;
-        let weight = if since.is_finite() {
-            1.0 - (-since.max(0.0) / SCREEN_TIME).exp()
-        } else {
-            1.0
-        };
-        pair.mean += weight * (nu - pair.mean);
+        pair.mean += running_weight(t - pair.last, SCREEN_TIME) * (nu - pair.mean);
         pair.last = t;
         let (candidates, excess) = self.decide(t, settings);
         let limit = settings.limit;
@@ -168,12 +172,7 @@ impl LinkScreen {
             }
         }
         self.screened = screened;
-        let since = t - self.t_onset;
-        let weight = if since.is_finite() {
-            1.0 - (-since.max(0.0) / SCREEN_ONSET_TIME).exp()
-        } else {
-            1.0
-        };
+        let weight = running_weight(t - self.t_onset, SCREEN_ONSET_TIME);
         for k in 0..SCREEN_LINKS {
             self.onset_mean[k] += weight * (self.residual[k] - self.onset_mean[k]);
         }
