@@ -63,6 +63,65 @@ def test_run_refuses_an_out_that_is_an_input(flight_log, tmp_path, target, capsy
     assert (log / target).read_bytes() == before
 
 
+def _checksums(folder: Path) -> dict[str, bytes]:
+    return {item.name: item.read_bytes() for item in sorted(folder.iterdir()) if item.is_file()}
+
+
+def test_every_command_checks_every_output_against_every_input(
+    flight_log, tmp_path, capsys
+) -> None:
+    """The outputs of every command, not only ``--out``: a figure, a JSON
+    file, a live run's CSV, a folder that holds an input, two outputs that
+    are one file. Each is refused with one line before anything is written,
+    and every input is left as it was."""
+    log = _copy(flight_log, tmp_path / "log")
+    est = tmp_path / "est.csv"
+    assert cli.main(["run", str(log), "--out", str(est)]) == 0
+    spec = tmp_path / "spec"
+    spec.mkdir()
+    (spec / "sweep.yaml").write_text("duration: 8\nseeds: 1\n", encoding="utf-8")
+    setpoints = tmp_path / "sim"
+    setpoints.mkdir()
+    (setpoints / "truth.csv").write_text("0,0,1\n1,0,1\n", encoding="utf-8")
+    capsys.readouterr()
+    before = {path: _checksums(path) for path in (log, spec, setpoints)}
+    est_before = est.read_bytes()
+    cases = {
+        "is an input": [
+            ["eval", str(est), "--truth", str(log), "--stanford", str(log / "truth.csv")],
+            ["eval", str(est), "--truth", str(log), "--stanford", str(est)],
+            ["live", str(log), "--write-config", str(log / "rig.yaml")],
+            ["live", str(log / "rig.yaml"), "--csv", str(log / "uwb.csv")],
+            ["live", str(log), "--stats", str(log / "rig.yaml")],
+            ["reproduce", "--no-scenarios", "--data", str(log), "--out", str(log)],
+        ],
+        "holds an input": [
+            ["sweep", str(spec / "sweep.yaml"), "--out", str(spec), "--workers", "1"],
+            ["simulate", "static-square-0.9", "--out", str(setpoints), "--duration", "2",
+             "--setpoints", str(setpoints / "truth.csv")],
+        ],
+        "are the same path": [
+            ["run", str(log), "--out", str(tmp_path / "o.csv"), "--json", str(tmp_path / "o.csv")],
+        ],
+        "lies inside": [
+            ["eval", str(est), "--truth", str(log), "--plot", str(tmp_path / "p"),
+             "--stanford", str(tmp_path / "p" / "position.png")],
+        ],
+    }  # fmt: skip
+    for expected, commands in cases.items():
+        for argv in commands:
+            assert cli.main(argv) == 2, argv
+            captured = capsys.readouterr()
+            assert expected in captured.err and captured.err.count("\n") == 1, (argv, captured)
+            assert captured.out == "", argv
+    assert {path: _checksums(path) for path in before} == before
+    assert est.read_bytes() == est_before
+    assert not (tmp_path / "o.csv").exists() and not (tmp_path / "p").exists()
+    # Figures may go into the log folder: they are added, nothing is replaced.
+    assert cli.main(["eval", str(est), "--truth", str(log), "--plot", str(log)]) == 0
+    assert {k: v for k, v in _checksums(log).items() if k in before[log]} == before[log]
+
+
 def test_symbolic_and_hard_links_to_an_input_are_refused_too(flight_log, tmp_path) -> None:
     log = _copy(flight_log, tmp_path / "log")
     (tmp_path / "via-symlink.csv").symlink_to(log / "uwb.csv")

@@ -51,7 +51,7 @@ def _build_parser() -> _Parser:
     parser.add_argument("--version", action="version", version=f"relnav {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in commands.modules():
-        module.register(subparsers).set_defaults(handler=module.run)
+        module.register(subparsers).set_defaults(handler=module.run, outputs=module.OUTPUTS)
     return parser
 
 
@@ -60,6 +60,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     130 interrupted)."""
     try:
         args = _build_parser().parse_args(argv)
+        from relnav.safeio import guard_command
+
+        values = {k: v for k, v in vars(args).items() if k not in ("handler", "outputs")}
+        guard_command(values, args.outputs)
         return args.handler(args)
     except (RelnavError, ValueError, OverflowError, MemoryError, RecursionError) as exc:
         return _report(_problem(exc))

@@ -13,6 +13,10 @@ Outputs
     * :func:`refuse_inputs` refuses an output that resolves (following
       symbolic links, and hard links by inode) to one of the command's
       inputs.
+    * :func:`guard_command` checks every output a command is given against
+      every input it is given, and the outputs against each other, before
+      the command starts (:mod:`relnav.cli` calls it with the command's
+      ``OUTPUTS``).
 
 Inputs
     :func:`check_input_file` refuses what is not a regular file (a folder, a
@@ -43,6 +47,7 @@ __all__ = [
     "atomic_file",
     "atomic_folder",
     "check_input_file",
+    "guard_command",
     "input_exists",
     "log_inputs",
     "refuse_inputs",
@@ -138,6 +143,123 @@ def refuse_inputs(
                 f"{option} {out} holds an input of this command ({item}): refusing to replace it",
                 out,
             )
+
+
+FILE = "file"
+"""An output that is one file."""
+FOLDER = "folder"
+"""An output that is a folder the command builds and replaces as a whole."""
+INTO = "into"
+"""An output that is a folder the command writes files into (``--plot DIR``)."""
+
+MAX_GUARDED = 10_000
+"""Files of an input folder taken as inputs, at most (a dataset is a few
+hundred)."""
+
+
+def _input_files(path: Path) -> list[Path]:
+    """The files an input ``path`` stands for: itself, or for a folder its
+    log files (``rig.yaml``, ``truth.csv``, the stream CSVs, a frame
+    folder's ``frames.csv``; every file of a dataset, the folder of a
+    ``MANIFEST.yaml``) and every file in its subfolders (a dataset's logs),
+    one level down."""
+    if not path.is_dir():
+        return [path]
+    from relnav.logio import STREAM_ORDER
+
+    names = {*LOG_FILES, "MANIFEST.yaml", "frames.csv", "onboard.csv"}
+    names.update(f"{name}.csv" for name in STREAM_ORDER)
+    # A dataset's manifest names its logs, which may be files of any name.
+    dataset = (path / "MANIFEST.yaml").is_file()
+    found = [path]
+    with contextlib.suppress(OSError):
+        for child in path.iterdir():
+            if len(found) >= MAX_GUARDED:
+                break
+            if child.is_dir():
+                with contextlib.suppress(OSError):
+                    found.extend(item for item in child.iterdir() if item.is_file())
+            elif dataset or child.name in names:
+                found.append(child)
+    return found[:MAX_GUARDED]
+
+
+def _paths(value: object) -> list[Path]:
+    """The paths an argument names: a path, or a string (``--setpoints`` is
+    a file or ``generated``), or a list of them."""
+    if isinstance(value, Path):
+        return [value]
+    if isinstance(value, str) and value:
+        return [Path(value)]
+    if isinstance(value, (list, tuple)):
+        return [path for item in value for path in _paths(item)]
+    return []
+
+
+def _option(dest: str) -> str:
+    return f"--{dest.replace('_', '-')}"
+
+
+def guard_command(values: dict[str, object], outputs: dict[str, str | tuple[str, str]]) -> None:
+    """Refuse a command whose outputs would replace one of its inputs or
+    each other, before it does any work.
+
+    ``values`` are the parsed arguments (``vars(args)``); ``outputs`` maps
+    the names of those that are outputs to their kind (:data:`FILE`,
+    :data:`FOLDER`, :data:`INTO`), or to ``(kind, label)`` for a positional
+    argument (named ``label`` in messages, not ``--name``). Every other
+    path argument that exists is an input (a folder with the files it
+    holds, :func:`_input_files`).
+
+    Raises:
+        RelnavError: an output is an input or holds one (an :data:`INTO`
+            folder may: it only adds files), two outputs are the same path,
+            or an output lies inside a folder another output writes.
+    """
+    inputs: list[Path] = []
+    for name, value in values.items():
+        if name in outputs:
+            continue
+        for path in _paths(value):
+            with contextlib.suppress(OSError, ValueError):  # a name too long, a NUL
+                if input_exists(path):
+                    inputs.extend(_input_files(path))
+    labels = {
+        name: (kind, _option(name)) if isinstance(kind, str) else kind
+        for name, kind in outputs.items()
+    }
+    given = [
+        (label, kind, path)
+        for name, (kind, label) in labels.items()
+        for path in _paths(values.get(name))
+    ]
+    for option, kind, path in given:
+        if kind == INTO:
+            # Figures are added to the folder, which may hold inputs; it
+            # only must not be an input file itself.
+            if not path.is_dir():
+                refuse_inputs(path, [item for item in inputs if not item.is_dir()], option)
+        else:
+            refuse_inputs(path, inputs, option)
+    for i, (name, kind, path) in enumerate(given):
+        real = Path(os.path.realpath(path))
+        for other_name, other_kind, other in given[i + 1 :]:
+            other_real = Path(os.path.realpath(other))
+            if real == other_real:
+                raise RelnavError(
+                    f"{name} and {other_name} are the same path: one would replace the other",
+                    path,
+                )
+            for (a, a_kind, a_real), (b, b_real) in (
+                ((name, kind, real), (other_name, other_real)),
+                ((other_name, other_kind, other_real), (name, real)),
+            ):
+                if a_kind in (FOLDER, INTO) and a_real in b_real.parents:
+                    raise RelnavError(
+                        f"{b} lies inside {a}'s folder {a_real}, "
+                        "which this command writes: choose a path outside it",
+                        b_real,
+                    )
 
 
 # --------------------------------------------------------------------------

@@ -1,8 +1,11 @@
 """The commands of the ``relnav`` program, one module each.
 
 Every module here has ``register(subparsers)``, which adds the command's
-parser with all of its flags and returns it, and ``run(args) -> int``,
-which does what the command does and returns the exit status.
+parser with all of its flags and returns it, ``run(args) -> int``, which
+does what the command does and returns the exit status, and ``OUTPUTS``,
+which names the arguments that are outputs and their kind
+(:func:`relnav.safeio.guard_command` checks them against every other path
+argument, the inputs, before ``run``).
 :mod:`relnav.cli` builds the program's parser from :data:`COMMANDS`, in
 this order (the order ``relnav --help`` lists them), and reports errors.
 

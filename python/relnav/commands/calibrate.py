@@ -8,7 +8,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-__all__ = ["register", "run"]
+from relnav.safeio import FILE
+
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"out": FILE}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
 
 
 def register(commands: Any) -> argparse.ArgumentParser:

@@ -12,8 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from relnav.errors import RelnavError
+from relnav.safeio import INTO
 
-__all__ = ["DEFAULT_DEMO_DIR", "register", "run"]
+__all__ = ["DEFAULT_DEMO_DIR", "OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"out": INTO}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
 
 DEFAULT_DEMO_DIR = "out/demo"
 

@@ -8,7 +8,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-__all__ = ["register", "run"]
+from relnav.safeio import FILE, INTO
+
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"json": FILE, "stanford": FILE, "plot": INTO}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
 
 
 def register(commands: Any) -> argparse.ArgumentParser:

@@ -7,7 +7,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-__all__ = ["register", "run"]
+from relnav.safeio import FILE
+
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"out": (FILE, "OUT")}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
 
 
 def register(commands: Any) -> argparse.ArgumentParser:

@@ -9,13 +9,18 @@ from pathlib import Path
 from typing import Any
 
 from relnav.errors import RelnavError
+from relnav.safeio import FOLDER
 
-__all__ = ["register", "run"]
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"out": FOLDER}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
 
 
 def register(commands: Any) -> argparse.ArgumentParser:
     """Add ``faults`` to the sub-command set ``commands``."""
-    from relnav.faults import DEFAULT_SEEDS
+    from relnav.faults import DEFAULT_SEEDS, MAX_SEEDS
 
     faults = commands.add_parser(
         "faults",

@@ -9,8 +9,17 @@ from pathlib import Path
 from typing import Any
 
 from relnav.errors import RelnavError
+from relnav.safeio import FILE
 
-__all__ = ["register", "run"]
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"out": FILE, "log_out": FILE}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
+
+MAX_OPTION = 1e6
+"""Largest --sigma, --lambda and --label-sigma (the correlator computes in
+single precision; far beyond any useful kernel, regularisation or peak)."""
 
 
 def register(commands: Any) -> argparse.ArgumentParser:

@@ -15,7 +15,13 @@ from typing import Any
 
 from relnav.errors import RelnavError
 
-__all__ = ["register", "run"]
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS: dict[str, str] = {}
+"""None of the arguments parsed here is an output: ``--write-config`` and the
+binary's ``--csv`` and ``--stats`` are parsed in :func:`run` and checked
+there."""
 
 _HELP = """
 relnav live's own options (before or after the binary's):
@@ -56,6 +62,28 @@ def _split(rest: list[str]) -> tuple[argparse.Namespace, list[str]]:
     return parser.parse_known_args(rest)
 
 
+def _guard(rig: Path, own: argparse.Namespace, rest: list[str]) -> None:
+    """Refuse outputs (``--write-config``, the binary's ``--csv`` and
+    ``--stats`` files) that would replace the rig, the config or a file of
+    the rig's log folder, or each other."""
+    from relnav.safeio import FILE, guard_command
+
+    files = argparse.ArgumentParser(add_help=False)
+    files.add_argument("--csv", type=Path)
+    files.add_argument("--stats", type=Path)
+    written, _ = files.parse_known_args(rest)
+    values = {
+        "rig": rig,
+        # A rig.yaml stands for its log folder, whose streams a user keeps.
+        "log": rig.parent if rig.name == "rig.yaml" else None,
+        "config": own.config,
+        "write_config": own.write_config,
+        "csv": written.csv,
+        "stats": written.stats,
+    }
+    guard_command(values, {"write_config": FILE, "csv": FILE, "stats": FILE})
+
+
 def run(args: argparse.Namespace) -> int:
     from relnav.live import engine_config_json, live_help, run_live, write_config
 
@@ -67,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         print(_HELP)
         sys.stdout.flush()
         return live_help()
+    _guard(args.rig, own, rest)
     text = engine_config_json(args.rig, own.config)
     if own.write_config is not None:
         write_config(own.write_config, text + "\n")

@@ -9,8 +9,21 @@ from pathlib import Path
 from typing import Any
 
 from relnav.errors import RelnavError
+from relnav.safeio import FOLDER
 
-__all__ = ["register", "run"]
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"out": FOLDER}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
+
+MAX_SEEDS = 1000
+"""Most --seeds: every seed flies every scenario of the paper (twelve closed-loop
+flights of about two minutes, each with its bound)."""
+MAX_STARTS = 100
+"""Most --starts offsets: each one runs every log and scenario again."""
+MAX_START_S = 1e6
+"""Latest --starts offset, s (eleven days: later than any log's end)."""
 
 
 def register(commands: Any) -> argparse.ArgumentParser:

@@ -19,8 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from relnav.errors import RelnavError
+from relnav.safeio import FOLDER
 
-__all__ = ["register", "run"]
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"out": FOLDER, "frames": FOLDER}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
 
 
 def register(commands: Any) -> argparse.ArgumentParser:

@@ -9,8 +9,13 @@ from pathlib import Path
 from typing import Any
 
 from relnav.errors import RelnavError
+from relnav.safeio import FOLDER
 
-__all__ = ["register", "run"]
+__all__ = ["OUTPUTS", "register", "run"]
+
+
+OUTPUTS = {"out": FOLDER}
+"""The arguments that are outputs, and their kind (:func:`relnav.safeio.guard_command`)."""
 
 MAX_WORKERS = 1024
 """Most local worker processes."""
