@@ -163,3 +163,23 @@ def test_a_filter_that_never_starts_is_one_clear_line(tmp_path: Path, run_relnav
     assert len(lines) == 1 and lines[0].startswith("relnav: ") and "never started" in lines[0]
     assert str(tmp_path / "log") in lines[0]
     assert not (tmp_path / "e.csv").exists()
+
+
+def test_progress_bars_stay_off_stderr_when_it_is_not_a_terminal(
+    tmp_path: Path, run_relnav
+) -> None:
+    """A failing reproduce piped into a file says one line, no bar before it."""
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "MANIFEST.yaml").write_text(
+        "rig:\n  requesters_b: [[0.17, 0.28, 0.0], [0.18, -0.28, 0.0]]\n"
+        "  responder_sets:\n    static_w: [[0.4, 3.5, 1.7], [-0.6, 3.5, 1.8]]\n"
+        "logs:\n  flight:\n    file: flight.csv\n    kind: static target, responders static_w\n"
+        "    columns: 28\n    window: [5, 100]\n    flow: false\n"
+        "    attitude_convention: A\n    onboard_rmse: [0.2, 0.1, 0.04]\n",
+        encoding="utf-8",
+    )
+    result = run_relnav(
+        "reproduce", "--no-scenarios", "--no-figures", "--data", data, "--out", tmp_path / "out"
+    )
+    _assert_one_line_error(result, "flight.csv", "file not found")

@@ -55,7 +55,8 @@ def test_the_command_prints_the_table_and_writes_it(study) -> None:
     assert table in result.stdout, "the printed table differs from faults.md"
     assert "| scenario | description | RMSE [m] | ratio | NEES |" in table
     assert set(_rows(table)) == set(SCENARIOS)
-    assert "fault scenarios" in result.stderr, "no progress bar on stderr"
+    # stderr is a pipe here, not a terminal: no progress bar (docs/cli.md).
+    assert "fault scenarios" not in result.stderr, "a progress bar on a pipe"
 
 
 def test_every_scenario_has_its_figure(study) -> None:

@@ -186,7 +186,7 @@ def scenario_comparison(
     chosen = list(names) if names is not None else [e["name"] for e in list_scenarios()]
     results: dict[str, dict[str, Any]] = {name: {"runs": []} for name in chosen}
     jobs = [(name, seed) for name in chosen for seed in seeds]
-    for name, seed in tqdm(jobs, desc="bound", unit="flight", disable=not progress):
+    for name, seed in tqdm(jobs, desc="bound", unit="flight", disable=None if progress else True):
         flight = simulate(name, seed, closed_loop=True, duration=duration)
         est, _ = core.run_batch(json.dumps(flight.rig), flight.streams)
         run = evaluate(np.asarray(est), list(core.ESTIMATE_COLUMNS), flight.truth, flight.window)

@@ -225,7 +225,7 @@ def run_study(
         total=len(scenarios) * len(seeds),
         desc="fault scenarios",
         unit="flight",
-        disable=not progress,
+        disable=None if progress else True,
     )
     try:
         for entry in scenarios:

@@ -338,7 +338,7 @@ def correlation_flow(
         total=len(index.times),
         desc="flow",
         unit="frame",
-        disable=None if progress is None else not progress,
+        disable=None if progress is None or progress else True,
     )
     for t, pixels, file in frames:
         if pixels.ndim != 2:

@@ -234,7 +234,9 @@ def reproduce(
     settings = icra2018.load_config(settings_path)
     names = list(manifest.logs)
 
-    bar = tqdm(total=3 * len(names), desc="reproduce", unit="step", disable=not progress)
+    bar = tqdm(
+        total=3 * len(names), desc="reproduce", unit="step", disable=None if progress else True
+    )
     logs: dict[str, Log] = {}
     for name in names:
         entry = manifest.logs[name]

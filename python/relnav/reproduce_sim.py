@@ -139,7 +139,7 @@ def reproduce_scenarios(
     figure_paths: dict[str, list[Path]] = {}
     sources: dict[str, str] = {}
     jobs = [(name, seed) for name in chosen for seed in seeds]
-    bar = tqdm(jobs, desc="scenarios", unit="flight", disable=not progress)
+    bar = tqdm(jobs, desc="scenarios", unit="flight", disable=None if progress else True)
     runs: dict[str, list[dict[str, Any]]] = {name: [] for name in chosen}
     anywhere: dict[str, Any] = {}
     for name, seed in bar:

@@ -85,7 +85,7 @@ def reproduce_util(
     document: dict[str, Any] = {"logs": {}, "baseline": {}, "learned": {}, "scenarios": {}}
     rows: list[tuple[str, Mapping[str, Any], dict[str, Any], tuple[float, float] | None]] = []
     anywhere: dict[str, Any] = {}
-    bar = tqdm(total=len(logs), desc="reproduce", unit="log", disable=not progress)
+    bar = tqdm(total=len(logs), desc="reproduce", unit="log", disable=None if progress else True)
     for name, entry in logs.items():
         bar.set_postfix_str(name)
         source = data / str(entry.get("file", name))

@@ -231,7 +231,8 @@ def stream_run(
 
 
 def _progress(total: int, wanted: bool | None) -> Any:
-    """A tqdm bar over bytes read, on stderr; None when not wanted."""
+    """A tqdm bar over bytes read, on stderr when it is a terminal; None when
+    not wanted."""
     if wanted is False:
         return None
     from tqdm import tqdm
@@ -243,6 +244,6 @@ def _progress(total: int, wanted: bool | None) -> Any:
         desc="reading",
         file=sys.stderr,
         leave=False,
-        disable=None if wanted is None else False,
+        disable=None,
         delay=2.0,
     )

@@ -390,7 +390,9 @@ def run_sweep(
         start = time.perf_counter()
         futures = [client.submit(run_chunk, c, spec.bound, spec.settle, pure=False) for c in chunks]
         rows: list[dict[str, Any]] = []
-        with tqdm(total=len(runs), desc="sweep", unit="run", disable=not progress) as bar:
+        with tqdm(
+            total=len(runs), desc="sweep", unit="run", disable=None if progress else True
+        ) as bar:
             for future in as_completed(futures):
                 done = future.result()
                 rows.extend(done)
