@@ -99,3 +99,26 @@ def test_export_refuses_to_overwrite_its_input(flight: Path, run_relnav) -> None
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "input" in result.stderr
     assert truth.read_bytes() == before
+
+
+def test_export_to_a_folder_says_so_and_leaves_nothing(tmp_path: Path, capsys) -> None:
+    from relnav import cli
+
+    t = 100.0 + 0.1 * np.arange(5)
+    truth = np.column_stack([t, np.zeros((5, 6)), np.tile([1.0, 0, 0, 0], (5, 1))])
+    log = write_log(
+        tmp_path / "log",
+        {"requesters_b": [[0.2, 0.3, 0.0]], "responders_t": [[0.4, 3.5, 1.7]]},
+        {"uwb": np.column_stack([t, np.zeros(5), np.zeros(5), np.full(5, 3.0)])},
+        truth,
+    )
+    folder = tmp_path / "out"
+    folder.mkdir()
+    assert cli.main(["export", str(log), str(folder), "--format", "tum"]) == 2
+    err = capsys.readouterr().err
+    # the output named, not a temporary file beside it
+    assert err == f"relnav: {folder}: OUT is a folder, expected a file path\n"
+    assert list(folder.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == [
+        "log",
+        "out",
+    ]

@@ -130,11 +130,23 @@ def test_recovery_time() -> None:
     assert _recovery_time(t, error, 35.0) == float("inf")
 
 
-@pytest.mark.parametrize("seeds", ["0", "-2"])
+@pytest.mark.parametrize("seeds", ["0", "-2", "1001", "100000000"])
 def test_a_bad_seed_count_is_one_line(tmp_path: Path, run_relnav, seeds: str) -> None:
+    # a count past faults.MAX_SEEDS is refused before anything runs, not
+    # flown until memory runs out
     result = run_relnav("faults", "--out", tmp_path / "out", "--seeds", seeds)
     assert result.returncode == 2
-    assert result.stderr.splitlines() == [f"relnav: faults: --seeds must be >= 1, got {seeds}"]
+    assert result.stderr.splitlines() == [
+        f"relnav: faults: --seeds must be in [1, {faults.MAX_SEEDS}], got {seeds}"
+    ]
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_study_refuses_too_many_seeds(tmp_path: Path) -> None:
+    from relnav.errors import RelnavError
+
+    with pytest.raises(RelnavError, match="expected 1 to 1000 seeds, got 1001"):
+        faults.run_study(range(1001), tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists()
 
 

@@ -283,3 +283,26 @@ def test_simulate_writes_frames_that_flow_reads(tmp_path: Path, run_relnav) -> N
     a = ours[np.isin(np.round(ours[:, 0], 4), common)]
     b = simulated[np.isin(np.round(simulated[:, 0], 4), common)]
     assert np.median(np.abs(a[:, 1:3] - b[:, 1:3])) < 0.05
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--lambda", "nan", "flow: --lambda must be finite and in (0, 1e+06], got nan"),
+        ("--lambda", "0", "flow: --lambda must be finite and in (0, 1e+06], got 0"),
+        ("--sigma", "inf", "flow: --sigma must be finite and in (0, 1e+06], got inf"),
+        ("--sigma", "1e30", "flow: --sigma must be finite and in (0, 1e+06], got 1e+30"),
+        ("--label-sigma", "-1", "flow: --label-sigma must be finite and in [0, 1e+06], got -1"),
+        ("--label-sigma", "nan", "flow: --label-sigma must be finite and in [0, 1e+06], got nan"),
+    ],
+)
+def test_float_options_are_checked_up_front_by_name(tmp_path, capsys, option, value, message):
+    # refused before the frames are read (there are none here), not in the
+    # engine's options JSON
+    from relnav.cli import main
+
+    out = tmp_path / "flow.csv"
+    argv = ["flow", str(tmp_path / "frames"), "--out", str(out), "--focal", "100", option, value]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.splitlines() == [f"relnav: {message}"]
+    assert not out.exists()

@@ -335,6 +335,37 @@ def test_estimate_with_a_wrong_header_or_non_finite_value(tmp_path: Path) -> Non
         write_estimate(path, est[:, 1:], ESTIMATE_COLUMNS[1:])
 
 
+@pytest.mark.parametrize(
+    ("row", "column", "value", "message"),
+    [
+        (4, "hpl", -0.047, r"est\.csv:6: column 'hpl': -0\.047 m is negative"),
+        (2, "vpl", -1e-9, r"est\.csv:4: column 'vpl': -1e-09 m is negative"),
+        (7, "vpl", np.nan, r"est\.csv:9: column 'vpl': 'nan' is not finite"),
+        (3, "hpl", np.inf, r"est\.csv:5: column 'hpl': 'inf' is not finite"),
+        (5, "hpl", 1e300, r"est\.csv:7: column 'hpl': 1e\+300 is beyond the physical bound"),
+    ],
+)
+def test_estimate_protection_levels_must_be_distances(
+    tmp_path: Path, capsys, row: int, column: str, value: float, message: str
+) -> None:
+    from relnav import cli
+
+    est = _estimate()
+    est[row, ESTIMATE_COLUMNS.index(column)] = 0.25
+    path = write_estimate(tmp_path / "est.csv", est, ESTIMATE_COLUMNS)
+    lines = path.read_text().splitlines()
+    fields = lines[row + 1].split(",")
+    fields[ESTIMATE_COLUMNS.index(column)] = repr(value) if np.isfinite(value) else str(value)
+    lines[row + 1] = ",".join(fields)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(RelnavError, match=message):
+        read_estimate(path)
+    # relnav eval reports it as its one line, before reading the truth
+    assert cli.main(["eval", str(path), "--truth", str(tmp_path / "no-log")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"relnav: {path}:{row + 2}: column '{column}'")
+
+
 def test_read_truth_from_a_log_or_a_file(tmp_path: Path) -> None:
     truth = _truth()
     write_log(tmp_path, RIG, {"uwb": _streams()["uwb"]}, truth)

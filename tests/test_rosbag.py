@@ -259,3 +259,29 @@ def test_a_map_that_does_not_fit_the_bag_is_one_line(
 
     _one_line(run(no_uwb), "no 'uwb' topic")
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (bytes(range(256)) * 64, "not a ROS bag: a ROS 1 bag file starts with '#ROSBAG V2.0'"),
+        (b"t,requester,responder,range\n0,0,0,1\n", "not a ROS bag"),
+        (b"\x00" * 100_000, "not a ROS bag"),
+        (b"", "empty file: not a ROS bag"),
+        (b"#ROSBAG V1.2\n\x00\x01", "a ROS bag of format 1.2"),
+    ],
+)
+def test_a_file_that_is_not_a_bag_is_one_line_naming_it(
+    tmp_path: Path, capsys, content: bytes, needle: str
+) -> None:
+    from relnav import cli
+
+    bag = tmp_path / "garbage.bag"
+    bag.write_bytes(content)
+    out = tmp_path / "imported"
+    argv = ["import", "rosbag", str(bag), "--topics", str(_map(tmp_path)), "--out", str(out)]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"relnav: {bag}: "), err
+    assert needle in err[0]
+    assert not out.exists()

@@ -114,6 +114,33 @@ def test_cli_sweep_runs_and_reports(tmp_path, capsys):
         ("design: random\nparameters: {flow: [true]}\n", "design: expected grid"),
         ("parameters: {flow: [1]}\n", "parameters.flow: expected true or false"),
         ("bogus: 1\nparameters: {flow: [true]}\n", "bogus: unknown key"),
+        # the simulator's keys are checked up front, not in every run
+        ("simulation: {bogus: 1}\nparameters: {flow: [true]}\n", "simulation: bogus: unknown"),
+        ("simulation: [1, 2]\nparameters: {flow: [true]}\n", "simulation: expected a mapping"),
+        ("simulation: {noise: [1]}\nparameters: {flow: [true]}\n", "simulation.noise: expected"),
+        (
+            "simulation: {noise: {uwb_range_correlated: -1}}\nparameters: {flow: [true]}\n",
+            "simulation: config: noise.uwb_range_correlated: must be finite and >= 0",
+        ),
+        (
+            "simulation: {trajectory: {side: .nan}}\nparameters: {flow: [true]}\n",
+            "simulation: every number must be finite",
+        ),
+        (
+            "duration: 8\nsimulation: {rates: {imu: 1e9}}\nparameters: {flow: [true]}\n",
+            "simulation.rates.imu: 1e[+]09 Hz over 8 s",
+        ),
+        (
+            "simulation: {duration: 1e9}\nparameters: {flow: [true]}\n",
+            "simulation.duration: the flights' length is the spec's own duration key",
+        ),
+        ("settle: abc\nparameters: {flow: [true]}\n", "settle: expected a number"),
+        # non-physical parameter values
+        ("parameters: {antenna_square: [1e308]}\n", "antenna_square: must be in .0.01, 100. m"),
+        ("parameters: {responder_baseline: [1e-9]}\n", "responder_baseline: must be in"),
+        ("parameters: {target_speed: [1e9]}\n", "target_speed: must be in .0, 100. m/s"),
+        ("duration: 8\nparameters: {uwb_rate: [1e7]}\n", "uwb_rate: must be in .0, 10000. Hz"),
+        ("duration: 86400\nparameters: {uwb_rate: [9000]}\n", "uwb_rate: 9000 Hz over 86400 s"),
     ],
 )
 def test_bad_specs_name_the_key(tmp_path, text, needle):
@@ -127,3 +154,36 @@ def test_cli_bad_spec_is_one_line_exit_2(tmp_path, capsys):
     assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("relnav: ") and err.count("\n") == 1
+
+
+FAILING = """\
+duration: 8
+seeds: 1
+parameters:
+  uwb_rate: [0.01, 69]
+"""
+"""A spec whose first point cannot run (a range every 800 s: the estimator
+never starts in 8 s), the second can."""
+
+
+def test_failed_runs_are_recorded_and_summarized(tmp_path, client):
+    spec = _spec(tmp_path, FAILING)
+    frame = run_sweep(spec, tmp_path / "out", client=client, chunk=1, progress=False)
+    assert list(frame["error"] != "") == [True, False]
+    assert "never started" in frame["error"][0]
+    summary = (tmp_path / "out" / "summary.csv").read_text()
+    assert summary.splitlines()[1].startswith("uwb_rate,69,1,")
+    assert (tmp_path / "out" / "figures" / "uwb_rate.png").stat().st_size > 0
+
+
+def test_cli_sweep_of_runs_that_all_fail_is_one_line(tmp_path, capsys):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(FAILING.replace(", 69", ""), encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--no-figures"]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("relnav: "), lines
+    assert "every run failed; run 0 (seed 1): nothing to score" in lines[0]
+    # what ran is kept: the rows say why
+    assert "never started" in (out / "results.csv").read_text()
+    assert (out / "summary.csv").is_file()

@@ -48,6 +48,7 @@ __all__ = [
     "calibrate_log",
     "calibrate_logs",
     "check_one_rig",
+    "check_window",
     "fit_responders",
     "huber_location",
     "huber_scale_fit",
@@ -197,10 +198,42 @@ class _RangeRows:
         return np.linalg.norm(self.base_w - a_j_w, axis=1)
 
 
+def _uwb_ranges(log: Log) -> np.ndarray:
+    """The log's two-way ranges (``uwb.csv``), or a one-line error saying
+    what the log has instead."""
+    uwb = log.streams.get("uwb")
+    if uwb is None:
+        has = "time differences (tdoa.csv), not ranges" if "tdoa" in log.streams else "no uwb.csv"
+        raise RelnavError(
+            f"calibration needs two-way UWB ranges (uwb.csv); this log has {has}", log.path
+        )
+    return uwb
+
+
+def check_window(window: Sequence[float] | None) -> tuple[float, float] | None:
+    """``window`` as ``(start, end)`` s, or a one-line error unless
+    ``start < end`` (as ``relnav eval --window`` checks it: NaN fails)."""
+    if window is None:
+        return None
+    start, end = (float(value) for value in window)
+    if not start < end:
+        raise RelnavError(f"window [{start:g}, {end:g}]: the start must be before the end")
+    return start, end
+
+
+def _no_fit(log: Log, ranges: int, window: tuple[float, float] | None) -> RelnavError:
+    where = "" if window is None else f" and the window [{window[0]:g}, {window[1]:g}] s"
+    return RelnavError(
+        f"{ranges} UWB ranges inside the truth's span{where} (times from the first truth "
+        f"row), fewer than {_MIN_SAMPLES} for every antenna pair: nothing to fit",
+        log.path,
+    )
+
+
 def _range_rows(logs: list[Log], windows: list[tuple[float, float] | None]) -> _RangeRows:
     parts = []
     for log, window in zip(logs, windows):
-        uwb = log.streams["uwb"]
+        uwb = _uwb_ranges(log)
         t = uwb[:, 0]
         at = _truth_at(log, t)
         keep = at.inside & _window_mask(log, t, window)
@@ -301,10 +334,13 @@ def calibrate_log(
         fit_flow_scale: fit ``flow_scale`` from the flow (static target only).
 
     Raises:
-        RelnavError: no truth, or no rangefinder / flow when asked to fit it.
+        RelnavError: no truth, no ``uwb.csv`` (a TDoA log), a reversed or
+            NaN window, no antenna pair with enough ranges inside the truth
+            and the window, or no rangefinder / flow when asked to fit it.
     """
     if not isinstance(log, Log):
         log = read_log(log)
+    window = check_window(window)
     residuals = range_residuals(log, window)
     n_req, n_resp = len(log.rig["requesters_b"]), len(log.rig["responders_t"])
     offsets = [[0.0] * n_resp for _ in range(n_req)]
@@ -319,6 +355,8 @@ def calibrate_log(
                 calibration.missing_pairs.append((i, j))
                 continue
             offsets[i][j], sigmas[i][j] = huber_location(pair)
+    if len(calibration.missing_pairs) == n_req * n_resp:
+        raise _no_fit(log, len(residuals), window)
     calibration.notes.append(
         f"range offsets from {len(residuals)} ranges, Huber k={HUBER_K}; "
         + (
@@ -400,12 +438,14 @@ def fit_responders(
         raise ValueError("no logs to fit")
     check_one_rig(logs)
     rig = logs[0].rig
-    windows = list(windows) if windows is not None else [None] * len(logs)
+    windows = [check_window(w) for w in windows] if windows is not None else [None] * len(logs)
     rows = _range_rows(logs, windows)
     nominal = np.asarray(rig["responders_t"], dtype=np.float64)
     n_resp, n_pairs = len(nominal), len(rig["requesters_b"]) * len(nominal)
     counts = np.bincount(rows.pair, minlength=n_pairs)
     fitted = counts >= _MIN_SAMPLES
+    if not fitted.any():
+        raise _no_fit(logs[0], len(rows.t), windows[0])
     n_param = 3 * n_resp + n_pairs
     responders, offsets = nominal.copy(), np.zeros(n_pairs)
     prior = np.zeros((n_param, n_param))

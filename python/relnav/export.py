@@ -20,7 +20,6 @@ error by the distance flown in that time.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -119,19 +118,19 @@ def to_tum(values: np.ndarray, columns: list[str], times: np.ndarray | None = No
 
 
 def write_tum(path: str | os.PathLike[str], rows: np.ndarray) -> Path:
-    """Write TUM rows atomically (a temporary file renamed over ``path``)."""
+    """Write TUM rows atomically (a temporary file renamed over ``path``,
+    :func:`relnav.safeio.atomic_file`).
+
+    Raises:
+        RelnavError: ``path`` is a folder, or another command is writing it.
+    """
+    from relnav.safeio import atomic_file
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(descriptor, "w", encoding="utf-8", newline="\n") as stream:
-            stream.write("# timestamp tx ty tz qx qy qz qw (relnav: p_tb_w [m], q_wb)\n")
-            row_format = "%.9f %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n"
-            for start in range(0, len(rows), 4096):
-                block = rows[start : start + 4096]
-                stream.write((row_format * len(block)) % tuple(block.ravel().tolist()))
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_file(path, option="OUT") as stream:
+        stream.write("# timestamp tx ty tz qx qy qz qw (relnav: p_tb_w [m], q_wb)\n")
+        row_format = "%.9f %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n"
+        for start in range(0, len(rows), 4096):
+            block = rows[start : start + 4096]
+            stream.write((row_format * len(block)) % tuple(block.ravel().tolist()))
     return path

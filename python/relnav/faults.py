@@ -95,6 +95,10 @@ RECOVERY_WITHIN_S = 2.0
 DEFAULT_SEEDS = 3
 """Seeds ``relnav faults`` flies unless told otherwise."""
 
+MAX_SEEDS = 1000
+"""Most seeds of one study: every seed flies every scenario (ten flights of
+120 s), so 1000 seeds are hours of flights on one core."""
+
 _COUNTS = ("late", "invalid", "gated")
 _DPI = 120
 
@@ -202,11 +206,13 @@ def run_study(
         (one result per scenario, clean first; the figure files written).
 
     Raises:
-        RelnavError: no native engine, or an engine without the fault
-            scenarios.
+        RelnavError: no native engine, an engine without the fault
+            scenarios, or no seeds or more than ``MAX_SEEDS``.
     """
     from tqdm import tqdm
 
+    if not 1 <= len(seeds) <= MAX_SEEDS:
+        raise RelnavError(f"faults: expected 1 to {MAX_SEEDS} seeds, got {len(seeds)}")
     core = _fault_engine()
     columns = list(core.ESTIMATE_COLUMNS)
     scenarios = list(core.fault_scenarios())
@@ -235,14 +241,20 @@ def run_study(
                 float(entry["duration"]),
                 FAULT_INTERVALS.get(entry["name"]),
             )
-            flights = []
+            # Only the first seed's flight is drawn: the others are scored and
+            # dropped, so that memory does not grow with the seeds.
+            first: _Flight | None = None
             for seed in seeds:
                 bar.set_postfix_str(f"{result.name}, seed {seed}")
-                flights.append(_fly(core, columns, result, seed, references))
+                flight = _fly(core, columns, result, seed, references)
+                first = flight if first is None else first
                 bar.update()
+            assert first is not None  # seeds is not empty
+            if result.name == CLEAN:
+                clean_first = first
             results.append(result)
             path = figures_dir / f"{result.name}.png"
-            figures.append(plot_fault(result, flights[0], references[seeds[0]].flight, path))
+            figures.append(plot_fault(result, first, clean_first, path))
     finally:
         bar.close()
 
@@ -274,7 +286,6 @@ def _fault_engine() -> Any:
 class _Reference:
     """The clean flight of one seed, which the faulty flights are compared with."""
 
-    flight: _Flight
     rmse_3d: float
     second_half_rmse_3d: float
 
@@ -295,7 +306,7 @@ def _fly(
     scores = evaluate(flight.est, columns, flight.truth, [SETTLE_S, result.duration])
     if result.name == CLEAN:
         half = _second_half(flight, columns, result.duration)
-        references[seed] = _Reference(flight, scores["rmse_3d"], half["rmse_3d"])
+        references[seed] = _Reference(scores["rmse_3d"], half["rmse_3d"])
     reference = references[seed]
     result.rmse_3d.append(scores["rmse_3d"])
     result.ratio.append(scores["rmse_3d"] / reference.rmse_3d)

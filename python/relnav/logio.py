@@ -40,7 +40,10 @@ __all__ = [
     "ESTIMATE_COVARIANCE_COLUMNS",
     "ESTIMATE_PROTECTION_COLUMNS",
     "ESTIMATE_VARIANCE_COLUMNS",
+    "MAX_MAG_FIELD",
+    "MAX_POSITION_M",
     "MAX_RANGE_M",
+    "MAX_TIME_S",
     "STREAM_COLUMNS",
     "STREAM_ORDER",
     "TRUTH_COLUMNS",
@@ -117,6 +120,16 @@ UWB_STREAMS = ("uwb", "tdoa")
 MAX_RANGE_M = 1000.0
 """Largest UWB range accepted, m: the engine counts longer ones as invalid
 (docs/models.md); in a file they are a corrupt value, not a measurement."""
+MAX_TIME_S = 1.0e10
+"""Largest time accepted, s: Unix time in seconds until the year 2286."""
+MAX_POSITION_M = 1.0e5
+"""Largest coordinate of a position accepted, m (either sign): a position
+column of a CSV file, and every antenna position, ``target_height`` and
+anchor of a rig or a dataset manifest; beyond it a value is corrupt, and the
+arithmetic on it would overflow."""
+MAX_MAG_FIELD = 1.0e9
+"""Largest magnetometer component accepted (either sign, any unit): a
+``mag.csv`` column, and rig.yaml's ``mag_field_w``."""
 _QUATERNION_COLUMNS = ("qw", "qx", "qy", "qz")
 _TIME_FORMAT = "%.6f"
 _VALUE_FORMAT = "%.9g"
@@ -209,7 +222,8 @@ def read_estimate(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str]]:
     read too (normally ``var_px .. var_vz``, ``cov_pxpy, cov_pxpz,
     cov_pypz`` and the protection levels ``hpl, vpl``, which files from
     other tools may lack). All values must be
-    finite numbers and ``t`` must strictly increase.
+    finite numbers, ``hpl`` and ``vpl`` not negative, and ``t`` must
+    strictly increase.
 
     Returns:
         (values (n, k) float64, the k column names).
@@ -222,11 +236,11 @@ def read_estimate(path: str | os.PathLike[str]) -> tuple[np.ndarray, list[str]]:
 # Physical bounds of the documented columns: a value beyond them is a
 # corrupt file (a power-loss pattern, a unit slip), not a measurement, and is
 # reported at its line before any arithmetic overflows on it.
-_TIME_BOUND = 1.0e10  # s: Unix time in seconds until the year 2286
+_TIME_BOUND = MAX_TIME_S
 _COLUMN_BOUNDS: dict[str, tuple[float, str]] = {
-    "px": (1.0e5, "m"),
-    "py": (1.0e5, "m"),
-    "pz": (1.0e5, "m"),
+    "px": (MAX_POSITION_M, "m"),
+    "py": (MAX_POSITION_M, "m"),
+    "pz": (MAX_POSITION_M, "m"),
     "vx": (1.0e4, "m/s"),
     "vy": (1.0e4, "m/s"),
     "vz": (1.0e4, "m/s"),
@@ -244,13 +258,15 @@ _COLUMN_BOUNDS: dict[str, tuple[float, str]] = {
     "flow_y": (1.0e4, "1/s"),
     "quality": (1.0e6, ""),
     "altitude": (1.0e5, "m"),
-    "mag_x": (1.0e9, ""),
-    "mag_y": (1.0e9, ""),
-    "mag_z": (1.0e9, ""),
+    "mag_x": (MAX_MAG_FIELD, ""),
+    "mag_y": (MAX_MAG_FIELD, ""),
+    "mag_z": (MAX_MAG_FIELD, ""),
     "requester": (1.0e6, ""),
     "responder": (1.0e6, ""),
     "responder_a": (1.0e6, ""),
     "responder_b": (1.0e6, ""),
+    "hpl": (MAX_POSITION_M, "m"),
+    "vpl": (MAX_POSITION_M, "m"),
 }
 _RANGEFINDER_BOUND = (1.0e4, "m")
 
@@ -580,6 +596,27 @@ class _RowChecker:
                 raise RelnavError(
                     "quaternion (qw, qx, qy, qz) is zero", path, int(lines[int(zero[0])])
                 )
+
+        if name == "estimate":
+            self._check_protection_levels(values, lines)
+
+    def _check_protection_levels(self, values: np.ndarray, lines: np.ndarray) -> None:
+        """An estimate's ``hpl`` and ``vpl`` are distances: never negative."""
+        columns = self.columns or []
+        first: tuple[int, int] | None = None
+        for k, column in enumerate(columns[: values.shape[1]]):
+            if column in ESTIMATE_PROTECTION_COLUMNS:
+                negative = np.flatnonzero(values[:, k] < 0)
+                if negative.size and (first is None or negative[0] < first[0]):
+                    first = (int(negative[0]), k)
+        if first is not None:
+            row, k = first
+            raise RelnavError(
+                f"column '{columns[k]}': {values[row, k]:g} m is negative (a protection "
+                "level is a distance)",
+                self.path,
+                int(lines[row]),
+            )
 
     def _check_bounds(self, values: np.ndarray, lines: np.ndarray) -> None:
         columns = self.columns or list(STREAM_COLUMNS.get(self.name, TRUTH_COLUMNS))

@@ -15,7 +15,8 @@ Spec (every key but ``parameters`` optional)::
                            # parameter alone, the others at their baseline
     bound: false           # also the posterior Cramér–Rao bound of each run
     settle: 5              # s at the start not scored
-    simulation: {}         # relnav_sim::SimConfig keys for every run
+    simulation: {}         # relnav_sim::SimConfig keys for every run (but
+                           # duration), checked by a 1 s dry run
     baseline: {}           # one_at_a_time: values of the parameters held
     parameters:
       antenna_square: [0.3, 0.55, 0.8]   # m, side of the MAV's antenna square
@@ -59,6 +60,17 @@ PARAMETERS: dict[str, tuple[str, Any]] = {
 }
 """Parameter name -> (meaning and unit, the paper's value; None: the
 engine's, :func:`paper_values`)."""
+
+_LIMITS: dict[str, tuple[float, float, str]] = {
+    "antenna_square": (0.01, 100.0, "m"),
+    "responder_baseline": (0.01, 100.0, "m"),
+    "uwb_range": (0.0, 10.0, "m"),
+    "uwb_rate": (0.0, 10_000.0, "Hz"),
+    "target_speed": (0.0, 100.0, "m/s"),
+}
+"""Parameter name -> (least, most, unit) of a physical value: a rig's
+antennas closer than a centimetre or further apart than 100 m, ranges
+noisier than 10 m, a target faster than 100 m/s are not a rig study."""
 
 _RENAMED = {"uwb_noise": "uwb_range"}
 """Former parameter names -> today's (the estimator's key names)."""
@@ -130,7 +142,10 @@ class SweepSpec:
         from relnav.native import core
 
         # the settling time scoring skips, relnav_sim::scenarios::SETTLE
-        self.settle = float(raw.get("settle", core().SETTLE_S))
+        settle = raw.get("settle", core().SETTLE_S)
+        if isinstance(settle, bool) or not isinstance(settle, (int, float)):
+            raise fail("settle", f"expected a number of seconds, got {settle!r}"[:200])
+        self.settle = float(settle)
         if not (0 <= self.settle < self.duration):
             raise fail("settle", "must be in [0, duration)")
         seeds = raw.get("seeds", 5)
@@ -154,7 +169,7 @@ class SweepSpec:
         if self.design not in ("grid", "one_at_a_time"):
             raise fail("design", f"expected grid or one_at_a_time, got {self.design!r}")
         self.bound = bool(raw.get("bound", False))
-        self.simulation = dict(raw.get("simulation") or {})
+        self.simulation = _check_simulation(raw.get("simulation") or {}, self.duration, fail)
         parameters = raw.get("parameters")
         if not isinstance(parameters, Mapping) or not parameters:
             raise fail("parameters", "expected a mapping of parameter -> list of values")
@@ -175,6 +190,9 @@ class SweepSpec:
             if name not in PARAMETERS:
                 raise fail(f"baseline.{name}", _unknown(name))
             self.baseline[name] = _check_value(name, value, fail)
+        rates = [*self.parameters.get("uwb_rate", []), self.baseline["uwb_rate"]]
+        _check_samples("parameters.uwb_rate", max(rates), self.duration, fail)
+        _dry_run(self, fail)
         points = (
             math.prod(len(values) for values in self.parameters.values())
             if self.design == "grid"
@@ -212,7 +230,66 @@ def _check_value(name: str, value: Any, fail: Any) -> Any:
     positive = name != "target_speed"
     if not math.isfinite(value) or (positive and value <= 0) or (not positive and value < 0):
         raise fail(f"parameters.{name}", f"must be {'> 0' if positive else '>= 0'}, got {value}")
+    least, most, unit = _LIMITS[name]
+    if not least <= value <= most:
+        raise fail(f"parameters.{name}", f"must be in [{least:g}, {most:g}] {unit}, got {value:g}")
     return value
+
+
+MAX_SAMPLES = 10_000_000
+"""Most samples of one stream in one simulated flight (rate x duration):
+a flight is held in memory whole."""
+
+
+def _check_samples(key: str, rate: float, duration: float, fail: Any) -> None:
+    if rate * duration > MAX_SAMPLES:
+        raise fail(
+            key,
+            f"{rate:g} Hz over {duration:g} s is {rate * duration:.3g} samples a flight, "
+            f"more than {MAX_SAMPLES:g}",
+        )
+
+
+def _check_simulation(simulation: Any, duration: float, fail: Any) -> dict[str, Any]:
+    """The ``simulation`` mapping, its shape checked here; its values are
+    the simulator's to check (:func:`_dry_run`)."""
+    if not isinstance(simulation, Mapping):
+        raise fail(
+            "simulation",
+            f"expected a mapping of simulator keys, got {type(simulation).__name__}",
+        )
+    if "duration" in simulation:
+        raise fail("simulation.duration", "the flights' length is the spec's own duration key")
+    for section in ("noise", "rates"):
+        value = simulation.get(section)
+        if value is not None and not isinstance(value, Mapping):
+            raise fail(f"simulation.{section}", f"expected a mapping, got {type(value).__name__}")
+    for name, rate in (simulation.get("rates") or {}).items():
+        if isinstance(rate, (int, float)) and not isinstance(rate, bool):
+            _check_samples(f"simulation.rates.{name}", float(rate), duration, fail)
+    return dict(simulation)
+
+
+def _dry_run(spec: SweepSpec, fail: Any) -> None:
+    """Simulate one second of the baseline point: the simulator refuses an
+    unknown key, a wrong type or a bad value of ``simulation`` here, named,
+    rather than in every run."""
+    from relnav.native import core
+
+    sim = {**simulation_of(spec, spec.baseline), "duration": min(spec.duration, 1.0)}
+    try:
+        sim_json = json.dumps(sim, allow_nan=False)
+    except ValueError:
+        raise fail("simulation", "every number must be finite (NaN or infinity in it)") from None
+    except TypeError as exc:
+        raise fail(
+            "simulation", f"not plain numbers, strings, lists and mappings ({exc})"
+        ) from None
+    try:
+        core().simulate_flight(sim_json, 1)
+    except ValueError as exc:
+        # the simulator names the key: "simulation: noise: unknown field ..."
+        raise fail("simulation", str(exc).removeprefix("simulation: ")) from None
 
 
 def load_spec(path: str | os.PathLike[str]) -> SweepSpec:
@@ -410,6 +487,9 @@ def run_sweep(
         record.update(by_run[r["run"]])
         records.append(record)
     frame = pd.DataFrame.from_records(records)
+    for metric in RESULT_METRICS:  # absent when every run failed
+        if metric not in frame:
+            frame[metric] = math.nan
     if fmt == "parquet":
         try:
             frame.to_parquet(out / "results.parquet", index=False)

@@ -75,14 +75,20 @@ def register(commands: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from relnav.calibrate import calibrate_logs, calibrated_rig, format_calibration, write_rig
+    from relnav.calibrate import (
+        calibrate_logs,
+        calibrated_rig,
+        check_window,
+        format_calibration,
+        write_rig,
+    )
     from relnav.logio import STREAM_COLUMNS, read_log
     from relnav.safeio import log_inputs, refuse_inputs
 
+    window = check_window(args.window)
     for log in args.log:
         refuse_inputs(args.out, log_inputs(log, STREAM_COLUMNS))
     logs = [read_log(path) for path in args.log]
-    window = None if args.window is None else tuple(args.window)
     calibration = calibrate_logs(
         logs,
         window=window,

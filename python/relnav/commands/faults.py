@@ -37,16 +37,16 @@ def register(commands: Any) -> argparse.ArgumentParser:
         metavar="N",
         type=int,
         default=DEFAULT_SEEDS,
-        help=f"fly seeds 0..N-1 (default {DEFAULT_SEEDS})",
+        help=f"fly seeds 0..N-1, N at most {MAX_SEEDS} (default {DEFAULT_SEEDS})",
     )
     return faults
 
 
 def run(args: argparse.Namespace) -> int:
-    from relnav.faults import format_table, run_study
+    from relnav.faults import MAX_SEEDS, format_table, run_study
 
-    if args.seeds < 1:
-        raise RelnavError(f"faults: --seeds must be >= 1, got {args.seeds}")
+    if not 1 <= args.seeds <= MAX_SEEDS:
+        raise RelnavError(f"faults: --seeds must be in [1, {MAX_SEEDS}], got {args.seeds}")
     seeds = list(range(args.seeds))
     results, figures = run_study(seeds, args.out)
     print(format_table(results, seeds))

@@ -108,13 +108,13 @@ def run(args: argparse.Namespace) -> int:
     options: dict[str, Any] = {}
     if args.crop is not None:
         options["crop"] = list(args.crop)
-    for key, value in (
-        ("sigma", args.sigma),
-        ("lambda", args.lambda_),
-        ("label_sigma", args.label_sigma),
+    for key, option, value, least in (
+        ("sigma", "--sigma", args.sigma, None),
+        ("lambda", "--lambda", args.lambda_, None),
+        ("label_sigma", "--label-sigma", args.label_sigma, 0.0),
     ):
         if value is not None:
-            options[key] = value
+            options[key] = _checked(option, value, least)
     if args.rotation_scale:
         options["rotation_scale"] = True
     if args.no_window:
@@ -139,6 +139,18 @@ def run(args: argparse.Namespace) -> int:
         write_flow(args.log_out, log_rows, list(LOG_FLOW_COLUMNS), inputs)
         print(f"wrote {args.log_out} ({len(log_rows)} valid rows, the log format's flow.csv)")
     return 0
+
+
+def _checked(option: str, value: float, least: float | None) -> float:
+    """``value`` of ``option`` if finite and in (0, MAX_OPTION] (``least``
+    None) or [least, MAX_OPTION], else a one-line error naming the option."""
+    low = value > 0 if least is None else value >= least
+    if not (math.isfinite(value) and low and value <= MAX_OPTION):
+        interval = "(0" if least is None else f"[{least:g}"
+        raise RelnavError(
+            f"flow: {option} must be finite and in {interval}, {MAX_OPTION:g}], got {value:g}"
+        )
+    return value
 
 
 def _camera(args: argparse.Namespace) -> dict[str, Any]:

@@ -45,7 +45,11 @@ def register(commands: Any) -> argparse.ArgumentParser:
         help="folder with MANIFEST.yaml and recorded logs (e.g. ../shared/data/icra2018)",
     )
     reproduce.add_argument(
-        "--seeds", metavar="N", type=int, default=5, help="seeds per simulated scenario (default 5)"
+        "--seeds",
+        metavar="N",
+        type=int,
+        default=5,
+        help=f"seeds per simulated scenario, at most {MAX_SEEDS} (default 5)",
     )
     reproduce.add_argument(
         "--no-scenarios", action="store_true", help="skip the simulated scenarios"
@@ -89,8 +93,19 @@ def run(args: argparse.Namespace) -> int:
         raise RelnavError("nothing to reproduce: give --data DIR, or drop --no-scenarios")
     if args.data is not None and not (args.data / "MANIFEST.yaml").is_file():
         raise RelnavError("no MANIFEST.yaml in the data folder", args.data)
-    if args.seeds < 1:
-        raise RelnavError(f"--seeds must be at least 1, got {args.seeds}")
+    if not 1 <= args.seeds <= MAX_SEEDS:
+        raise RelnavError(f"reproduce: --seeds must be in [1, {MAX_SEEDS}], got {args.seeds}")
+    if args.starts is not None:
+        if len(args.starts) > MAX_STARTS:
+            raise RelnavError(
+                f"reproduce: --starts: at most {MAX_STARTS} offsets, got {len(args.starts)}"
+            )
+        for start in args.starts:
+            if not 0 <= start < MAX_START_S:  # NaN fails too
+                raise RelnavError(
+                    f"reproduce: --starts: each offset must be in [0, {MAX_START_S:g}) s, "
+                    f"got {start:g}"
+                )
     document: dict = {"logs": {}, "scenarios": {}}
     if not args.no_scenarios:
         from relnav.reproduce_sim import reproduce_scenarios

@@ -62,11 +62,21 @@ def run(args: argparse.Namespace) -> int:
         fmt=args.fmt,
         figures=not args.no_figures,
     )
-    failed = int((frame["error"] != "").sum())
+    errors = frame["error"].fillna("").astype(str)
+    failed = int((errors != "").sum())
     wall = frame.attrs["wall_seconds"]
     print(
         f"{n_runs} runs in {wall:.1f} s ({n_runs / wall:.1f} runs/s); "
         f"{failed} failed; mean 3D RMSE {frame['rmse_3d'].mean():.4f} m"
     )
     print(f"wrote {Path(args.out) / ('results.' + args.fmt)}, summary.csv, figures/")
+    if failed:
+        first = int(errors.ne("").to_numpy().argmax())
+        row = frame.iloc[first]
+        what = f"run {row['run']} (seed {row['seed']}): {errors.iloc[first]}"
+        if failed == n_runs:
+            raise RelnavError(f"sweep {args.spec}: every run failed; {what}")
+        from relnav.report import warn
+
+        warn(f"{failed} of {n_runs} runs failed (their row's error column); {what}")
     return 0

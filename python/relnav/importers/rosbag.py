@@ -217,15 +217,48 @@ def import_log(
         except TypesysError as exc:
             raise topic_map.fail(f"definitions.{name}: {exc}", "definitions", name) from None
 
+    _check_ros1_magic(bag)
     try:
         reader = AnyReader([bag], default_typestore=typestore)
         reader.open()
     except (AnyReaderError, OSError) as exc:
         raise RelnavError(f"cannot read the bag: {exc}", bag) from None
+    except (UnicodeDecodeError, ValueError) as exc:  # a damaged bag's header or metadata
+        raise RelnavError(f"not a ROS bag, or a damaged one ({exc})", bag) from None
     try:
         return _convert(bag, Path(out), topic_map, entries, streams, reader, time_source)
     finally:
         reader.close()
+
+
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
+"""The first line of a ROS 1 bag file (format 2.0, the one rosbags reads)."""
+
+
+def _check_ros1_magic(bag: Path) -> None:
+    """A ``.bag`` file must start with ``ROS1_MAGIC``: anything else is
+    refused here, by name, before the bag reader decodes its first line
+    (which it reads whole, however long)."""
+    if bag.suffix != ".bag" or not bag.is_file():
+        return
+    try:
+        with open(bag, "rb") as stream:
+            head = stream.read(len(ROS1_MAGIC))
+    except OSError as exc:
+        raise RelnavError(f"cannot read the bag: {exc.strerror or exc}", bag) from None
+    if not head:
+        raise RelnavError("empty file: not a ROS bag", bag)
+    if head.startswith(b"#ROSBAG V") and head != ROS1_MAGIC:
+        version = head[len(b"#ROSBAG V") :].split(b"\n")[0].decode("ascii", "replace")
+        raise RelnavError(
+            f"a ROS bag of format {version}: relnav reads format 2.0 ('#ROSBAG V2.0')", bag
+        )
+    if head != ROS1_MAGIC:
+        raise RelnavError(
+            "not a ROS bag: a ROS 1 bag file starts with '#ROSBAG V2.0' (a ROS 2 bag is a "
+            "folder with metadata.yaml)",
+            bag,
+        )
 
 
 def _convert(
