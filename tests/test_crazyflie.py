@@ -194,6 +194,122 @@ def test_import_needs_exactly_one_rig_source(tmp_path: Path, run_relnav) -> None
     assert "exactly one of --manifest" in result.stderr
 
 
+def _changed(tmp_path: Path, change) -> bytes:
+    """The synthetic log with ``change(events, offsets)`` applied to its
+    decoded records, encoded again."""
+    log = crazyflie.decode(_write(tmp_path, _synthetic_log(), "original"))
+    events = {name: table.copy() for name, table in log.events.items()}
+    change(events, log.offsets)
+    return crazyflie.encode(crazyflie.CrazyflieLog(log.path, events, log.definitions, log.offsets))
+
+
+def _one_line_refusal(result, *parts: str) -> None:
+    """Exit status 2 and one line on stderr (no warning before it) naming ``parts``."""
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("relnav: "), result.stderr
+    for part in parts:
+        assert part in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(
+    ("microseconds", "side"),
+    [(2**64 - 1, "beyond the physical bound"), (1000 * 10**6, "after"), (0, "before")],
+)
+def test_a_corrupt_timestamp_is_refused_naming_its_record(
+    tmp_path: Path, run_relnav, microseconds: int, side: str
+) -> None:
+    """One IMU record stamped far from its neighbours (the largest uint64
+    µs, 1000 s, 0 s) would cut every later IMU row silently."""
+    data = bytearray(_synthetic_log())
+    at = int(
+        crazyflie.decode(_write(tmp_path, bytes(data), "original")).offsets["estAcceleration"][100]
+    )
+    data[at + 2 : at + 10] = struct.pack("<Q", microseconds)
+    content = bytes(data[:-4])
+    source = _write(tmp_path, content + struct.pack("<I", zlib.crc32(content)))
+    out = tmp_path / "log"
+    result = run_relnav(
+        "import", "crazyflie", source, "--out", out, "--anchors", _anchors_file(tmp_path)
+    )
+    _one_line_refusal(
+        result, str(source), f"record at byte {at} (estAcceleration)", side, "(a corrupt timestamp)"
+    )
+    assert not out.exists()
+
+
+def test_a_log_ranging_to_an_anchor_the_rig_lacks_is_refused(tmp_path: Path, run_relnav) -> None:
+    def to_anchor_3(events, offsets) -> None:
+        events["estTDOA"]["idB"][::2] = 3
+
+    source = _write(tmp_path, _changed(tmp_path, to_anchor_3))
+    anchors = tmp_path / "two.yaml"
+    anchors.write_text(yaml.safe_dump({"anchors_w": ANCHORS[:2]}))
+    out = tmp_path / "log"
+    result = run_relnav("import", "crazyflie", source, "--out", out, "--anchors", anchors)
+    _one_line_refusal(
+        result,
+        f"{anchors}: anchors_w places 2 anchors (ids 0-1)",
+        "ranges to anchor id 3 too (50 of its 100 estTDOA records)",
+    )
+    manifest = tmp_path / "MANIFEST.yaml"
+    manifest.write_text(
+        yaml.safe_dump(
+            {
+                "rig": {"anchor_sets": {"pair": {"anchors_w": ANCHORS[:2]}}},
+                "logs": {"log00": {"file": "log00", "anchor_set": "pair"}},
+            }
+        )
+    )
+    result = run_relnav("import", "crazyflie", source, "--out", out, "--manifest", manifest)
+    _one_line_refusal(
+        result, f"{manifest}: rig.anchor_sets.pair.anchors_w places 2 anchors", "anchor id 3"
+    )
+    assert not out.exists()
+    # every anchor placed: imported, every row kept
+    result = run_relnav(
+        "import", "crazyflie", source, "--out", out, "--anchors", _anchors_file(tmp_path)
+    )
+    assert result.returncode == 0, result.stderr
+    assert len(read_log(out).streams["tdoa"]) == 100
+
+
+def test_a_zero_pose_quaternion_is_one_line_naming_its_record(tmp_path: Path, run_relnav) -> None:
+    offset = {}
+
+    def zero(events, offsets) -> None:
+        for name in ("locSrv.qx", "locSrv.qy", "locSrv.qz", "locSrv.qw"):
+            events["estPose"][name] = 0.0
+        offset["at"] = int(offsets["estPose"][0])
+
+    source = _write(tmp_path, _changed(tmp_path, zero))
+    result = run_relnav(
+        "import",
+        "crazyflie",
+        source,
+        "--out",
+        tmp_path / "log",
+        "--anchors",
+        _anchors_file(tmp_path),
+    )
+    _one_line_refusal(
+        result, f"record at byte {offset['at']} (estPose): quaternion (qw, qx, qy, qz) is zero"
+    )
+
+
+@needs_data
+def test_a_util_log_with_an_anchor_left_out_is_refused(tmp_path: Path, run_relnav) -> None:
+    entry = MANIFEST["logs"]["0426-traj1"]
+    anchors_w = MANIFEST["rig"]["anchor_sets"][entry["anchor_set"]]["anchors_w"]
+    anchors = tmp_path / "seven.yaml"
+    anchors.write_text(yaml.safe_dump({"anchors_w": anchors_w[:7]}))
+    result = run_relnav(
+        "import", "crazyflie", DATA / "0426-traj1", "--out", tmp_path / "log", "--anchors", anchors
+    )
+    _one_line_refusal(result, str(anchors), "ids 0-6", "anchor id 7 too")
+    assert not (tmp_path / "log").exists()
+
+
 def _imported(name: str, tmp_path: Path):
     """The manifest's log ``name`` imported with its anchors into
     ``tmp_path``: the log read back and its engine configuration (the

@@ -39,12 +39,15 @@ from relnav.errors import RelnavError
 
 __all__ = [
     "YamlFile",
+    "beyond_bound",
+    "bound_problem",
     "engine_config",
     "load_rig",
     "load_yaml",
     "merge",
     "parse_yaml",
     "schema",
+    "sections",
     "to_json",
     "validate",
 ]
@@ -118,6 +121,98 @@ def _non_finite(value: Any, at: KeyPath) -> tuple[KeyPath, str] | None:
         found = _non_finite(item, (*at, key))
         if found:
             return found
+    return None
+
+
+@functools.lru_cache(maxsize=1)
+def sections() -> frozenset[str]:
+    """The schema's sections (``noise``, ``filter``, ``filter.gate``, ...):
+    the key paths whose value is a mapping of keys, not a value."""
+    names: set[str] = set()
+    for key in schema():
+        parts = key["section"].split(".") if key["section"] else []
+        names.update(".".join(parts[: depth + 1]) for depth in range(len(parts)))
+    return frozenset(names)
+
+
+def _not_a_section(value: Mapping[str, Any], at: KeyPath) -> tuple[KeyPath, str] | None:
+    """The first section given something other than a mapping of keys.
+
+    The engine reads its configuration with serde, which takes a list for a
+    section field by field, in order (``filter: [1, 2]`` would set
+    ``filter.lag`` and ``filter.output_rate``), so a list is refused here,
+    before the engine sees it, with the message the engine gives a number."""
+    for name, item in value.items():
+        here = (*at, name)
+        if _key_name(here) not in sections():
+            continue
+        if not isinstance(item, Mapping):
+            return here, f"expected a mapping of keys, got {_describe(item)}"
+        found = _not_a_section(item, here)
+        if found:
+            return found
+    return None
+
+
+@functools.lru_cache(maxsize=1)
+def _bounds() -> dict[str, tuple[float, str, str]]:
+    """Key -> (bound, unit, what) for the keys of the rig's geometry, by the
+    schema's types: the bounds of the same quantities in the log's CSV files
+    (:mod:`relnav.logio`), so that no arithmetic overflows on a corrupt value."""
+    from relnav.logio import MAX_MAG_FIELD, MAX_POSITION_M, MAX_RANGE_M
+
+    bounds: dict[str, tuple[float, str, str]] = {}
+    for key in schema():
+        if key["type"] == "antennas" or (
+            key["section"] == "" and key["type"] == "number" and key["unit"] == "m"
+        ):
+            bounds[key["key"]] = (MAX_POSITION_M, "m", "a position")
+        elif key["type"] == "pair_matrix" and key["unit"] == "m":
+            bounds[key["key"]] = (MAX_RANGE_M, "m", "a range offset")
+        elif key["type"] == "vector3":
+            bounds[key["key"]] = (MAX_MAG_FIELD, "", "a magnetic field component")
+    return bounds
+
+
+def beyond_bound(value: Any, bound: float, at: KeyPath = ()) -> tuple[KeyPath, float] | None:
+    """The first number in ``value`` (a number, or nested lists of them)
+    whose magnitude is beyond ``bound``, with where it is; other values
+    (text, booleans) are left to the type checks."""
+    if isinstance(value, list):
+        for index, item in enumerate(value):
+            found = beyond_bound(item, bound, (*at, index))
+            if found:
+                return found
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond the float range
+            number = math.inf if value > 0 else -math.inf
+        if not abs(number) <= bound:  # NaN too
+            return at, number
+    return None
+
+
+def bound_problem(number: float, bound: float, unit: str = "m", what: str = "a position") -> str:
+    """The message for a value beyond its physical bound (or not a number)."""
+    if math.isnan(number):
+        return "expected a finite number, got nan"
+    unit = f" {unit}" if unit else ""
+    return f"{number:g}{unit} is beyond the physical bound of +-{bound:g}{unit} for {what}"
+
+
+def _beyond_bounds(config: Mapping[str, Any]) -> tuple[KeyPath, str] | None:
+    """The first value of the rig's geometry beyond its physical bound
+    (:func:`_bounds`), e.g. an antenna 1e308 m away."""
+    for key, (bound, unit, what) in _bounds().items():
+        at = _key_path(key)
+        value: Any = config
+        for step in at:
+            value = value.get(step) if isinstance(value, Mapping) else None
+        found = beyond_bound(value, bound, at)
+        if found:
+            where, number = found
+            return where, bound_problem(number, bound, unit, what)
     return None
 
 
@@ -434,7 +529,7 @@ def validate(
     # Keys of the rig file that belong to the front end, not the engine:
     # checked where they are used (camera: relnav flow, docs/flow.md).
     checked = {key: value for key, value in config.items() if key not in FRONT_END_KEYS}
-    found = _non_finite(checked, ())
+    found = _not_a_section(checked, ()) or _non_finite(checked, ()) or _beyond_bounds(checked)
     if found:
         raise fail(*found)
     from relnav.native import core

@@ -166,6 +166,18 @@ def log_config_json(
     return _config.to_json(config)
 
 
+def _check_settings(path: str | os.PathLike[str], manifest: icra2018.Manifest) -> None:
+    """``--config`` checked where it was written: merged over each rig of the
+    manifest its logs use (its requesters and a responder set, as the
+    import merges it), so that a bad key is named at its line of the file
+    rather than in the ``rig.yaml`` imported from it."""
+    loaded = _config.load_yaml(path)
+    for name in dict.fromkeys(entry.responder_set for entry in manifest.logs.values()):
+        rig = {"requesters_b": manifest.requesters_b, "responders_t": manifest.responder_sets[name]}
+        merged = _config.merge(rig, loaded.data)
+        _config.validate(merged, loaded.sources(), default_path=str(manifest.path))
+
+
 REPLICA_SEEDS = (1, 2, 3)
 """Seeds of the simulated replica of each flight's ranges."""
 
@@ -232,6 +244,8 @@ def reproduce(
     if not manifest.logs:
         raise RelnavError("the manifest lists no logs", manifest.path)
     settings = icra2018.load_config(settings_path)
+    if settings_path is not None:
+        _check_settings(settings_path, manifest)
     names = list(manifest.logs)
 
     bar = tqdm(

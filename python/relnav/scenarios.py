@@ -14,6 +14,7 @@ Deterministic per seed.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Callable, Mapping
@@ -23,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from relnav.config import _describe, bound_problem
 from relnav.errors import RelnavError
-from relnav.logio import write_log
+from relnav.logio import MAX_POSITION_M, write_log
 from relnav.native import core as _core
 
 __all__ = [
@@ -90,13 +92,36 @@ def _info(name: str) -> dict[str, Any]:
 
 def load_setpoints(path: str | os.PathLike[str]) -> np.ndarray:
     """A setpoint file: one ``x, y, z`` (m, world frame) per line, no header."""
+    from relnav.safeio import check_input_file
+
     path = Path(path)
+    check_input_file(path, "setpoint file (x, y, z per line)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise RelnavError(f"cannot read: {exc.strerror}", path) from None
+    except UnicodeDecodeError:
+        raise RelnavError("not a setpoint file (x, y, z per line): not UTF-8 text", path) from None
+    # numpy warns on a file with no rows: refuse it first, in one line
+    if not any(line.split("#", 1)[0].strip() for line in text.splitlines()):
+        raise RelnavError(
+            "no setpoints (x, y, z per line): the file is empty or only comments", path
+        )
     try:
         points = np.loadtxt(path, delimiter=",", dtype=np.float64, ndmin=2)
     except ValueError as exc:
         raise RelnavError(f"not a setpoint file (x, y, z per line): {exc}", path) from None
     if points.shape[1] != 3 or len(points) < 2 or not np.all(np.isfinite(points)):
         raise RelnavError(f"expected rows of x, y, z, got shape {points.shape}", path)
+    beyond = np.argwhere(np.abs(points) > MAX_POSITION_M)
+    if beyond.size:
+        row, column = (int(k) for k in beyond[0])
+        lines = [n for n, line in enumerate(text.splitlines(), 1) if line.split("#", 1)[0].strip()]
+        raise RelnavError(
+            f"{'xyz'[column]}: {bound_problem(points[row, column], MAX_POSITION_M)}",
+            path,
+            lines[row] if row < len(lines) else None,
+        )
     return points
 
 
@@ -178,6 +203,7 @@ def simulate(
             _core().simulate_scenario, name, seed, points, closed_loop, duration
         )
     else:
+        _check_camera_sections(camera)
         try:
             flight, config_json = interruptible(
                 _core().simulate_scenario,
@@ -209,6 +235,42 @@ def simulate(
         camera=None if camera is None else dict(camera),
         camera_mount=camera_mount,
     )
+
+
+@functools.cache
+def _camera_section(key: str) -> bool:
+    """Whether the camera setting ``key`` (a dotted path: ``texture``,
+    ``texture.seed``) is a section of settings, a struct of
+    ``relnav_sim::camera::CameraConfig``, rather than one value. That struct
+    is the schema, and the engine's parser names it: given a boolean where a
+    struct belongs, it expects "struct TextureConfig". (A boolean setting
+    takes it; the parse then succeeds and the call fails on its empty
+    flight, having done nothing.)"""
+    document: Any = True
+    for part in reversed(key.split(".")):
+        document = {part: document}
+    try:
+        _core().write_flight_frames(
+            np.zeros((0, 11)), np.zeros((0, 5)), json.dumps(document), 0.0, 0, "."
+        )
+    except ValueError as exc:
+        return "expected struct" in str(exc)
+    return False
+
+
+def _check_camera_sections(camera: Mapping[str, Any], at: str = "") -> None:
+    """Refuse a list (or any value but a mapping) for a section of the camera
+    settings: the engine's parser would take ``texture: [1, 2]`` field by
+    field, in order (seed 1, feature_size 2)."""
+    for name, value in camera.items():
+        if not isinstance(name, str):
+            continue  # the engine names it
+        key = f"{at}.{name}" if at else name
+        if not _camera_section(key):
+            continue
+        if not isinstance(value, Mapping):
+            raise RelnavError(f"camera: {key}: expected a mapping of keys, got {_describe(value)}")
+        _check_camera_sections(value, key)
 
 
 def write_flight(

@@ -60,8 +60,12 @@ log's own clock (µs × 1e-6), the clock of the manifest's windows:
   ``anchors_w`` and an optional ``tag_b`` are read from it.
 
 A malformed log (wrong magic byte, unknown version, bad CRC, truncated
-record, unknown event id) is a :class:`~relnav.errors.RelnavError` naming
-the file and the byte offset.
+record, unknown event id, a corrupt timestamp: beyond
+``relnav.logio.MAX_TIME_S`` or out of file order by more than
+``MAX_CLOCK_STEP_BACK_S``, a zero pose quaternion) is a
+:class:`~relnav.errors.RelnavError` naming the file and the byte offset. So
+is a log that ranges to an anchor id the anchors (manifest or anchors file)
+do not place: its rows are not dropped.
 """
 
 from __future__ import annotations
@@ -85,6 +89,7 @@ __all__ = [
     "FLOW_THETA_PIXELS",
     "GRAVITY",
     "MAGIC",
+    "MAX_CLOCK_STEP_BACK_S",
     "VERSION",
     "CrazyflieLog",
     "convert",
@@ -110,6 +115,11 @@ TOF_MAX_RANGE_M = 8.0
 """The VL53L1x's longest range; readings at or beyond it are saturated."""
 TRUTH_VELOCITY_HALF_WINDOW_S = 0.05
 """Half-width of the smoothing derivative that gives truth velocity, s."""
+MAX_CLOCK_STEP_BACK_S = 1.0
+"""Most a record's timestamp may be before an earlier record's, s: the
+firmware writes the events of different types a little out of order (up to
+1.3 ms in the UTIL logs), and each type's own times never go back; a larger
+step is a corrupt timestamp."""
 
 TIME_FIELD = "time"
 """The decoded records' time field, s (µs × 1e-6); no event field has this name."""
@@ -239,11 +249,58 @@ def decode(path: str | os.PathLike[str]) -> CrazyflieLog:
             table[name_] = records[name_]
         events[name] = table
         record_offsets[name] = starts
+    _check_clock(path, events, record_offsets)
     order = [
         (event_id, name, [(f, c) for (f, _), c in zip(fields, codes.get(event_id, []))])
         for event_id, (name, fields) in definitions.items()
     ]
     return CrazyflieLog(path, events, order, record_offsets)
+
+
+def _check_clock(path: Path, events: dict[str, np.ndarray], offsets: dict[str, np.ndarray]) -> None:
+    """Refuse a record whose timestamp is corrupt: beyond the log format's
+    times, or out of order with the records beside it by more than
+    ``MAX_CLOCK_STEP_BACK_S`` (the conversion keeps each stream's increasing
+    times, so one timestamp far ahead would silently cut everything after it)."""
+    from relnav.logio import MAX_TIME_S
+
+    names = [name for name in events if len(events[name])]
+    if not names:
+        return
+    starts = np.concatenate([offsets[name] for name in names])
+    kind = np.concatenate([np.full(len(events[name]), k) for k, name in enumerate(names)])
+    order = np.argsort(starts, kind="stable")
+    starts, kind = starts[order], kind[order]
+    t = np.concatenate([events[name][TIME_FIELD] for name in names])[order]
+
+    def record(i: int) -> str:
+        return f"record at byte {int(starts[i])} ({names[int(kind[i])]})"
+
+    beyond = np.flatnonzero(t > MAX_TIME_S)
+    if beyond.size:
+        i = int(beyond[0])
+        raise RelnavError(
+            f"{record(i)}: timestamp {t[i]:.6g} s is beyond the physical bound of "
+            f"{MAX_TIME_S:g} s (a corrupt timestamp)",
+            path,
+        )
+    running = np.maximum.accumulate(t)
+    back = np.flatnonzero(running[:-1] - t[1:] > MAX_CLOCK_STEP_BACK_S)
+    if back.size:
+        later = int(back[0]) + 1
+        earlier = int(np.argmax(t[:later]))
+        # the corrupt one of the two is the one away from the records around them
+        around = float(np.median(t[max(0, later - 8) : later + 8]))
+        if abs(t[earlier] - around) >= abs(t[later] - around):
+            bad, other, side = earlier, later, "after"
+        else:
+            bad, other, side = later, earlier, "before"
+        raise RelnavError(
+            f"{record(bad)}: timestamp {t[bad]:.6f} s is {abs(t[earlier] - t[later]):.6g} s "
+            f"{side} that of the {record(other)}, out of file order by more than "
+            f"{MAX_CLOCK_STEP_BACK_S:g} s (a corrupt timestamp)",
+            path,
+        )
 
 
 def encode(log: CrazyflieLog) -> bytes:
@@ -342,10 +399,22 @@ def _savgol_derivative(t: np.ndarray, x: np.ndarray, half_window: float) -> np.n
 
 
 def convert(
-    log: CrazyflieLog, anchors_w: np.ndarray, tag_b: np.ndarray
+    log: CrazyflieLog,
+    anchors_w: np.ndarray,
+    tag_b: np.ndarray,
+    *,
+    anchors_key: str = "anchors_w",
+    anchors_path: str | os.PathLike[str] | None = None,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray | None]:
-    """The relnav log of a decoded event log: ``(rig, streams, truth)``."""
+    """The relnav log of a decoded event log: ``(rig, streams, truth)``.
+
+    Raises:
+        RelnavError: the log ranges to an anchor id that ``anchors_w`` does
+            not place (named as ``anchors_key`` of ``anchors_path``, default
+            the log), or a pose quaternion is zero (naming its record).
+    """
     ev = log.events
+    _check_anchor_ids(log, len(anchors_w), anchors_key, anchors_path)
     streams: dict[str, np.ndarray] = {}
     gyro_t = gyro = None
     if log.has("estAcceleration") and log.has("estGyroscope"):
@@ -415,10 +484,20 @@ def convert(
         values = np.stack([d[f] for f in fields], axis=1)
         changed = np.ones(len(d), bool)
         changed[1:] = (values[1:] != values[:-1]).any(axis=1)
-        d = d[changed & _increasing(d["time"])]
+        kept = changed & _increasing(d["time"])
+        d = d[kept]
         p = np.stack([d["locSrv.x"], d["locSrv.y"], d["locSrv.z"]], axis=1)
         q = np.stack([d["locSrv.qw"], d["locSrv.qx"], d["locSrv.qy"], d["locSrv.qz"]], axis=1)
-        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        norm = np.linalg.norm(q, axis=1, keepdims=True)
+        bad = np.flatnonzero(~(np.isfinite(norm[:, 0]) & (norm[:, 0] > 0)))
+        if bad.size:
+            starts = log.offsets.get("estPose")
+            where = "" if starts is None else f"record at byte {int(starts[kept][bad[0]])} "
+            problem = "zero" if norm[bad[0], 0] == 0 else "not finite"
+            raise RelnavError(
+                f"{where}(estPose): quaternion (qw, qx, qy, qz) is {problem}", log.path
+            )
+        q /= norm
         v = _savgol_derivative(d["time"], p, TRUTH_VELOCITY_HALF_WINDOW_S)
         truth = np.concatenate([d["time"][:, None], p, v, q], axis=1)
     rig = {
@@ -428,6 +507,29 @@ def convert(
         **platform_config(),
     }
     return rig, streams, truth
+
+
+def _check_anchor_ids(
+    log: CrazyflieLog, n_anchors: int, key: str, path: str | os.PathLike[str] | None
+) -> None:
+    """Refuse a log that ranges to an anchor the rig does not place: its
+    rows would have no responder, and dropping them would lose a share of
+    the ranges without a word."""
+    for event, fields in (("estTDOA", ("idA", "idB")), ("estDistance", ("id",))):
+        if not log.has(event):
+            continue
+        records = log.events[event]
+        ids = np.stack([records[name] for name in fields], axis=1)
+        beyond = (ids >= n_anchors).any(axis=1)
+        if beyond.any():
+            missing = [str(int(i)) for i in np.unique(ids[ids >= n_anchors])]
+            named = f"id{'s' if len(missing) > 1 else ''} {', '.join(missing)}"
+            raise RelnavError(
+                f"{key} places {n_anchors} anchors (ids 0-{n_anchors - 1}), but the event log "
+                f"{log.path.name} ranges to anchor {named} too ({int(beyond.sum())} of "
+                f"its {len(records)} {event} records): place every anchor it uses",
+                path if path is not None else log.path,
+            )
 
 
 CONFIG_RESOURCE = "crazyflie.yaml"
@@ -471,10 +573,16 @@ def _vector_list(value: Any, what: str, path: Path, width: int = 3) -> np.ndarra
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise RelnavError(f"{what} is not a list of numbers", path) from None
-    if array.ndim == 1 and width and array.shape == (width,):
-        return array
-    if array.ndim != 2 or array.shape[1] != width or not np.isfinite(array).all():
+    one = array.ndim == 1 and width and array.shape == (width,)
+    if not (one or (array.ndim == 2 and array.shape[1] == width)) or not np.isfinite(array).all():
         raise RelnavError(f"{what} must be a list of [x, y, z] in metres", path)
+    from relnav.config import beyond_bound, bound_problem
+    from relnav.logio import MAX_POSITION_M
+
+    found = beyond_bound(array.tolist(), MAX_POSITION_M)
+    if found:
+        where = "".join(f"[{index}]" for index in found[0])
+        raise RelnavError(f"{what}{where}: {bound_problem(found[1], MAX_POSITION_M)}", path)
     return array
 
 
@@ -504,7 +612,9 @@ def rig_from_manifest(
             f"log {entry['name']}: anchor set {entry.get('anchor_set')!r} is not in rig.anchor_sets",
             manifest_path,
         )
-    anchors = _vector_list(chosen["anchors_w"], "anchors_w", manifest_path)
+    anchors = _vector_list(
+        chosen["anchors_w"], f"rig.anchor_sets.{entry.get('anchor_set')}.anchors_w", manifest_path
+    )
     tag = _vector_list(rig.get("tag_b", [0.0, 0.0, 0.0]), "rig.tag_b", manifest_path)
     return anchors, tag.reshape(3), entry
 
@@ -541,11 +651,13 @@ def import_log(
         raise RelnavError("give exactly one of --manifest MANIFEST.yaml and --anchors FILE")
     if manifest is not None:
         anchors_w, tag_b, entry = rig_from_manifest(Path(manifest), source)
+        key, rig_file = f"rig.anchor_sets.{(entry or {}).get('anchor_set')}.anchors_w", manifest
     else:
         assert anchors is not None
         (anchors_w, tag_b), entry = rig_from_anchors(Path(anchors)), None
+        key, rig_file = "anchors_w", anchors
     log = decode(source)
-    rig, streams, truth = convert(log, anchors_w, tag_b)
+    rig, streams, truth = convert(log, anchors_w, tag_b, anchors_key=key, anchors_path=rig_file)
     if "tdoa" not in streams and "uwb" not in streams:
         raise RelnavError("the event log holds no UWB data (estTDOA or estDistance)", source)
     folder = write_log(out, rig, streams, truth)

@@ -62,9 +62,9 @@ from typing import Any
 
 import numpy as np
 
-from relnav.config import load_yaml, merge, parse_yaml
+from relnav.config import beyond_bound, bound_problem, load_yaml, merge, parse_yaml
 from relnav.errors import RelnavError
-from relnav.logio import MAX_RANGE_M, TRUTH_COLUMNS, write_estimate, write_log
+from relnav.logio import MAX_POSITION_M, MAX_RANGE_M, TRUTH_COLUMNS, write_estimate, write_log
 
 __all__ = [
     "CONFIG_RESOURCE",
@@ -200,7 +200,12 @@ class Manifest:
 def _vectors(value: Any, where: str, path: Path) -> list[list[float]]:
     if not isinstance(value, list) or not value or not all(_numbers(row, 3) for row in value):
         raise RelnavError(f"{where}: expected a non-empty list of [x, y, z] in metres", path)
-    return [[float(c) for c in row] for row in value]
+    vectors = [[float(c) for c in row] for row in value]
+    found = beyond_bound(vectors, MAX_POSITION_M)
+    if found:
+        index = "".join(f"[{step}]" for step in found[0])
+        raise RelnavError(f"{where}{index}: {bound_problem(found[1], MAX_POSITION_M)}", path)
+    return vectors
 
 
 def load_manifest(path: str | os.PathLike[str]) -> Manifest:
