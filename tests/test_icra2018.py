@@ -480,3 +480,24 @@ def test_cli_calibrate_fits_responders_of_several_logs(tmp_path, run_relnav):
     assert "responders_t [m]" in result.stdout
     keys = yaml.safe_load(out.read_text())
     assert np.allclose(keys["responders_t"], [[0.40, 3.44, 1.71], [-0.60, 3.50, 1.76]], atol=0.03)
+
+
+@needs_data
+def test_a_start_past_the_end_of_a_log_is_said_once_per_log(tmp_path, run_relnav):
+    one = tmp_path / "data"
+    one.mkdir()
+    manifest = yaml.safe_load((DATA / "MANIFEST.yaml").read_text())
+    name = LOG_NAMES[0]
+    manifest["logs"] = {name: manifest["logs"][name]}
+    (one / "MANIFEST.yaml").write_text(yaml.safe_dump(manifest), encoding="utf-8")
+    (one / manifest["logs"][name]["file"]).symlink_to(DATA / manifest["logs"][name]["file"])
+    result = run_relnav(
+        "reproduce", "--data", one, "--no-scenarios", "--no-figures", "--no-calibration",
+        "--starts", "0", "500", "--out", tmp_path / "out",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    expected = (
+        f"relnav: warning: {name}: started at 500 s the filter leaves no row to score "
+        "(the log ends first, or the filter never starts)"
+    )
+    assert result.stderr.splitlines() == [expected]

@@ -190,6 +190,15 @@ def run(args: argparse.Namespace) -> int:
         )
         print("started anywhere (confidently wrong: > 0.3 m off and outside the 99.9% ellipsoid)")
         print(format_start_anywhere(anywhere))
+        from relnav.report import warn
+
+        for name, result in anywhere.items():
+            empty = [f"{s['start']:g}" for s in result["starts"] if s["n"] == 0]
+            if empty:
+                warn(
+                    f"{name}: started at {', '.join(empty)} s the filter leaves no row to "
+                    "score (the log ends first, or the filter never starts)"
+                )
     write_text(args.out / "results.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
     reports = [name for name in ("scenarios.md", "report.md") if (args.out / name).is_file()]
     print(
