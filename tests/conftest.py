@@ -24,6 +24,26 @@ def paper_noise(**keys: float) -> dict:
     return {**json.loads(_core.PAPER_LOG_NOISE_JSON), **keys}
 
 
+def refused(capsys, *argv: object, parts: tuple[str, ...] = ()) -> str:
+    """``relnav ARGV``, in this process, exits 2 with one line naming every
+    one of ``parts`` and no warning on the way; returns that line."""
+    import warnings
+
+    from relnav import cli
+
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        status = cli.main([str(arg) for arg in argv])
+    err = capsys.readouterr().err
+    assert status == 2, (status, err)
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("relnav: "), err
+    for part in parts:
+        assert part in lines[0], lines[0]
+    return lines[0]
+
+
 # Subprocesses import the same relnav as the tests: the source tree under
 # PYTHONPATH=python, or the installed package (with its native engine).
 RELNAV_ROOT = Path(relnav.__file__).resolve().parents[1]

@@ -7,15 +7,14 @@ file the user wrote, never one the command derived from it."""
 from __future__ import annotations
 
 import re
-import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
+from conftest import refused
 
-from relnav import cli
 from relnav.config import engine_config, load_rig, sections, validate
 from relnav.errors import RelnavError
 from relnav.importers import crazyflie, icra2018
@@ -26,22 +25,6 @@ RIG = {
     "requesters_b": [[0.2, 0.3, 0.0], [0.2, -0.3, 0.0]],
     "responders_t": [[0.4, 3.5, 1.7], [-0.6, 3.5, 1.8]],
 }
-
-
-def _refused(capsys, *argv: object, parts: tuple[str, ...] = ()) -> str:
-    """``relnav ARGV`` exits 2 with one line naming every one of ``parts``,
-    and no warning on the way."""
-    capsys.readouterr()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        status = cli.main([str(arg) for arg in argv])
-    err = capsys.readouterr().err
-    assert status == 2, (status, err)
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("relnav: "), err
-    for part in parts:
-        assert part in lines[0], lines[0]
-    return lines[0]
 
 
 def _log(folder: Path, rig: dict[str, Any] | None = None) -> Path:
@@ -124,16 +107,16 @@ def test_a_rig_with_a_list_for_a_section_is_refused_at_its_line(tmp_path: Path) 
 def test_run_calibrate_and_live_refuse_a_list_for_a_section(tmp_path: Path, capsys) -> None:
     log = _log(tmp_path / "log", {"noise": [0.1, 0.2]})
     parts = (f"{log / 'rig.yaml'}:", "noise: expected a mapping of keys, got a list of 2")
-    _refused(capsys, "run", log, "--out", tmp_path / "est.csv", parts=parts)
-    _refused(capsys, "calibrate", log, "--out", tmp_path / "cal.yaml", parts=parts)
-    _refused(capsys, "live", log, "--write-config", tmp_path / "live.json", parts=parts)
+    refused(capsys, "run", log, "--out", tmp_path / "est.csv", parts=parts)
+    refused(capsys, "calibrate", log, "--out", tmp_path / "cal.yaml", parts=parts)
+    refused(capsys, "live", log, "--write-config", tmp_path / "live.json", parts=parts)
 
     good = _log(tmp_path / "good")
     override = tmp_path / "override.yaml"
     override.write_text("filter: [1, 2]\n")
     parts = (f"{override}:1: filter: expected a mapping of keys, got a list of 2",)
-    _refused(capsys, "run", good, "--config", override, "--out", tmp_path / "est.csv", parts=parts)
-    _refused(
+    refused(capsys, "run", good, "--config", override, "--out", tmp_path / "est.csv", parts=parts)
+    refused(
         capsys,
         "live",
         good,
@@ -165,7 +148,7 @@ def test_reproduce_names_its_config_file_not_the_imported_rig(tmp_path: Path, ca
     data = _icra_dataset(tmp_path / "data")
     override = tmp_path / "override.yaml"
     override.write_text("noise:\n  uwb_range: 0.1\nfilter: [1, 2]\n")
-    _refused(
+    refused(
         capsys,
         "reproduce",
         "--no-scenarios",
@@ -195,7 +178,7 @@ def test_simulate_refuses_a_list_for_a_camera_section(
     camera = tmp_path / "cam.yaml"
     camera.write_text(text)
     out = tmp_path / "log"
-    _refused(
+    refused(
         capsys,
         "simulate",
         "static-square-0.9",
@@ -238,7 +221,7 @@ def test_camera_values_that_are_lists_are_not_sections() -> None:
         ({"mag_field_w": [1e308, 0, 0]}, "mag_field_w[0]", "1e+308"),
     ],
 )
-def test_a_rig_value_beyond_its_physical_bound_is_refused(
+def test_a_rig_value_beyond_its_physical_bound_isrefused(
     tmp_path: Path, keys: dict[str, Any], where: str, shown: str
 ) -> None:
     rig = tmp_path / "rig.yaml"
@@ -259,8 +242,8 @@ def test_the_rig_bound_is_the_csv_position_bound() -> None:
 def test_run_and_calibrate_refuse_an_antenna_1e308_m_away(tmp_path: Path, capsys) -> None:
     log = _log(tmp_path / "log", {"requesters_b": [[1e308, 0, 0], [0.2, -0.3, 0.0]]})
     parts = (f"{log / 'rig.yaml'}:2: requesters_b[0][0]: 1e+308 m is beyond the physical bound",)
-    _refused(capsys, "run", log, "--out", tmp_path / "est.csv", parts=parts)
-    _refused(capsys, "calibrate", log, "--out", tmp_path / "cal.yaml", parts=parts)
+    refused(capsys, "run", log, "--out", tmp_path / "est.csv", parts=parts)
+    refused(capsys, "calibrate", log, "--out", tmp_path / "cal.yaml", parts=parts)
 
 
 def test_a_manifest_position_beyond_the_bound_is_refused_naming_the_manifest(
@@ -270,7 +253,7 @@ def test_a_manifest_position_beyond_the_bound_is_refused_naming_the_manifest(
     message = "rig.responder_sets.far_static_w[0][2]: 1e+308 m is beyond the physical bound"
     with pytest.raises(RelnavError, match=r"MANIFEST.yaml: " + re.escape(message)):
         icra2018.load_manifest(data / "MANIFEST.yaml")
-    _refused(
+    refused(
         capsys,
         "reproduce",
         "--no-scenarios",
@@ -283,7 +266,7 @@ def test_a_manifest_position_beyond_the_bound_is_refused_naming_the_manifest(
     )
 
 
-def test_a_crazyflie_anchor_beyond_the_bound_is_refused(tmp_path: Path) -> None:
+def test_a_crazyflie_anchor_beyond_the_bound_isrefused(tmp_path: Path) -> None:
     anchors = [[0.0, 0.0, 0.2], [3.0, 0.0, 1e308]]
     manifest = tmp_path / "MANIFEST.yaml"
     manifest.write_text(
@@ -313,7 +296,7 @@ def test_an_empty_setpoint_file_is_one_line_without_a_warning(
 ) -> None:
     path = tmp_path / "setpoints.csv"
     path.write_text(text)
-    _refused(
+    refused(
         capsys,
         "simulate",
         "far-T",

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import refused
 
 from relnav import cli
 from relnav.logio import write_log
@@ -16,19 +17,6 @@ RIG = {
     "requesters_b": [[0.2, 0.3, 0.0], [0.2, -0.3, 0.0]],
     "responders_t": [[0.4, 3.5, 1.7], [-0.6, 3.5, 1.8]],
 }
-
-
-def _refused(capsys, *argv: object, parts: tuple[str, ...] = ()) -> str:
-    """``relnav ARGV`` exits 2 with one line naming every one of ``parts``."""
-    capsys.readouterr()
-    status = cli.main([str(arg) for arg in argv])
-    err = capsys.readouterr().err
-    assert status == 2, (status, err)
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("relnav: "), err
-    for part in parts:
-        assert part in lines[0], lines[0]
-    return lines[0]
 
 
 def _log(folder: Path, *, tdoa: bool = False, seconds: float = 10.0) -> Path:
@@ -55,7 +43,7 @@ def _log(folder: Path, *, tdoa: bool = False, seconds: float = 10.0) -> Path:
 @pytest.mark.parametrize("extra", [[], ["--target-height"], ["--responders"]])
 def test_calibrate_refuses_a_tdoa_log(tmp_path: Path, capsys, extra: list[str]) -> None:
     log = _log(tmp_path / "log", tdoa=True)
-    _refused(
+    refused(
         capsys,
         "calibrate",
         log,
@@ -82,8 +70,8 @@ def test_calibrate_refuses_a_window_with_nothing_to_fit(
 ) -> None:
     log = _log(tmp_path / "log")
     out = tmp_path / "rig.yaml"
-    _refused(capsys, "calibrate", log, "--out", out, "--window", *window, parts=(part,))
-    _refused(capsys, "calibrate", log, "--out", out, "--window", *window, "--responders")
+    refused(capsys, "calibrate", log, "--out", out, "--window", *window, parts=(part,))
+    refused(capsys, "calibrate", log, "--out", out, "--window", *window, "--responders")
     assert not out.exists()
     assert cli.main(["calibrate", str(log), "--out", str(out), "--window", "0", "8"]) == 0
     assert out.exists()
@@ -110,5 +98,5 @@ def test_reproduce_refuses_bad_counts_up_front(
     tmp_path: Path, capsys, extra: list[str], part: str
 ) -> None:
     out = tmp_path / "out"
-    _refused(capsys, "reproduce", "--out", out, "--no-figures", *extra, parts=(part,))
+    refused(capsys, "reproduce", "--out", out, "--no-figures", *extra, parts=(part,))
     assert not out.exists()

@@ -165,10 +165,9 @@ def _input_files(path: Path) -> list[Path]:
     one level down."""
     if not path.is_dir():
         return [path]
-    from relnav.logio import STREAM_ORDER
+    from relnav.logio import LOG_FOLDER_NAMES
 
-    names = {*LOG_FILES, "MANIFEST.yaml", "frames.csv", "onboard.csv"}
-    names.update(f"{name}.csv" for name in STREAM_ORDER)
+    names = {*LOG_FOLDER_NAMES, "MANIFEST.yaml", "frames.csv"}
     # A dataset's manifest names its logs, which may be files of any name.
     dataset = (path / "MANIFEST.yaml").is_file()
     found = [path]
