@@ -116,7 +116,7 @@ impl RobustKind {
 
 /// The whole configuration.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+#[serde(remote = "Self", deny_unknown_fields)]
 pub struct Config {
     /// MAV (requester) antennas in the body frame b, m.
     pub requesters_b: Vec<[f64; 3]>,
@@ -151,7 +151,7 @@ pub struct Config {
 
 /// Measurement noise (1σ) and process noise densities.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
+#[serde(remote = "Self", deny_unknown_fields, default)]
 pub struct Noise {
     /// UWB range, m: the white part of the range error.
     pub uwb_range: f64,
@@ -263,7 +263,7 @@ impl Default for Noise {
 
 /// χ² gate probability per sensor; 1.0 disables the gate.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
+#[serde(remote = "Self", deny_unknown_fields, default)]
 pub struct Gates {
     /// UWB range.
     pub uwb: f64,
@@ -297,7 +297,7 @@ impl Default for Gates {
 
 /// Filter settings.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
+#[serde(remote = "Self", deny_unknown_fields, default)]
 pub struct FilterSettings {
     /// Reorder window, s: events up to this much older than the newest one
     /// are still fused in time order; older ones are dropped and counted late.
@@ -394,7 +394,7 @@ impl Default for FilterSettings {
 
 /// Initial uncertainty (1σ) once the state has been initialised.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
+#[serde(remote = "Self", deny_unknown_fields, default)]
 pub struct Initial {
     /// Position, m.
     pub position_sigma: f64,
@@ -443,6 +443,9 @@ impl Default for Initial {
         }
     }
 }
+
+// A list where one of these belongs would be read field by field, in order.
+crate::mapping_only!(Config, Noise, Gates, FilterSettings, Initial);
 
 fn default_mag_field() -> [f64; 3] {
     [1.0, 0.0, 0.0]
@@ -1462,5 +1465,57 @@ mod tests {
         assert!(Config::with_antennas(vec![[0.0; 3]], vec![[1.0, 0.0, 0.0]])
             .validate()
             .is_ok());
+    }
+
+    #[test]
+    fn a_list_where_a_section_belongs_is_refused_naming_the_section() {
+        let rig = r#""requesters_b": [[0, 0, 0]], "responders_t": [[1, 0, 0]]"#;
+        for (section, value, problem) in [
+            (
+                "filter",
+                "[1, 2]",
+                "expected a mapping of keys, got a list of 2",
+            ),
+            ("noise", "[]", "expected a mapping of keys, got a list of 0"),
+            (
+                "initial",
+                "[0.5]",
+                "expected a mapping of keys, got a list of 1",
+            ),
+            (
+                "filter.gate",
+                "[0.9, 0.9]",
+                "expected a mapping of keys, got a list of 2",
+            ),
+            (
+                "noise",
+                "3",
+                "invalid type: integer `3`, expected a mapping of keys",
+            ),
+        ] {
+            let json = match section.split_once('.') {
+                Some((outer, inner)) => format!(r#"{{{rig}, "{outer}": {{"{inner}": {value}}}}}"#),
+                None => format!(r#"{{{rig}, "{section}": {value}}}"#),
+            };
+            let deserializer = &mut serde_json::Deserializer::from_str(&json);
+            let e = serde_path_to_error::deserialize::<_, Config>(deserializer).unwrap_err();
+            assert_eq!(e.path().to_string(), section, "{json}");
+            assert!(
+                e.inner().to_string().starts_with(problem),
+                "{json}: {}",
+                e.inner()
+            );
+        }
+        let whole = serde_json::from_str::<Config>("[[[0, 0, 0]], [[1, 0, 0]]]").unwrap_err();
+        assert!(whole
+            .to_string()
+            .starts_with("expected a mapping of keys, got a list of 2"));
+        let config: Config = serde_json::from_str(&format!(
+            r#"{{{rig}, "filter": {{"lag": 0.2, "gate": {{"uwb": 0.99}}}}}}"#
+        ))
+        .unwrap();
+        assert_eq!((config.filter.lag, config.filter.gate.uwb), (0.2, 0.99));
+        let round: Config = serde_json::from_str(&serde_json::to_string(&config).unwrap()).unwrap();
+        assert_eq!(round, config);
     }
 }

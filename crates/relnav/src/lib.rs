@@ -38,6 +38,7 @@ pub mod filter;
 pub mod fusion;
 pub mod gating;
 pub mod init;
+pub mod mapping;
 pub mod math;
 pub mod metrics;
 pub mod models;
