@@ -118,6 +118,22 @@ def test_cli_sweep_runs_and_reports(tmp_path, capsys):
         ("simulation: {bogus: 1}\nparameters: {flow: [true]}\n", "simulation: bogus: unknown"),
         ("simulation: [1, 2]\nparameters: {flow: [true]}\n", "simulation: expected a mapping"),
         ("simulation: {noise: [1]}\nparameters: {flow: [true]}\n", "simulation.noise: expected"),
+        # a list where a mapping belongs would be read field by field, in order
+        (
+            (
+                "simulation: {rig: [[[0.3, 0.3, 0]], [[0.5, 0, 1.75], [-0.5, 0, 1.75]]]}\n"
+                "parameters: {flow: [true]}\n"
+            ),
+            "simulation: rig: expected a mapping of keys, got a list of 2",
+        ),
+        (
+            "simulation: {trajectory: [square, [1, 1]]}\nparameters: {flow: [true]}\n",
+            "simulation: trajectory: expected a mapping of keys, got a list of 2",
+        ),
+        (
+            "simulation: {uwb_schedule: {steps: [[0.01, [[0, 0]]]]}}\nparameters: {flow: [true]}\n",
+            "simulation: uwb_schedule.steps[0]: expected a mapping of keys, got a list of 2",
+        ),
         (
             "simulation: {noise: {uwb_range_correlated: -1}}\nparameters: {flow: [true]}\n",
             "simulation: config: noise.uwb_range_correlated: must be finite and >= 0",

@@ -32,7 +32,7 @@ pub const PAPER_UWB_STEP_SPACING: f64 = 0.025;
 ///
 /// Serializes with the keys of `rig.yaml` (docs/log-format.md).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct RigConfig {
     /// MAV (requester) antenna positions `a_i_b` in the body frame `b`, m.
     /// Default: the corners of the paper's 0.55 m square at z = 0, in the
@@ -72,7 +72,7 @@ impl Default for RigConfig {
 /// Sample rates of the periodic streams, Hz. UWB has a schedule instead
 /// ([`UwbSchedule`]). Defaults are the paper's (Sec. III).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct RateConfig {
     /// Gyroscope and accelerometer, Hz. Default 100.
     pub imu: f64,
@@ -107,7 +107,7 @@ impl Default for RateConfig {
 /// One step of the ranging schedule: the ranges taken simultaneously (one
 /// per radio, on separate channels) at one instant of the cycle.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(remote = "Self", deny_unknown_fields)]
 pub struct UwbStep {
     /// Time of the step from the start of its cycle, s.
     pub offset: f64,
@@ -119,7 +119,7 @@ pub struct UwbStep {
 /// The repeating UWB ranging pattern: every `cycle` seconds, each step's
 /// pairs are ranged at `cycle_start + step.offset`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct UwbSchedule {
     /// Cycle length, s. Default 0.116 (the paper).
     pub cycle: f64,
@@ -165,7 +165,7 @@ impl Default for UwbSchedule {
 /// ([`SimConfig::default`]) states the scatter of the paper's logs,
 /// [`NoiseConfig::paper_logs`], which is smaller.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct NoiseConfig {
     /// UWB range white noise σ, m (the estimator's `noise.uwb_range`).
     pub uwb_range: f64,
@@ -270,7 +270,7 @@ impl NoiseConfig {
 /// Deterministic sensor errors: the true values of what a calibration, or
 /// the estimator's bias states, would recover.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct SystematicErrors {
     /// Per-pair range bias `Δ_ij`, m, `n_requesters × n_responders`:
     /// measured = geometric + bias (the estimator's `range_offsets`
@@ -312,7 +312,7 @@ impl SystematicErrors {
 /// attitude: the paper's static target frame is `w`, and a log without
 /// `target.csv` means exactly that.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct SensorSwitches {
     /// `imu.csv`: gyroscope and accelerometer.
     pub imu: bool,
@@ -354,7 +354,7 @@ impl Default for SensorSwitches {
 /// YAML) takes each absent key's own default: the paper's setup everywhere
 /// except `noise`, whose keys default to the estimator's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct SimConfig {
     /// Flight duration, s; samples lie in `[0, duration)`. Default 60.
     pub duration: f64,
@@ -387,7 +387,7 @@ pub struct SimConfig {
 /// Kept deliberately simple (independent per sample): richer fault models
 /// (bursts, per-pair blockage) extend this struct.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct SampleFaults {
     /// Probability that a scheduled range is lost (no row), in [0, 1].
     pub uwb_dropout: f64,
@@ -701,3 +701,16 @@ impl SimConfig {
             .unwrap_or(0.0)
     }
 }
+
+// A list where one of these belongs would be read field by field, in order.
+relnav::mapping_only!(
+    RigConfig,
+    RateConfig,
+    UwbStep,
+    UwbSchedule,
+    NoiseConfig,
+    SystematicErrors,
+    SensorSwitches,
+    SimConfig,
+    SampleFaults
+);

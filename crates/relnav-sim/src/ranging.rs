@@ -39,7 +39,7 @@ pub const SPEED_OF_LIGHT: f64 = 299_792_458.0;
 /// the scenarios of [`crate::scenarios`] use the paper's radios'
 /// order of magnitude instead ([`TwoWayRanging::dw1000`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct TwoWayRanging {
     /// The responder's nominal reply delay `δ`, s, measured on its own
     /// clock and subtracted by the requester. Default 0.
@@ -148,6 +148,9 @@ impl Exchange {
         self.t2_minus_reply + self.reply_delay
     }
 }
+
+// A list where one of these belongs would be read field by field, in order.
+relnav::mapping_only!(TwoWayRanging);
 
 #[cfg(test)]
 mod tests {

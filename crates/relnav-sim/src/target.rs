@@ -38,7 +38,7 @@ pub struct TargetState {
 /// period + phase) ... )`, written as `cos_w (cos(ωτ + φ) − cos φ) + sin_w
 /// (sin(ωτ + φ) − sin φ)` so that it is zero at τ = 0.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(remote = "Self", deny_unknown_fields)]
 pub struct PathTerm {
     /// Period of the term, s of path time.
     pub period: f64,
@@ -76,7 +76,7 @@ impl PathTerm {
 /// How the target moves. `Default` is a static target at the world origin
 /// with its frame equal to `w`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct TargetMotion {
     /// Position of the target at the start, `[x, y]` in `w`, m (on the floor).
     pub start_w: [f64; 2],
@@ -252,6 +252,9 @@ impl RealizedTarget {
         state
     }
 }
+
+// A list where one of these belongs would be read field by field, in order.
+relnav::mapping_only!(PathTerm, TargetMotion);
 
 #[cfg(test)]
 mod tests {

@@ -42,7 +42,7 @@ pub enum PathShape {
 /// would. Heading follows a slow sinusoid; attitude follows from the
 /// acceleration ([`multirotor_attitude`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(remote = "Self", default, deny_unknown_fields)]
 pub struct TrajectoryConfig {
     /// Horizontal path shape. Default: rounded square (the paper's Table I
     /// flights follow a 4 m × 4 m square).
@@ -457,6 +457,9 @@ pub fn multirotor_attitude(
     );
     (UnitQuaternion::from_euler_angles(roll, pitch, yaw), omega_b)
 }
+
+// A list where one of these belongs would be read field by field, in order.
+relnav::mapping_only!(TrajectoryConfig);
 
 #[cfg(test)]
 mod tests {

@@ -775,6 +775,23 @@ fn config_deserializes_partially_rejects_unknown_keys_and_validates() {
     assert_eq!(partial.noise.flow, relnav::config::Noise::default().flow);
 
     assert!(serde_json::from_str::<SimConfig>(r#"{"noise": {"uwb": 0.1}}"#).is_err());
+    // A list where a mapping belongs would be read field by field, in order.
+    for (json, section) in [
+        (r#"{"rig": [[[0.3, 0.3, 0]], [[0.5, 0, 1.75]]]}"#, "rig"),
+        (r#"{"trajectory": ["square", [1, 1]]}"#, "trajectory"),
+        (r#"{"noise": [0.1]}"#, "noise"),
+    ] {
+        let deserializer = &mut serde_json::Deserializer::from_str(json);
+        let error = serde_path_to_error::deserialize::<_, SimConfig>(deserializer).expect_err(json);
+        assert_eq!(error.path().to_string(), section, "{json}");
+        assert!(
+            error
+                .inner()
+                .to_string()
+                .starts_with("expected a mapping of keys, got a list of"),
+            "{json}: {error}"
+        );
+    }
 
     let invalid = |edit: fn(&mut SimConfig), key: &str| {
         let mut config = SimConfig::default();
