@@ -315,3 +315,37 @@ def test_a_setpoint_beyond_the_position_bound_is_refused_at_its_line(tmp_path: P
         load_setpoints(path)
     path.write_text("# x, y, z\n0, 0, 1\n\n1, 1, 1\n")
     np.testing.assert_allclose(load_setpoints(path), [[0, 0, 1], [1, 1, 1]])
+
+
+# --------------------------------------------------------------------------
+# A noise setting beyond any physical bound
+# --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "problem"),
+    [
+        ("accel", 1e308, "noise.accel: must be <= 10000, got 1e+308"),
+        ("uwb_range", 5e3, "noise.uwb_range: must be <= 1000, got 5000"),
+        ("gyro", 1e9, "noise.gyro: must be <= 1000, got 1e+09"),
+        ("tdoa_link_correlation_time", 1e12, "must be <= 1e+10, got 1e+12"),
+    ],
+)
+def test_a_noise_setting_beyond_its_physical_bound_is_refused_by_name(
+    tmp_path: Path, capsys, key: str, value: float, problem: str
+) -> None:
+    """A σ of 1e308 squares to infinity in the covariance: the run wrote
+    rows of nothing without a word."""
+    log = _log(tmp_path / "log")
+    override = tmp_path / "override.yaml"
+    override.write_text(f"noise: {{{key}: {value!r}}}\n")
+    parts = (f"{override}:1: ", problem)
+    refused(capsys, "run", log, "--config", override, "--out", tmp_path / "est.csv", parts=parts)
+    assert not (tmp_path / "est.csv").exists()
+
+
+def test_every_noise_setting_has_a_physical_bound() -> None:
+    from relnav.config import schema
+
+    noise = [key for key in schema() if key["section"] == "noise" and key["type"] == "number"]
+    assert noise and all(key["max"] is not None for key in noise)

@@ -505,6 +505,53 @@ pub const PROBABILITY: Bounds = Bounds {
     max: Some(1.0),
 };
 
+// Physical bounds of the noise settings: a σ (or a density, or a random
+// walk) beyond the largest value its quantity takes in a log (the log
+// format's bounds of the same columns, docs/log-format.md) describes no
+// sensor; it is a unit slip or a corrupt value, and squared into the
+// covariance it overflows (1e308² is infinite).
+
+/// Largest noise of a range or a range difference, m (m/√s for a walk):
+/// the longest range the log format accepts.
+pub const MAX_NOISE_RANGE: f64 = 1.0e3;
+/// Largest noise of a height (rangefinder, barometer, terrain), m (m/√s,
+/// m/√m for a walk): the bound of the barometer's altitude column, the
+/// larger of the two altimeters'.
+pub const MAX_NOISE_HEIGHT: f64 = 1.0e5;
+/// Largest noise of optical flow, 1/s: the flow columns' bound.
+pub const MAX_NOISE_FLOW: f64 = 1.0e4;
+/// Largest noise of a ratio or a component of a unit vector (magnetometer,
+/// flow scale): the quaternion columns' bound.
+pub const MAX_NOISE_RATIO: f64 = 1.0e3;
+/// Largest noise of an angle or an angular rate, rad, rad/s (per √Hz, √s):
+/// the gyro columns' bound.
+pub const MAX_NOISE_ANGLE: f64 = 1.0e3;
+/// Largest noise of an acceleration, m/s² (per √Hz, √s): the
+/// accelerometer columns' bound.
+pub const MAX_NOISE_ACCEL: f64 = 1.0e4;
+/// Largest noise of a velocity, m/s (per √s): the velocity columns' bound.
+pub const MAX_NOISE_VELOCITY: f64 = 1.0e4;
+/// Longest correlation time, s: the log format's longest time.
+pub const MAX_NOISE_TIME: f64 = 1.0e10;
+
+/// A σ in `(0, max]`.
+const fn sigma(max: f64) -> Bounds {
+    Bounds {
+        min: Some(0.0),
+        min_exclusive: true,
+        max: Some(max),
+    }
+}
+
+/// A σ in `[0, max]` (0 turns the error off).
+const fn sigma_or_zero(max: f64) -> Bounds {
+    Bounds {
+        min: Some(0.0),
+        min_exclusive: false,
+        max: Some(max),
+    }
+}
+
 /// Most antennas in one list.
 pub const MAX_ANTENNAS: usize = 256;
 /// Two antennas of one list closer than this, m, are the same antenna
@@ -857,42 +904,42 @@ pub static SCHEMA: &[Key] = &[
     ),
     number!(
         noise.uwb_range,
-        POSITIVE,
+        sigma(MAX_NOISE_RANGE),
         "m",
         "UWB range, 1σ of its white part"
     ),
     number!(
         noise.uwb_range_correlated,
-        NON_NEGATIVE,
+        sigma_or_zero(MAX_NOISE_RANGE),
         "m",
         "UWB range, 1σ of its time-correlated part per antenna pair (multipath, antenna pattern), held as Gauss–Markov consider states; two-way ranges only (time differences take `noise.tdoa_link_correlated`); at most 8 pairs; 0 = none"
     ),
     number!(
         noise.uwb_range_correlation_time,
-        POSITIVE,
+        sigma(MAX_NOISE_TIME),
         "s",
         "correlation time of `noise.uwb_range_correlated`"
     ),
-    number!(noise.flow, POSITIVE, "1/s", "optical flow"),
-    number!(noise.rangefinder, POSITIVE, "m", "rangefinder"),
-    number!(noise.baro, POSITIVE, "m", "barometer"),
+    number!(noise.flow, sigma(MAX_NOISE_FLOW), "1/s", "optical flow"),
+    number!(noise.rangefinder, sigma(MAX_NOISE_HEIGHT), "m", "rangefinder"),
+    number!(noise.baro, sigma(MAX_NOISE_HEIGHT), "m", "barometer"),
     number!(
         noise.mag,
-        POSITIVE,
+        sigma(MAX_NOISE_RATIO),
         "",
         "magnetometer, in components of the unit field vector"
     ),
     number!(
         noise.attitude_roll_pitch,
-        POSITIVE,
+        sigma(MAX_NOISE_ANGLE),
         "rad",
         "external attitude, roll and pitch"
     ),
-    number!(noise.attitude_yaw, POSITIVE, "rad", "external attitude, yaw"),
-    number!(noise.gyro, POSITIVE, "rad/s/√Hz", "gyro white noise"),
+    number!(noise.attitude_yaw, sigma(MAX_NOISE_ANGLE), "rad", "external attitude, yaw"),
+    number!(noise.gyro, sigma(MAX_NOISE_ANGLE), "rad/s/√Hz", "gyro white noise"),
     number!(
         noise.accel,
-        POSITIVE,
+        sigma(MAX_NOISE_ACCEL),
         "m/s²/√Hz",
         "accelerometer white noise"
     ),
@@ -902,91 +949,91 @@ pub static SCHEMA: &[Key] = &[
     ),
     number!(
         noise.gyro_bias_rw,
-        POSITIVE,
+        sigma(MAX_NOISE_ANGLE),
         "rad/s²/√Hz",
         "gyro bias random walk"
     ),
     number!(
         noise.accel_bias_rw,
-        POSITIVE,
+        sigma(MAX_NOISE_ACCEL),
         "m/s³/√Hz",
         "accelerometer bias random walk"
     ),
     number!(
         noise.target_accel,
-        POSITIVE,
+        sigma(MAX_NOISE_ACCEL),
         "m/s²/√Hz",
         "target acceleration, as process noise on the relative velocity"
     ),
     number!(
         noise.kinematic_accel,
-        POSITIVE,
+        sigma(MAX_NOISE_ACCEL),
         "m/s²/√Hz",
         "white acceleration of the kinematic model"
     ),
     number!(
         noise.kinematic_attitude,
-        POSITIVE,
+        sigma(MAX_NOISE_ANGLE),
         "rad/√s",
         "attitude random walk of the kinematic model"
     ),
     number!(
         noise.baro_offset_rw,
-        POSITIVE,
+        sigma(MAX_NOISE_HEIGHT),
         "m/√s",
         "barometer offset random walk"
     ),
     number!(
         noise.range_bias_rw,
-        POSITIVE,
+        sigma(MAX_NOISE_RANGE),
         "m/√s",
         "range bias random walk"
     ),
     number!(
         noise.yaw_offset_rw,
-        POSITIVE,
+        sigma(MAX_NOISE_ANGLE),
         "rad/√s",
         "yaw offset random walk"
     ),
     number!(
         noise.target_velocity_rw,
-        POSITIVE,
+        sigma(MAX_NOISE_VELOCITY),
         "m/s/√s",
         "target velocity random walk"
     ),
     number!(
         noise.terrain_roughness,
-        NON_NEGATIVE,
+        sigma_or_zero(MAX_NOISE_HEIGHT),
         "m/√m",
         "terrain height random walk per distance flown over the ground (with `filter.estimate_terrain`)"
     ),
     number!(
         noise.flow_scale_rw,
-        NON_NEGATIVE,
+        sigma_or_zero(MAX_NOISE_RATIO),
         "1/√s",
         "random walk of the learned flow scale factor (with `filter.estimate_flow_scale`)"
     ),
     number!(
         noise.tdoa,
-        POSITIVE,
+        sigma(MAX_NOISE_RANGE),
         "m",
         "UWB time difference, 1σ of its core widened for its correlation in time; the robust loss takes the tails"
     ),
     number!(
         noise.tdoa_link_correlated,
-        NON_NEGATIVE,
+        sigma_or_zero(MAX_NOISE_RANGE),
         "m",
         "UWB time differences, 1σ of each tag–anchor link's time-correlated error (multipath), held as Gauss–Markov consider states in the pair slots when the first UWB measurement is a time difference; a difference takes link b's minus link a's; needs at most 8 pairs and no learned TDoA offsets; 0 = none"
     ),
     number!(
         noise.tdoa_link_correlation_time,
-        POSITIVE,
+        sigma(MAX_NOISE_TIME),
         "s",
         "correlation time of `noise.tdoa_link_correlated`"
     ),
     number!(
         noise.tdoa_anchor_offset,
-        NON_NEGATIVE,
+        sigma_or_zero(MAX_NOISE_RANGE),
         "m",
         "UWB time differences, 1σ of each tag–anchor link's constant offset (the anchor's survey and antenna delay), held as consider states when the first UWB measurement is a time difference; a difference takes link b's minus link a's; needs at most 8 pairs and no learned TDoA offsets; 0 = none"
     ),
@@ -1446,6 +1493,12 @@ mod tests {
         let e = config.validate().unwrap_err();
         assert_eq!(e.to_string(), "noise.gyro: must be > 0, got -1");
         config.noise.gyro = 0.005;
+        config.noise.accel = 1e308;
+        assert_eq!(
+            config.validate().unwrap_err().to_string(),
+            "noise.accel: must be <= 10000, got 1e+308"
+        );
+        config.noise.accel = 0.05;
         config.filter.gate.uwb = 1.5;
         assert_eq!(
             config.validate().unwrap_err().to_string(),
