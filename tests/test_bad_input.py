@@ -77,6 +77,28 @@ def test_calibrate_refuses_a_window_with_nothing_to_fit(
     assert out.exists()
 
 
+def test_calibrate_refuses_a_log_given_twice(tmp_path: Path, capsys) -> None:
+    """Pooled with itself a log counts every measurement twice."""
+    log = _log(tmp_path / "log")
+    other = _log(tmp_path / "other")
+    link = tmp_path / "link"
+    link.symlink_to(log)
+    out = tmp_path / "rig.yaml"
+    refused(capsys, "calibrate", log, log, "--out", out, parts=(f"{log}: given twice",))
+    refused(
+        capsys,
+        "calibrate",
+        log,
+        other,
+        link,
+        "--out",
+        out,
+        parts=(f"{link}: given twice (as {log})",),
+    )
+    assert not out.exists()
+    assert cli.main(["calibrate", str(log), str(other), "--out", str(out)]) == 0
+
+
 # --------------------------------------------------------------------------
 # reproduce: counts and offsets checked before anything runs
 # --------------------------------------------------------------------------

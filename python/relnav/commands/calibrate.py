@@ -86,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
     from relnav.safeio import log_inputs, refuse_inputs
 
     window = check_window(args.window)
+    _refuse_repeats(args.log)
     for log in args.log:
         refuse_inputs(args.out, log_inputs(log, STREAM_COLUMNS))
     logs = [read_log(path) for path in args.log]
@@ -108,3 +109,22 @@ def run(args: argparse.Namespace) -> int:
     write_rig(args.out, rig, inputs)
     print(f"wrote {args.out}")
     return 0
+
+
+def _refuse_repeats(logs: list[Path]) -> None:
+    """Refuse a log given twice (under any spelling, through any link):
+    pooled with itself it counts every measurement twice, and the fit claims
+    an uncertainty smaller than its data support."""
+    from relnav.errors import RelnavError
+
+    seen: dict[Path, Path] = {}
+    for log in logs:
+        key = log.resolve()
+        if key in seen:
+            same = "" if str(seen[key]) == str(log) else f" (as {seen[key]})"
+            raise RelnavError(
+                f"given twice{same}: a log pooled with itself counts every measurement "
+                "twice; give each log once",
+                log,
+            )
+        seen[key] = log
