@@ -285,6 +285,72 @@ def test_a_crazyflie_anchor_beyond_the_bound_isrefused(tmp_path: Path) -> None:
         crazyflie.rig_from_anchors(path)
 
 
+@pytest.mark.parametrize(
+    ("edit", "key"),
+    [
+        (lambda m: m["logs"]["a"].update(windw=[60, 142]), "logs.a.windw"),
+        (lambda m: m["rig"].update(responders_t=[[0, 0, 1]]), "rig.responders_t"),
+        (lambda m: m.update(note="x"), "note"),
+    ],
+)
+def test_an_unknown_manifest_key_is_refused_naming_it_and_the_manifest(
+    tmp_path: Path, capsys, edit, key: str
+) -> None:
+    """A misspelt manifest key was ignored: the log ran without it."""
+    data = _icra_dataset(tmp_path / "data")
+    manifest = yaml.safe_load((data / "MANIFEST.yaml").read_text())
+    edit(manifest)
+    (data / "MANIFEST.yaml").write_text(yaml.safe_dump(manifest, default_flow_style=None))
+    with pytest.raises(RelnavError, match=re.escape(f"{key}: unknown key (known: ")):
+        icra2018.load_manifest(data / "MANIFEST.yaml")
+    refused(
+        capsys,
+        "reproduce",
+        "--no-scenarios",
+        "--no-figures",
+        "--data",
+        data,
+        "--out",
+        tmp_path / "out",
+        parts=(f"{data / 'MANIFEST.yaml'}:", f": {key}: unknown key"),
+    )
+
+
+@pytest.mark.parametrize(
+    ("where", "key"),
+    [("logs", "logs.log00.anchorset"), ("set", "rig.anchor_sets.s.anchor_w"), ("rig", "rig.tag")],
+)
+def test_an_unknown_crazyflie_manifest_key_is_refused(tmp_path: Path, where: str, key: str) -> None:
+    manifest: dict[str, Any] = {
+        "rig": {"anchor_sets": {"s": {"anchors_w": [[0.0, 0.0, 0.2], [3.0, 0.0, 1.0]]}}},
+        "logs": {"log00": {"file": "log00", "anchor_set": "s"}},
+    }
+    target = {
+        "logs": manifest["logs"]["log00"],
+        "set": manifest["rig"]["anchor_sets"]["s"],
+        "rig": manifest["rig"],
+    }[where]
+    target[key.rsplit(".", 1)[1]] = 1
+    path = tmp_path / "MANIFEST.yaml"
+    path.write_text(yaml.safe_dump(manifest))
+    with pytest.raises(RelnavError, match=re.escape(f"{path}:") + r"\d+: " + re.escape(key)):
+        crazyflie.rig_from_manifest(path, tmp_path / "log00")
+
+
+@pytest.mark.parametrize("dataset", ["icra2018", "util"])
+def test_the_shipped_manifests_hold_only_known_keys(dataset: str) -> None:
+    import os
+
+    path = Path(os.environ.get("RELNAV_DATA", Path(__file__).parents[2] / "shared" / "data"))
+    manifest = path / dataset / "MANIFEST.yaml"
+    if not manifest.is_file():
+        pytest.skip(f"no {manifest} (set RELNAV_DATA)")
+    if dataset == "icra2018":
+        assert icra2018.load_manifest(manifest).logs
+    else:
+        assert crazyflie.load_manifest(manifest)["logs"]
+
+
 # --------------------------------------------------------------------------
 # Setpoint files
 # --------------------------------------------------------------------------

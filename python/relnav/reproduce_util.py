@@ -68,7 +68,6 @@ def reproduce_util(
     from tqdm import tqdm
 
     from relnav import config as _config
-    from relnav.config import load_yaml
     from relnav.evaluate import evaluate
     from relnav.importers import crazyflie
     from relnav.integrity import run_filter, start_anywhere
@@ -78,7 +77,7 @@ def reproduce_util(
 
     data, out = Path(data), Path(out)
     manifest_path = data / "MANIFEST.yaml"
-    logs = load_yaml(manifest_path).data.get("logs") or {}
+    logs = crazyflie.load_manifest(manifest_path)["logs"]
     if not isinstance(logs, Mapping) or not logs:
         raise RelnavError("the manifest lists no logs", manifest_path)
     core = _core()

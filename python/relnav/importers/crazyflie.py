@@ -586,18 +586,27 @@ def _vector_list(value: Any, what: str, path: Path, width: int = 3) -> np.ndarra
     return array
 
 
+def load_manifest(manifest_path: Path) -> dict[str, Any]:
+    """A UTIL-style manifest (``rig.anchor_sets``, ``rig.tag_b``, ``logs``),
+    its keys checked (:data:`relnav.importers.manifest.UTIL_KEYS`)."""
+    from relnav.config import load_yaml
+    from relnav.importers.manifest import UTIL_KEYS, check_keys
+
+    manifest = load_yaml(manifest_path)
+    rig, logs = manifest.data.get("rig"), manifest.data.get("logs")
+    if not isinstance(rig, Mapping) or not isinstance(logs, Mapping):
+        raise RelnavError("not a Crazyflie dataset manifest (needs rig: and logs:)", manifest_path)
+    check_keys(manifest, UTIL_KEYS)
+    return manifest.data
+
+
 def rig_from_manifest(
     manifest_path: Path, log_path: Path
 ) -> tuple[np.ndarray, np.ndarray, Mapping[str, Any] | None]:
     """``(anchors_w, tag_b, entry)`` of the log named like ``log_path`` in a
     UTIL-style manifest (``rig.anchor_sets``, ``rig.tag_b``, ``logs``)."""
-    from relnav.config import load_yaml
-
-    manifest = load_yaml(manifest_path).data
-    rig = manifest.get("rig") if isinstance(manifest, Mapping) else None
-    logs = manifest.get("logs") if isinstance(manifest, Mapping) else None
-    if not isinstance(rig, Mapping) or not isinstance(logs, Mapping):
-        raise RelnavError("not a Crazyflie dataset manifest (needs rig: and logs:)", manifest_path)
+    manifest = load_manifest(manifest_path)
+    rig, logs = manifest["rig"], manifest["logs"]
     entry = None
     for name, candidate in logs.items():
         if isinstance(candidate, Mapping) and str(candidate.get("file", name)) == log_path.name:

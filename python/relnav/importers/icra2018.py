@@ -64,6 +64,7 @@ import numpy as np
 
 from relnav.config import beyond_bound, bound_problem, load_yaml, merge, parse_yaml
 from relnav.errors import RelnavError
+from relnav.importers.manifest import ICRA2018_KEYS, check_keys
 from relnav.logio import MAX_POSITION_M, MAX_RANGE_M, TRUTH_COLUMNS, write_estimate, write_log
 
 __all__ = [
@@ -212,16 +213,18 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
     """Read a dataset manifest in the format of ``shared/data/icra2018/MANIFEST.yaml``.
 
     Raises:
-        RelnavError: a missing file, invalid YAML, or a missing or malformed
-            key (named, with the file).
+        RelnavError: a missing file, invalid YAML, an unknown key, or a
+            missing or malformed key (named, with the file).
     """
     path = Path(path)
     if not path.is_file():
         raise RelnavError("manifest not found", path)
     # one-line errors with the line for bad text or YAML, as for rig files
-    data = load_yaml(path).data
+    manifest = load_yaml(path)
+    data = manifest.data
     if not isinstance(data.get("rig"), Mapping):
         raise RelnavError("expected a mapping with 'rig' and 'logs'", path)
+    check_keys(manifest, ICRA2018_KEYS)
     if not isinstance(data.get("logs") or {}, Mapping):
         raise RelnavError("logs: expected a mapping of log names to entries", path)
     rig = data["rig"]
