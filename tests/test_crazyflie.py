@@ -274,6 +274,45 @@ def test_a_log_ranging_to_an_anchor_the_rig_lacks_is_refused(tmp_path: Path, run
     assert len(read_log(out).streams["tdoa"]) == 100
 
 
+@pytest.mark.parametrize(
+    ("event", "field", "value", "stream", "problem"),
+    [
+        ("estAcceleration", "acc.x", 1e30, "imu", "'acc_x': 9.81e+30"),
+        ("estAcceleration", "acc.z", np.nan, "imu", "'acc_z': nan"),
+        ("estGyroscope", "gyro.y", 1e30, "imu", "'gyro_y'"),
+        ("estTDOA", "distanceDiff", 5e3, "tdoa", "difference 5000 m"),
+        ("estBarometer", "baro.asl", 1e30, "baro", "'altitude'"),
+        ("estPose", "locSrv.x", 1e30, "truth", "position (1e+30, 2, 0.5) m is beyond"),
+    ],
+)
+def test_a_bad_value_is_refused_naming_the_event_log_and_its_record(
+    tmp_path: Path, run_relnav, event: str, field: str, value: float, stream: str, problem: str
+) -> None:
+    """The log format's row checks refuse the value; the line names the
+    SD-card log and the record, not the log folder being written."""
+    offset = {}
+
+    def corrupt(events, offsets) -> None:
+        # a pose that moves, so that the samples kept (where it changed) are many
+        events["estPose"]["locSrv.x"] += 1e-3 * np.arange(len(events["estPose"]))
+        events[event][field][10] = value
+        offset["at"] = int(offsets[event][10])
+
+    source = _write(tmp_path, _changed(tmp_path, corrupt))
+    out = tmp_path / "imported"
+    result = run_relnav(
+        "import", "crazyflie", source, "--out", out, "--anchors", _anchors_file(tmp_path)
+    )
+    _one_line_refusal(
+        result,
+        f"relnav: {source}: record at byte {offset['at']} ({event})",
+        problem,
+    )
+    assert f"{out}/" not in result.stderr
+    assert event == "estPose" or f"as {stream}.csv: " in result.stderr
+    assert not out.exists()
+
+
 def test_a_zero_pose_quaternion_is_one_line_naming_its_record(tmp_path: Path, run_relnav) -> None:
     offset = {}
 

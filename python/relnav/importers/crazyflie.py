@@ -64,8 +64,10 @@ record, unknown event id, a corrupt timestamp: beyond
 ``relnav.logio.MAX_TIME_S`` or out of file order by more than
 ``MAX_CLOCK_STEP_BACK_S``, a zero pose quaternion) is a
 :class:`~relnav.errors.RelnavError` naming the file and the byte offset. So
-is a log that ranges to an anchor id the anchors (manifest or anchors file)
-do not place: its rows are not dropped.
+is a value the log format refuses (beyond its physical bound, not finite):
+the error names the record of the event log it came from, not the row of
+the log being written. So is a log that ranges to an anchor id the anchors
+(manifest or anchors file) do not place: its rows are not dropped.
 """
 
 from __future__ import annotations
@@ -413,7 +415,34 @@ def convert(
             not place (named as ``anchors_key`` of ``anchors_path``, default
             the log), or a pose quaternion is zero (naming its record).
     """
+    rig, streams, truth, _ = _convert(log, anchors_w, tag_b, anchors_key, anchors_path)
+    return rig, streams, truth
+
+
+@dataclass
+class _Converted:
+    """What :func:`_convert` knows besides the log it makes."""
+
+    sources: dict[str, list[tuple[str, str, np.ndarray]]] = field(default_factory=dict)
+    """Stream (or ``truth``) -> ``(column prefix, event, record offset per
+    row)``: the records each row was made from, the first whose prefix
+    starts the column's name."""
+
+
+def _convert(
+    log: CrazyflieLog,
+    anchors_w: np.ndarray,
+    tag_b: np.ndarray,
+    anchors_key: str = "anchors_w",
+    anchors_path: str | os.PathLike[str] | None = None,
+) -> tuple[dict[str, Any], dict[str, np.ndarray], np.ndarray | None, _Converted]:
     ev = log.events
+    known = _Converted()
+
+    def offsets(name: str) -> np.ndarray:
+        starts = log.offsets.get(name)
+        return np.full(len(ev[name]), -1, np.int64) if starts is None else starts
+
     _check_anchor_ids(log, len(anchors_w), anchors_key, anchors_path)
     streams: dict[str, np.ndarray] = {}
     gyro_t = gyro = None
@@ -433,25 +462,46 @@ def convert(
         imu[:, 5] = acc["acc.y"][keep] * GRAVITY
         imu[:, 6] = acc["acc.z"][keep] * GRAVITY
         streams["imu"] = imu
+        # a gyro column is interpolated between two gyro records: the later one
+        nearest = np.clip(np.searchsorted(gyro_t, t), 0, gyro_t.size - 1)
+        known.sources["imu"] = [
+            ("gyro", "estGyroscope", offsets("estGyroscope")[gkeep][nearest]),
+            ("", "estAcceleration", offsets("estAcceleration")[keep]),
+        ]
     n_anchors = len(anchors_w)
     if log.has("estTDOA"):
         d = ev["estTDOA"]
         ok = (d["idA"] < n_anchors) & (d["idB"] < n_anchors) & (d["idA"] != d["idB"])
         ok &= np.isfinite(d["distanceDiff"])
         tdoa = np.stack(
-            [d["time"], np.zeros(len(d)), d["idA"], d["idB"], d["distanceDiff"]], axis=1
+            [
+                d["time"],
+                np.zeros(len(d)),
+                d["idA"],
+                d["idB"],
+                d["distanceDiff"],
+                offsets("estTDOA"),
+            ],
+            axis=1,
         )[ok]
-        streams["tdoa"] = _unique_pairs_in_time(tdoa, (2, 3))
+        tdoa = _unique_pairs_in_time(tdoa, (2, 3))
+        streams["tdoa"] = tdoa[:, :-1]
+        known.sources["tdoa"] = [("", "estTDOA", tdoa[:, -1].astype(np.int64))]
     if log.has("estDistance"):
         d = ev["estDistance"]
         ok = (d["id"] < n_anchors) & np.isfinite(d["distance"]) & (d["distance"] > 0)
-        uwb = np.stack([d["time"], np.zeros(len(d)), d["id"], d["distance"]], axis=1)[ok]
-        streams["uwb"] = _unique_pairs_in_time(uwb, (2,))
+        uwb = np.stack(
+            [d["time"], np.zeros(len(d)), d["id"], d["distance"], offsets("estDistance")], axis=1
+        )[ok]
+        uwb = _unique_pairs_in_time(uwb, (2,))
+        streams["uwb"] = uwb[:, :-1]
+        known.sources["uwb"] = [("", "estDistance", uwb[:, -1].astype(np.int64))]
     if log.has("estTOF"):
         d = ev["estTOF"]
         r = d["range.zrange"] * 1e-3
         keep = _increasing(d["time"]) & (r > 0) & (r < TOF_MAX_RANGE_M)
         streams["rangefinder"] = np.stack([d["time"], r], axis=1)[keep]
+        known.sources["rangefinder"] = [("", "estTOF", offsets("estTOF")[keep])]
     if log.has("estBarometer"):
         d = ev["estBarometer"]
         alt = d["baro.asl"]
@@ -459,6 +509,7 @@ def convert(
         changed[1:] = alt[1:] != alt[:-1]
         keep = changed & _increasing(d["time"]) & np.isfinite(alt)
         streams["baro"] = np.stack([d["time"], alt], axis=1)[keep]
+        known.sources["baro"] = [("", "estBarometer", offsets("estBarometer")[keep])]
     if log.has("estFlow") and gyro_t is not None and len(ev["estFlow"]) > 1:
         d = ev["estFlow"]
         t = d["time"]
@@ -474,7 +525,9 @@ def convert(
             fx = scale * dpixel_x / dt + wy
             fy = scale * dpixel_y / dt - wx
         flow = np.stack([t1, fx, fy, np.full(t1.size, 255.0)], axis=1)[ok]
-        streams["flow"] = flow[np.isfinite(flow).all(axis=1)]
+        finite = np.isfinite(flow).all(axis=1)
+        streams["flow"] = flow[finite]
+        known.sources["flow"] = [("", "estFlow", offsets("estFlow")[1:][ok][finite])]
     truth = None
     if log.has("estPose"):
         d = ev["estPose"]
@@ -498,15 +551,30 @@ def convert(
                 f"{where}(estPose): quaternion (qw, qx, qy, qz) is {problem}", log.path
             )
         q /= norm
+        # checked before the velocity is derived from it: the derivative
+        # spreads one corrupt position over its neighbours' rows
+        from relnav.logio import MAX_POSITION_M
+
+        beyond = np.flatnonzero(~(np.abs(p) <= MAX_POSITION_M).all(axis=1))
+        if beyond.size:
+            row = int(beyond[0])
+            at = int(offsets("estPose")[kept][row])
+            raise RelnavError(
+                f"record at byte {at} (estPose): position "
+                f"({', '.join(f'{c:g}' for c in p[row])}) m is beyond the physical bound "
+                f"of +-{MAX_POSITION_M:g} m (a corrupt value)",
+                log.path,
+            )
         v = _savgol_derivative(d["time"], p, TRUTH_VELOCITY_HALF_WINDOW_S)
         truth = np.concatenate([d["time"][:, None], p, v, q], axis=1)
+        known.sources["truth"] = [("", "estPose", offsets("estPose")[kept])]
     rig = {
         "requesters_b": [[float(c) for c in tag_b]],
         "responders_t": [[float(c) for c in a] for a in anchors_w],
         "target_height": 0.0,
         **platform_config(),
     }
-    return rig, streams, truth
+    return rig, streams, truth, known
 
 
 def _check_anchor_ids(
@@ -652,6 +720,10 @@ def import_log(
 
     Returns:
         ``(folder, streams, truth, manifest entry or None)``.
+
+    Raises:
+        RelnavError: a malformed log, or a value the log format refuses,
+            named by the record of ``source`` it came from.
     """
     from relnav.logio import write_log
 
@@ -666,8 +738,38 @@ def import_log(
         (anchors_w, tag_b), entry = rig_from_anchors(Path(anchors)), None
         key, rig_file = "anchors_w", anchors
     log = decode(source)
-    rig, streams, truth = convert(log, anchors_w, tag_b, anchors_key=key, anchors_path=rig_file)
+    rig, streams, truth, known = _convert(log, anchors_w, tag_b, key, rig_file)
     if "tdoa" not in streams and "uwb" not in streams:
         raise RelnavError("the event log holds no UWB data (estTDOA or estDistance)", source)
-    folder = write_log(out, rig, streams, truth)
+    try:
+        folder = write_log(out, rig, streams, truth)
+    except RelnavError as exc:
+        moved = _at_record(exc, Path(out), known, source)
+        if moved is None:
+            raise
+        raise moved from None
     return folder, streams, truth, entry
+
+
+def _at_record(exc: RelnavError, out: Path, known: _Converted, source: Path) -> RelnavError | None:
+    """``exc``, about a row of a stream file in ``out``, moved to the record
+    of ``source`` that the row was made from: the user's file is the event
+    log, not the log being written. None for an error about anything else
+    (the output folder itself)."""
+    if exc.path is None or exc.line is None or Path(exc.path).parent != out:
+        return None
+    stream = Path(exc.path).stem
+    sources = known.sources.get(stream)
+    if not sources:
+        return RelnavError(f"as {stream}.csv: {exc.problem}", source)
+    row = exc.line - 2
+    column = exc.problem.split("'")[1] if exc.problem.startswith("column '") else ""
+    _, event, starts = next(
+        ((prefix, event, starts) for prefix, event, starts in sources if column.startswith(prefix)),
+        sources[-1],
+    )
+    if not 0 <= row < len(starts) or starts[row] < 0:
+        return RelnavError(f"{event} record: {exc.problem}", source)
+    return RelnavError(
+        f"record at byte {int(starts[row])} ({event}), as {stream}.csv: {exc.problem}", source
+    )
