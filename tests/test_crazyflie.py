@@ -313,6 +313,29 @@ def test_a_bad_value_is_refused_naming_the_event_log_and_its_record(
     assert not out.exists()
 
 
+def test_a_tdoa_record_that_is_not_a_number_is_left_out_with_a_warning(
+    tmp_path: Path, run_relnav
+) -> None:
+    offset = {}
+
+    def nan(events, offsets) -> None:
+        events["estTDOA"]["distanceDiff"][[5, 6, 40]] = np.nan
+        offset["at"] = int(offsets["estTDOA"][5])
+
+    source = _write(tmp_path, _changed(tmp_path, nan))
+    out = tmp_path / "log"
+    result = run_relnav(
+        "import", "crazyflie", source, "--out", out, "--anchors", _anchors_file(tmp_path)
+    )
+    assert result.returncode == 0, result.stderr
+    warning = (
+        f"relnav: warning: {source}: 3 of 100 estTDOA records have a distanceDiff that is not "
+        f"a number (first at byte {offset['at']}): left out"
+    )
+    assert result.stderr.splitlines() == [warning]
+    assert len(read_log(out).streams["tdoa"]) == 97
+
+
 def test_a_zero_pose_quaternion_is_one_line_naming_its_record(tmp_path: Path, run_relnav) -> None:
     offset = {}
 

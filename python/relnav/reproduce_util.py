@@ -73,6 +73,7 @@ def reproduce_util(
     from relnav.integrity import run_filter, start_anywhere
     from relnav.logio import read_log, write_estimate
     from relnav.native import core as _core
+    from relnav.report import warn
     from relnav.safeio import write_text
 
     data, out = Path(data), Path(out)
@@ -88,7 +89,9 @@ def reproduce_util(
     for name, entry in logs.items():
         bar.set_postfix_str(name)
         source = data / str(entry.get("file", name))
-        folder, _, _, _ = crazyflie.import_log(source, out / "logs" / name, manifest=manifest_path)
+        folder, _, _, _ = crazyflie.import_log(
+            source, out / "logs" / name, manifest=manifest_path, warn=warn
+        )
         log = read_log(folder)
         config = _config.engine_config(folder / "rig.yaml", settings_path, has_imu=True)
         config_json = _config.to_json(config)

@@ -96,9 +96,10 @@ def _import_rosbag(args: argparse.Namespace) -> int:
 
 def _import_crazyflie(args: argparse.Namespace) -> int:
     from relnav.importers import crazyflie
+    from relnav.report import warn
 
     folder, streams, truth, entry = crazyflie.import_log(
-        args.source, args.out, manifest=args.manifest, anchors=args.anchors
+        args.source, args.out, manifest=args.manifest, anchors=args.anchors, warn=warn
     )
     rows = ", ".join(f"{name} {len(values)}" for name, values in streams.items())
     where = f"manifest entry {entry['name']}" if entry is not None else "anchors file"

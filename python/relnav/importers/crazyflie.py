@@ -67,7 +67,9 @@ record, unknown event id, a corrupt timestamp: beyond
 is a value the log format refuses (beyond its physical bound, not finite):
 the error names the record of the event log it came from, not the row of
 the log being written. So is a log that ranges to an anchor id the anchors
-(manifest or anchors file) do not place: its rows are not dropped.
+(manifest or anchors file) do not place: its rows are not dropped. A UWB
+record whose value is not a number (NaN) is left out with a warning that
+counts them.
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ from __future__ import annotations
 import os
 import struct
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -427,6 +429,8 @@ class _Converted:
     """Stream (or ``truth``) -> ``(column prefix, event, record offset per
     row)``: the records each row was made from, the first whose prefix
     starts the column's name."""
+    dropped: list[str] = field(default_factory=list)
+    """One line per kind of record left out that a user should hear of."""
 
 
 def _convert(
@@ -469,10 +473,15 @@ def _convert(
             ("", "estAcceleration", offsets("estAcceleration")[keep]),
         ]
     n_anchors = len(anchors_w)
+    # A UWB record whose value is NaN is dropped with a warning, not
+    # refused: the CRC says the file is as the firmware wrote it, so the NaN
+    # is a measurement the firmware could not make, one of thousands; the
+    # filter loses nothing else by its absence, while a refusal would leave
+    # the whole flight unimportable.
     if log.has("estTDOA"):
         d = ev["estTDOA"]
         ok = (d["idA"] < n_anchors) & (d["idB"] < n_anchors) & (d["idA"] != d["idB"])
-        ok &= np.isfinite(d["distanceDiff"])
+        ok &= _finite(d, "estTDOA", "distanceDiff", offsets("estTDOA"), known)
         tdoa = np.stack(
             [
                 d["time"],
@@ -489,7 +498,8 @@ def _convert(
         known.sources["tdoa"] = [("", "estTDOA", tdoa[:, -1].astype(np.int64))]
     if log.has("estDistance"):
         d = ev["estDistance"]
-        ok = (d["id"] < n_anchors) & np.isfinite(d["distance"]) & (d["distance"] > 0)
+        finite = _finite(d, "estDistance", "distance", offsets("estDistance"), known)
+        ok = (d["id"] < n_anchors) & finite & (d["distance"] > 0)
         uwb = np.stack(
             [d["time"], np.zeros(len(d)), d["id"], d["distance"], offsets("estDistance")], axis=1
         )[ok]
@@ -575,6 +585,21 @@ def _convert(
         **platform_config(),
     }
     return rig, streams, truth, known
+
+
+def _finite(
+    records: np.ndarray, event: str, name: str, starts: np.ndarray, known: _Converted
+) -> np.ndarray:
+    """Mask of the records whose ``name`` is finite; the rest are counted
+    into ``known.dropped``."""
+    finite = np.isfinite(records[name])
+    if not finite.all():
+        first = int(starts[np.flatnonzero(~finite)[0]])
+        known.dropped.append(
+            f"{int((~finite).sum())} of {len(records)} {event} records have a {name} that is "
+            f"not a number (first at byte {first}): left out"
+        )
+    return finite
 
 
 def _check_anchor_ids(
@@ -715,8 +740,10 @@ def import_log(
     out: str | os.PathLike[str],
     manifest: str | os.PathLike[str] | None = None,
     anchors: str | os.PathLike[str] | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> tuple[Path, dict[str, np.ndarray], np.ndarray | None, Mapping[str, Any] | None]:
-    """Decode ``source`` and write the relnav log ``out``.
+    """Decode ``source`` and write the relnav log ``out``; ``warn`` is told,
+    one line each, of the records left out that a user should hear of.
 
     Returns:
         ``(folder, streams, truth, manifest entry or None)``.
@@ -748,6 +775,9 @@ def import_log(
         if moved is None:
             raise
         raise moved from None
+    for line in known.dropped:
+        if warn is not None:
+            warn(f"{source}: {line}")
     return folder, streams, truth, entry
 
 
