@@ -286,22 +286,22 @@ def test_a_crazyflie_anchor_beyond_the_bound_isrefused(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("edit", "key"),
+    ("edit", "key", "near"),
     [
-        (lambda m: m["logs"]["a"].update(windw=[60, 142]), "logs.a.windw"),
-        (lambda m: m["rig"].update(responders_t=[[0, 0, 1]]), "rig.responders_t"),
-        (lambda m: m.update(note="x"), "note"),
+        (lambda m: m["logs"]["a"].update(windw=[60, 142]), "logs.a.windw", "window"),
+        (lambda m: m["rig"].update(responders_t=[[0, 0, 1]]), "rig.responders_t", "responder_sets"),
     ],
 )
-def test_an_unknown_manifest_key_is_refused_naming_it_and_the_manifest(
-    tmp_path: Path, capsys, edit, key: str
+def test_a_misspelt_manifest_key_is_refused_naming_it_and_the_manifest(
+    tmp_path: Path, capsys, edit, key: str, near: str
 ) -> None:
     """A misspelt manifest key was ignored: the log ran without it."""
     data = _icra_dataset(tmp_path / "data")
     manifest = yaml.safe_load((data / "MANIFEST.yaml").read_text())
     edit(manifest)
     (data / "MANIFEST.yaml").write_text(yaml.safe_dump(manifest, default_flow_style=None))
-    with pytest.raises(RelnavError, match=re.escape(f"{key}: unknown key (known: ")):
+    problem = f"{key}: unknown key (did you mean '{near}'?)"
+    with pytest.raises(RelnavError, match=re.escape(problem)):
         icra2018.load_manifest(data / "MANIFEST.yaml")
     refused(
         capsys,
@@ -312,15 +312,32 @@ def test_an_unknown_manifest_key_is_refused_naming_it_and_the_manifest(
         data,
         "--out",
         tmp_path / "out",
-        parts=(f"{data / 'MANIFEST.yaml'}:", f": {key}: unknown key"),
+        parts=(f"{data / 'MANIFEST.yaml'}:", f": {problem}"),
     )
+
+
+def test_an_unknown_manifest_key_unlike_any_known_is_description_with_a_warning(
+    tmp_path: Path, capsys
+) -> None:
+    """A dataset's manifest may say more than the layout reads; refusing it
+    would refuse the dataset."""
+    data = _icra_dataset(tmp_path / "data")
+    manifest = yaml.safe_load((data / "MANIFEST.yaml").read_text())
+    manifest["recorded_by"] = "someone"
+    manifest["logs"]["a"]["weather"] = "calm"
+    (data / "MANIFEST.yaml").write_text(yaml.safe_dump(manifest, default_flow_style=None))
+    assert icra2018.load_manifest(data / "MANIFEST.yaml").logs
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert "taken as description: " in err
+    assert "recorded_by" in err and "logs.a.weather" in err
 
 
 @pytest.mark.parametrize(
     ("where", "key"),
     [("logs", "logs.log00.anchorset"), ("set", "rig.anchor_sets.s.anchor_w"), ("rig", "rig.tag")],
 )
-def test_an_unknown_crazyflie_manifest_key_is_refused(tmp_path: Path, where: str, key: str) -> None:
+def test_a_misspelt_crazyflie_manifest_key_is_refused(tmp_path: Path, where: str, key: str) -> None:
     manifest: dict[str, Any] = {
         "rig": {"anchor_sets": {"s": {"anchors_w": [[0.0, 0.0, 0.2], [3.0, 0.0, 1.0]]}}},
         "logs": {"log00": {"file": "log00", "anchor_set": "s"}},
@@ -333,7 +350,7 @@ def test_an_unknown_crazyflie_manifest_key_is_refused(tmp_path: Path, where: str
     target[key.rsplit(".", 1)[1]] = 1
     path = tmp_path / "MANIFEST.yaml"
     path.write_text(yaml.safe_dump(manifest))
-    with pytest.raises(RelnavError, match=re.escape(f"{path}:") + r"\d+: " + re.escape(key)):
+    with pytest.raises(RelnavError, match=re.escape(f"{path}:") + r"\d+: " + re.escape(f"{key}: unknown key (did you mean '")):
         crazyflie.rig_from_manifest(path, tmp_path / "log00")
 
 

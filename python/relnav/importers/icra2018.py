@@ -213,7 +213,7 @@ def load_manifest(path: str | os.PathLike[str]) -> Manifest:
     """Read a dataset manifest in the format of ``shared/data/icra2018/MANIFEST.yaml``.
 
     Raises:
-        RelnavError: a missing file, invalid YAML, an unknown key, or a
+        RelnavError: a missing file, invalid YAML, a misspelt key, or a
             missing or malformed key (named, with the file).
     """
     path = Path(path)

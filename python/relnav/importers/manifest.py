@@ -1,15 +1,18 @@
 """The keys a dataset manifest (``MANIFEST.yaml``) may hold, per layout.
 
-A manifest's keys are read by name, so a misspelt one (``windw:``,
-``anchor_sets`` under the wrong parent) would be ignored and the log run
-without it: an unknown key is refused, naming it and the file. Keys that
-only describe a log (``kind``, ``notes``, the published figures) are known
-too, so the shipped manifests load as they are.
+A manifest's keys are read by name, so a misspelt one (``windw:`` for
+``window:``) would be ignored and the log run without it. An unknown key
+that reads like a known one (a close spelling, by :mod:`difflib`) is
+refused, naming it, the key it resembles and the file. Any other unknown key
+is taken for a description of the log (a dataset's own notes, figures it
+publishes) and named in one warning: refusing it would refuse datasets whose
+manifests say more than these layouts know.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import difflib
+from collections.abc import Callable, Mapping
 from typing import Any, Union
 
 from relnav.config import YamlFile
@@ -73,9 +76,18 @@ UTIL_KEYS: Layout = {
 """The UTIL layout (Crazyflie logs: ``relnav.importers.crazyflie``)."""
 
 
-def _unknown(data: Any, layout: Layout, at: tuple[str, ...]) -> tuple[tuple[str, ...], str] | None:
+SPELLING_CUTOFF = 0.75
+"""Similarity (:class:`difflib.SequenceMatcher` ratio) from which an unknown
+key is a misspelling of a known one: ``windw``/``window`` 0.91,
+``anchorset``/``anchor_set`` 0.95, ``tag``/``tag_b`` 0.75."""
+
+
+def _unknown(data: Any, layout: Layout, at: tuple[str, ...]) -> list[tuple[tuple[str, ...], str]]:
+    """Every key of ``data`` that ``layout`` does not know, each with the
+    known key it reads like ("" for none)."""
     if not isinstance(data, Mapping):
-        return None  # the reader's own checks say what a value should be
+        return []  # the reader's own checks say what a value should be
+    found = []
     for key, value in data.items():
         here = (*at, key)
         if key in layout:
@@ -83,22 +95,36 @@ def _unknown(data: Any, layout: Layout, at: tuple[str, ...]) -> tuple[tuple[str,
         elif "*" in layout:
             inner = layout["*"]
         else:
-            known = ", ".join(sorted(k for k in layout if k != "*"))
-            return here, f"{'.'.join(map(str, here))}: unknown key (known: {known})"
+            known = [k for k in layout if k != "*"]
+            near = difflib.get_close_matches(str(key), known, n=1, cutoff=SPELLING_CUTOFF)
+            found.append((here, near[0] if near else ""))
+            continue
         if inner is not None:
-            found = _unknown(value, inner, here)
-            if found:
-                return found
-    return None
+            found += _unknown(value, inner, here)
+    return found
 
 
-def check_keys(manifest: YamlFile, layout: Layout) -> None:
-    """Refuse the first key of ``manifest`` that ``layout`` does not know.
+def check_keys(
+    manifest: YamlFile, layout: Layout, warn: Callable[[str], None] | None = None
+) -> None:
+    """Refuse the first key of ``manifest`` that ``layout`` does not know but
+    that reads like one it does; tell ``warn`` (default
+    :func:`relnav.report.warn`), in one line, of the other unknown keys.
 
     Raises:
-        RelnavError: ``PATH:LINE: logs.NAME.KEY: unknown key (known: ...)``.
+        RelnavError: ``PATH:LINE: logs.NAME.KEY: unknown key (did you mean
+            'KEY'?)``.
     """
     found = _unknown(manifest.data, layout, ())
+    for at, near in found:
+        if near:
+            raise RelnavError(
+                f"{'.'.join(map(str, at))}: unknown key (did you mean '{near}'?)",
+                manifest.path,
+                manifest.lines.get(at),
+            )
     if found:
-        at, problem = found
-        raise RelnavError(problem, manifest.path, manifest.lines.get(at))
+        if warn is None:
+            from relnav.report import warn
+        names = ", ".join(".".join(map(str, at)) for at, _ in found)
+        warn(f"{manifest.path}: keys this layout does not read, taken as description: {names}")
