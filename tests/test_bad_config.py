@@ -285,6 +285,89 @@ def test_a_crazyflie_anchor_beyond_the_bound_isrefused(tmp_path: Path) -> None:
         crazyflie.rig_from_anchors(path)
 
 
+@pytest.mark.parametrize(
+    ("edit", "key", "near"),
+    [
+        (lambda m: m["logs"]["a"].update(windw=[60, 142]), "logs.a.windw", "window"),
+        (lambda m: m["rig"].update(responders_t=[[0, 0, 1]]), "rig.responders_t", "responder_sets"),
+    ],
+)
+def test_a_misspelt_manifest_key_is_refused_naming_it_and_the_manifest(
+    tmp_path: Path, capsys, edit, key: str, near: str
+) -> None:
+    """A misspelt manifest key was ignored: the log ran without it."""
+    data = _icra_dataset(tmp_path / "data")
+    manifest = yaml.safe_load((data / "MANIFEST.yaml").read_text())
+    edit(manifest)
+    (data / "MANIFEST.yaml").write_text(yaml.safe_dump(manifest, default_flow_style=None))
+    problem = f"{key}: unknown key (did you mean '{near}'?)"
+    with pytest.raises(RelnavError, match=re.escape(problem)):
+        icra2018.load_manifest(data / "MANIFEST.yaml")
+    refused(
+        capsys,
+        "reproduce",
+        "--no-scenarios",
+        "--no-figures",
+        "--data",
+        data,
+        "--out",
+        tmp_path / "out",
+        parts=(f"{data / 'MANIFEST.yaml'}:", f": {problem}"),
+    )
+
+
+def test_an_unknown_manifest_key_unlike_any_known_is_description_with_a_warning(
+    tmp_path: Path, capsys
+) -> None:
+    """A dataset's manifest may say more than the layout reads; refusing it
+    would refuse the dataset."""
+    data = _icra_dataset(tmp_path / "data")
+    manifest = yaml.safe_load((data / "MANIFEST.yaml").read_text())
+    manifest["recorded_by"] = "someone"
+    manifest["logs"]["a"]["weather"] = "calm"
+    (data / "MANIFEST.yaml").write_text(yaml.safe_dump(manifest, default_flow_style=None))
+    assert icra2018.load_manifest(data / "MANIFEST.yaml").logs
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert "taken as description: " in err
+    assert "recorded_by" in err and "logs.a.weather" in err
+
+
+@pytest.mark.parametrize(
+    ("where", "key"),
+    [("logs", "logs.log00.anchorset"), ("set", "rig.anchor_sets.s.anchor_w"), ("rig", "rig.tag")],
+)
+def test_a_misspelt_crazyflie_manifest_key_is_refused(tmp_path: Path, where: str, key: str) -> None:
+    manifest: dict[str, Any] = {
+        "rig": {"anchor_sets": {"s": {"anchors_w": [[0.0, 0.0, 0.2], [3.0, 0.0, 1.0]]}}},
+        "logs": {"log00": {"file": "log00", "anchor_set": "s"}},
+    }
+    target = {
+        "logs": manifest["logs"]["log00"],
+        "set": manifest["rig"]["anchor_sets"]["s"],
+        "rig": manifest["rig"],
+    }[where]
+    target[key.rsplit(".", 1)[1]] = 1
+    path = tmp_path / "MANIFEST.yaml"
+    path.write_text(yaml.safe_dump(manifest))
+    with pytest.raises(RelnavError, match=re.escape(f"{path}:") + r"\d+: " + re.escape(f"{key}: unknown key (did you mean '")):
+        crazyflie.rig_from_manifest(path, tmp_path / "log00")
+
+
+@pytest.mark.parametrize("dataset", ["icra2018", "util"])
+def test_the_shipped_manifests_hold_only_known_keys(dataset: str) -> None:
+    import os
+
+    path = Path(os.environ.get("RELNAV_DATA", Path(__file__).parents[2] / "shared" / "data"))
+    manifest = path / dataset / "MANIFEST.yaml"
+    if not manifest.is_file():
+        pytest.skip(f"no {manifest} (set RELNAV_DATA)")
+    if dataset == "icra2018":
+        assert icra2018.load_manifest(manifest).logs
+    else:
+        assert crazyflie.load_manifest(manifest)["logs"]
+
+
 # --------------------------------------------------------------------------
 # Setpoint files
 # --------------------------------------------------------------------------
@@ -315,3 +398,37 @@ def test_a_setpoint_beyond_the_position_bound_is_refused_at_its_line(tmp_path: P
         load_setpoints(path)
     path.write_text("# x, y, z\n0, 0, 1\n\n1, 1, 1\n")
     np.testing.assert_allclose(load_setpoints(path), [[0, 0, 1], [1, 1, 1]])
+
+
+# --------------------------------------------------------------------------
+# A noise setting beyond any physical bound
+# --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "problem"),
+    [
+        ("accel", 1e308, "noise.accel: must be <= 10000, got 1e+308"),
+        ("uwb_range", 5e3, "noise.uwb_range: must be <= 1000, got 5000"),
+        ("gyro", 1e9, "noise.gyro: must be <= 1000, got 1e+09"),
+        ("tdoa_link_correlation_time", 1e12, "must be <= 1e+10, got 1e+12"),
+    ],
+)
+def test_a_noise_setting_beyond_its_physical_bound_is_refused_by_name(
+    tmp_path: Path, capsys, key: str, value: float, problem: str
+) -> None:
+    """A σ of 1e308 squares to infinity in the covariance: the run wrote
+    rows of nothing without a word."""
+    log = _log(tmp_path / "log")
+    override = tmp_path / "override.yaml"
+    override.write_text(f"noise: {{{key}: {value!r}}}\n")
+    parts = (f"{override}:1: ", problem)
+    refused(capsys, "run", log, "--config", override, "--out", tmp_path / "est.csv", parts=parts)
+    assert not (tmp_path / "est.csv").exists()
+
+
+def test_every_noise_setting_has_a_physical_bound() -> None:
+    from relnav.config import schema
+
+    noise = [key for key in schema() if key["section"] == "noise" and key["type"] == "number"]
+    assert noise and all(key["max"] is not None for key in noise)
