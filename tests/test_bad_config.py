@@ -350,7 +350,10 @@ def test_a_misspelt_crazyflie_manifest_key_is_refused(tmp_path: Path, where: str
     target[key.rsplit(".", 1)[1]] = 1
     path = tmp_path / "MANIFEST.yaml"
     path.write_text(yaml.safe_dump(manifest))
-    with pytest.raises(RelnavError, match=re.escape(f"{path}:") + r"\d+: " + re.escape(f"{key}: unknown key (did you mean '")):
+    with pytest.raises(
+        RelnavError,
+        match=re.escape(f"{path}:") + r"\d+: " + re.escape(f"{key}: unknown key (did you mean '"),
+    ):
         crazyflie.rig_from_manifest(path, tmp_path / "log00")
 
 

@@ -124,15 +124,24 @@ def test_cli_sweep_runs_and_reports(tmp_path, capsys):
                 "simulation: {rig: [[[0.3, 0.3, 0]], [[0.5, 0, 1.75], [-0.5, 0, 1.75]]]}\n"
                 "parameters: {flow: [true]}\n"
             ),
-            "simulation: rig: expected a mapping of keys, got a list of 2",
+            "simulation.rig: expected a mapping of keys, got a list of 2",
         ),
         (
             "simulation: {trajectory: [square, [1, 1]]}\nparameters: {flow: [true]}\n",
             "simulation: trajectory: expected a mapping of keys, got a list of 2",
         ),
+        # a key the parameters set would be overwritten in every run
         (
-            "simulation: {uwb_schedule: {steps: [[0.01, [[0, 0]]]]}}\nparameters: {flow: [true]}\n",
-            "simulation: uwb_schedule.steps[0]: expected a mapping of keys, got a list of 2",
+            "simulation: {uwb_schedule: {cycle: 0.2}}\nparameters: {flow: [true]}\n",
+            "simulation.uwb_schedule: set by the sweep's uwb_rate parameter",
+        ),
+        (
+            "simulation: {rig: {responders_t: [[0, 0, 1]]}}\nparameters: {flow: [true]}\n",
+            "simulation.rig.responders_t: set by the sweep's responder_baseline parameter",
+        ),
+        (
+            "simulation: {noise: {uwb_range: 0.2}}\nparameters: {flow: [true]}\n",
+            "simulation.noise.uwb_range: set by the sweep's uwb_range parameter",
         ),
         (
             "simulation: {noise: {uwb_range_correlated: -1}}\nparameters: {flow: [true]}\n",

@@ -16,7 +16,8 @@ Spec (every key but ``parameters`` optional)::
     bound: false           # also the posterior Cramér–Rao bound of each run
     settle: 5              # s at the start not scored
     simulation: {}         # relnav_sim::SimConfig keys for every run (but
-                           # duration), checked by a 1 s dry run
+                           # duration and the keys the parameters set),
+                           # checked by a 1 s dry run
     baseline: {}           # one_at_a_time: values of the parameters held
     parameters:
       antenna_square: [0.3, 0.55, 0.8]   # m, side of the MAV's antenna square
@@ -250,6 +251,17 @@ def _check_samples(key: str, rate: float, duration: float, fail: Any) -> None:
         )
 
 
+_SET_BY_PARAMETERS = (
+    ("rig", "requesters_b", "antenna_square"),
+    ("rig", "responders_t", "responder_baseline"),
+    ("uwb_schedule", None, "uwb_rate"),
+    ("noise", "uwb_range", "uwb_range"),
+    ("sensors", "flow", "flow"),
+)
+"""``(section, key or None for the whole section, parameter)``: the
+simulator keys :func:`simulation_of` sets from each point's parameters."""
+
+
 def _check_simulation(simulation: Any, duration: float, fail: Any) -> dict[str, Any]:
     """The ``simulation`` mapping, its shape checked here; its values are
     the simulator's to check (:func:`_dry_run`)."""
@@ -260,10 +272,21 @@ def _check_simulation(simulation: Any, duration: float, fail: Any) -> dict[str, 
         )
     if "duration" in simulation:
         raise fail("simulation.duration", "the flights' length is the spec's own duration key")
-    for section in ("noise", "rates"):
+    # the sections the sweep merges its own keys into, whose values the
+    # simulator would otherwise never see
+    for section in ("noise", "rates", "rig", "sensors", "uwb_schedule"):
         value = simulation.get(section)
+        if isinstance(value, list):
+            raise fail(
+                f"simulation.{section}", f"expected a mapping of keys, got a list of {len(value)}"
+            )
         if value is not None and not isinstance(value, Mapping):
             raise fail(f"simulation.{section}", f"expected a mapping, got {type(value).__name__}")
+    for section, key, parameter in _SET_BY_PARAMETERS:
+        value = simulation.get(section)
+        if value is not None and (key is None or key in value):
+            name = f"simulation.{section}" + (f".{key}" if key else "")
+            raise fail(name, f"set by the sweep's {parameter} parameter, so it would be lost")
     for name, rate in (simulation.get("rates") or {}).items():
         if isinstance(rate, (int, float)) and not isinstance(rate, bool):
             _check_samples(f"simulation.rates.{name}", float(rate), duration, fail)

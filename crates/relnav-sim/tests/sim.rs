@@ -780,6 +780,10 @@ fn config_deserializes_partially_rejects_unknown_keys_and_validates() {
         (r#"{"rig": [[[0.3, 0.3, 0]], [[0.5, 0, 1.75]]]}"#, "rig"),
         (r#"{"trajectory": ["square", [1, 1]]}"#, "trajectory"),
         (r#"{"noise": [0.1]}"#, "noise"),
+        (
+            r#"{"uwb_schedule": {"steps": [[0.01, [[0, 0]]]]}}"#,
+            "uwb_schedule.steps[0]",
+        ),
     ] {
         let deserializer = &mut serde_json::Deserializer::from_str(json);
         let error = serde_path_to_error::deserialize::<_, SimConfig>(deserializer).expect_err(json);
