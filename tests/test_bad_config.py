@@ -333,6 +333,32 @@ def test_an_unknown_manifest_key_unlike_any_known_is_description_with_a_warning(
     assert "recorded_by" in err and "logs.a.weather" in err
 
 
+@pytest.mark.parametrize("calibrate", [True, False])
+def test_reproduce_warns_of_config_keys_the_calibration_replaces(
+    tmp_path: Path, calibrate: bool
+) -> None:
+    """The leave-one-out calibration sets its keys over --config's, which
+    would otherwise be lost without a word."""
+    from relnav import reproduce
+
+    data = _icra_dataset(tmp_path / "data")
+    manifest = icra2018.load_manifest(data / "MANIFEST.yaml")
+    settings = tmp_path / "settings.yaml"
+    settings.write_text(
+        "noise: {uwb_range: 0.03, flow: 0.2}\ntarget_height: 0.1\nfilter: {lag: 0.1}\n"
+    )
+    said: list[str] = []
+    reproduce._check_settings(settings, manifest, calibrate, warn=said.append)
+    if calibrate:
+        expected = (
+            f"{settings}: target_height, noise.uwb_range replaced in each log by its "
+            "leave-one-out calibration where it fits them (--no-calibration keeps the file's)"
+        )
+        assert said == [expected]
+    else:
+        assert said == []
+
+
 @pytest.mark.parametrize(
     ("where", "key"),
     [("logs", "logs.log00.anchorset"), ("set", "rig.anchor_sets.s.anchor_w"), ("rig", "rig.tag")],

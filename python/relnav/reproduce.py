@@ -36,7 +36,7 @@ import dataclasses
 import functools
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -166,16 +166,51 @@ def log_config_json(
     return _config.to_json(config)
 
 
-def _check_settings(path: str | os.PathLike[str], manifest: icra2018.Manifest) -> None:
+CALIBRATED_KEYS = (
+    ("responders_t",),
+    ("range_offsets",),
+    ("target_height",),
+    ("noise", "uwb_range"),
+    ("noise", "uwb_range_correlated"),
+    ("noise", "uwb_range_correlation_time"),
+)
+"""The settings the leave-one-out calibration fits per log (where its
+other logs allow it) and sets over the configuration's."""
+
+
+def _check_settings(
+    path: str | os.PathLike[str],
+    manifest: icra2018.Manifest,
+    calibrate: bool = True,
+    warn: Callable[[str], None] | None = None,
+) -> None:
     """``--config`` checked where it was written: merged over each rig of the
     manifest its logs use (its requesters and a responder set, as the
     import merges it), so that a bad key is named at its line of the file
-    rather than in the ``rig.yaml`` imported from it."""
+    rather than in the ``rig.yaml`` imported from it. With ``calibrate``,
+    ``warn`` (default :func:`relnav.report.warn`) is told, in one line, of
+    the file's keys the calibration replaces."""
     loaded = _config.load_yaml(path)
     for name in dict.fromkeys(entry.responder_set for entry in manifest.logs.values()):
         rig = {"requesters_b": manifest.requesters_b, "responders_t": manifest.responder_sets[name]}
         merged = _config.merge(rig, loaded.data)
         _config.validate(merged, loaded.sources(), default_path=str(manifest.path))
+    if not calibrate:
+        return
+    stated = []
+    for key in CALIBRATED_KEYS:
+        value: Any = loaded.data
+        for part in key:
+            value = value.get(part) if isinstance(value, Mapping) else None
+        if value is not None:
+            stated.append(".".join(key))
+    if stated:
+        if warn is None:
+            from relnav.report import warn
+        warn(
+            f"{path}: {', '.join(stated)} replaced in each log by its leave-one-out calibration "
+            "where it fits them (--no-calibration keeps the file's)"
+        )
 
 
 REPLICA_SEEDS = (1, 2, 3)
@@ -245,7 +280,7 @@ def reproduce(
         raise RelnavError("the manifest lists no logs", manifest.path)
     settings = icra2018.load_config(settings_path)
     if settings_path is not None:
-        _check_settings(settings_path, manifest)
+        _check_settings(settings_path, manifest, calibrate)
     names = list(manifest.logs)
 
     bar = tqdm(
