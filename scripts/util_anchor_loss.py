@@ -43,7 +43,7 @@ def _errors(estimate: Path, truth: Path) -> tuple[np.ndarray, np.ndarray, np.nda
     return e["t"], err, nees
 
 
-def _run(folder: Path, out: Path) -> None:
+def run_filter(folder: Path, out: Path) -> None:
     subprocess.run(
         [sys.executable, "-m", "relnav", "run", str(folder), "--out", str(out)],
         check=True,
@@ -79,7 +79,7 @@ def main() -> int:
                 continue
             start, end = entry["airborne_window"]
             intact = Path(tmp) / f"{name}.csv"
-            _run(folder, intact)
+            run_filter(folder, intact)
             t, err, _ = _errors(intact, folder / "truth.csv")
             air = (t >= start) & (t <= end)
             reference = np.sqrt(np.mean(np.sum(err[air] ** 2, 1)))
@@ -87,7 +87,7 @@ def main() -> int:
             for anchor in args.anchors:
                 silenced = Path(tmp) / f"{name}-{anchor}"
                 _silence(folder, silenced, anchor, 0.5 * (start + end))
-                _run(silenced, silenced.with_suffix(".csv"))
+                run_filter(silenced, silenced.with_suffix(".csv"))
                 t, err, nees = _errors(silenced.with_suffix(".csv"), folder / "truth.csv")
                 wrong = (nees > CHI2_3DOF_999) & (np.linalg.norm(err, axis=1) > 0.3)
                 air = (t >= start) & (t <= end)

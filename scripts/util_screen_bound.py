@@ -25,62 +25,30 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import yaml
+from util_anchor_loss import run_filter
+from util_sensor_facts import LINK_FIT_OFF_M, link_excess, tdoa_residuals
 
 from relnav.logio import read_log
 
 LIMIT = 0.3
 """Excess over the median link that counts as a lost path, m."""
-BIN = 0.1
-"""Span of differences each link's error is fitted to, s."""
-OFF = 3.0
-"""Residual beyond which a difference is left out of the fit, m."""
-
-
-def _residuals(log, rows: np.ndarray) -> np.ndarray:
-    """Measured − true difference at motion capture's positions (the tag's
-    lever arm taken in w: the Crazyflie's is under a centimetre)."""
-    anchors = np.asarray(log.rig["responders_t"], dtype=float)
-    tag = np.asarray(log.rig["requesters_b"][0], dtype=float)
-    truth = log.truth
-    t = rows[:, 0]
-    p = np.stack([np.interp(t, truth[:, 0], truth[:, 1 + k]) for k in range(3)], axis=1) + tag
-    a, b = rows[:, 2].astype(int), rows[:, 3].astype(int)
-    model = np.linalg.norm(p - anchors[b], axis=1) - np.linalg.norm(p - anchors[a], axis=1)
-    return rows[:, 4] - model
 
 
 def lost_rows(log) -> np.ndarray:
     """True for each difference of the log that a lost link takes part in,
-    or that is [`OFF`] or more off (module docstring)."""
+    or that is too far off for the links' fit (module docstring)."""
     rows = log.streams["tdoa"]
-    r = _residuals(log, rows)
+    r = tdoa_residuals(log, rows[:, 0], rows)
     a, b = rows[:, 2].astype(int), rows[:, 3].astype(int)
-    n = len(log.rig["responders_t"])
-    bins = np.floor((rows[:, 0] - rows[0, 0]) / BIN).astype(int)
-    lost = ~(np.abs(r) < OFF)
-    order = np.argsort(bins, kind="stable")
-    edges = np.flatnonzero(np.diff(bins[order])) + 1
-    for group in np.split(order, edges):
-        mine = group[np.abs(r[group]) < OFF]
-        links = np.unique(np.concatenate([a[mine], b[mine]]))
-        if len(mine) < 4 or len(links) < 4:
-            continue
-        design = np.zeros((len(mine) + 1, n))
-        design[np.arange(len(mine)), b[mine]] = 1.0
-        design[np.arange(len(mine)), a[mine]] = -1.0
-        design[-1, links] = 1.0
-        fit = np.linalg.lstsq(design, np.append(r[mine], 0.0), rcond=None)[0]
-        long = np.zeros(n, dtype=bool)
-        long[links] = fit[links] - np.median(fit[links]) >= LIMIT
-        lost[group] |= long[a[group]] | long[b[group]]
-    return lost
+    bins, excess = link_excess(rows, r, len(log.rig["responders_t"]))
+    long = np.where(np.isnan(excess), 0.0, excess) >= LIMIT
+    return ~(np.abs(r) < LINK_FIT_OFF_M) | long[bins, a] | long[bins, b]
 
 
 def _rmse(estimate: Path, truth: Path, window: tuple[float, float]) -> float:
@@ -89,14 +57,6 @@ def _rmse(estimate: Path, truth: Path, window: tuple[float, float]) -> float:
     air = (e["t"] >= window[0]) & (e["t"] <= window[1])
     err = [e[c][air] - np.interp(e["t"][air], t["t"], t[c]) for c in ("px", "py", "pz")]
     return float(np.sqrt(np.mean(np.sum(np.square(err), axis=0))))
-
-
-def _run(folder: Path, out: Path) -> None:
-    subprocess.run(
-        [sys.executable, "-m", "relnav", "run", str(folder), "--out", str(out)],
-        check=True,
-        capture_output=True,
-    )
 
 
 def main() -> int:
@@ -112,7 +72,7 @@ def main() -> int:
                 continue
             window = tuple(entry["airborne_window"])
             intact = Path(tmp) / f"{name}.csv"
-            _run(folder, intact)
+            run_filter(folder, intact)
             screened = Path(tmp) / f"{name}-screened"
             shutil.copytree(folder, screened)
             lost = lost_rows(read_log(folder))
@@ -122,7 +82,7 @@ def main() -> int:
                 continue
             kept = [lines[0]] + [line for line, out in zip(lines[1:], lost) if not out]
             (screened / "tdoa.csv").write_text("\n".join(kept) + "\n")
-            _run(screened, screened.with_suffix(".csv"))
+            run_filter(screened, screened.with_suffix(".csv"))
             print(
                 f"{name}: differences left out {lost.mean():.1%}; filter RMSE intact "
                 f"{_rmse(intact, folder / 'truth.csv', window):.3f} m, perfect screen "

@@ -93,7 +93,7 @@ from relnav.calibrate import interp_quat, rotation_matrices
 from relnav.logio import read_estimate, read_log
 
 
-def _tdoa_residuals(log, t: np.ndarray, rows: np.ndarray) -> np.ndarray:
+def tdoa_residuals(log, t: np.ndarray, rows: np.ndarray) -> np.ndarray:
     anchors = np.asarray(log.rig["responders_t"], dtype=float)
     tag = np.asarray(log.rig["requesters_b"][0], dtype=float)
     truth = log.truth
@@ -122,7 +122,7 @@ def tdoa_facts(log, window: tuple[float, float]) -> str:
     rows = log.streams["tdoa"]
     t = rows[:, 0]
     inside = (t > window[0]) & (t < window[1]) & (t < log.truth[-1, 0])
-    r = _tdoa_residuals(log, t[inside], rows[inside])
+    r = tdoa_residuals(log, t[inside], rows[inside])
     good = np.abs(r) < 1.0
     spreads, whites, correlations = [], [], []
     pairs = {(int(x), int(y)) for x, y in rows[inside][:, 2:4]}
@@ -144,7 +144,7 @@ def tdoa_facts(log, window: tuple[float, float]) -> str:
         )
     after = (t > window[1]) & (t < log.truth[-1, 0])
     if after.sum() > 20:
-        r_after = _tdoa_residuals(log, t[after], rows[after])
+        r_after = tdoa_residuals(log, t[after], rows[after])
         g = np.abs(r_after)
         text += (
             f"; ground after landing: median |r| {np.median(g):.2f} m, beyond 1 m "
@@ -311,7 +311,7 @@ def support_facts(log, window: tuple[float, float]) -> str:
     rows = log.streams["tdoa"]
     t = rows[:, 0]
     rows = rows[(t > log.truth[0, 0]) & (t < log.truth[-1, 0])]
-    explained = np.abs(_tdoa_residuals(log, rows[:, 0], rows)) < 0.5
+    explained = np.abs(tdoa_residuals(log, rows[:, 0], rows)) < 0.5
     air, ground = [], []
     for begin in np.arange(log.truth[0, 0], log.truth[-1, 0] - 0.3, 0.3):
         mine = (rows[:, 0] >= begin) & (rows[:, 0] < begin + 0.3)
@@ -453,7 +453,7 @@ def _tdoa_at_truth(log, window: tuple[float, float]):
     t = rows[:, 0]
     inside = (t > window[0]) & (t < window[1]) & (t < log.truth[-1, 0])
     rows = rows[inside]
-    r = _tdoa_residuals(log, rows[:, 0], rows)
+    r = tdoa_residuals(log, rows[:, 0], rows)
     good = np.abs(r) < 1.0
     truth = log.truth
     tag = np.asarray(log.rig["requesters_b"][0], dtype=float)
@@ -462,19 +462,28 @@ def _tdoa_at_truth(log, window: tuple[float, float]):
     return rows[:, 2].astype(int), rows[:, 3].astype(int), rows[:, 4], p[good] + tag, r[good]
 
 
-def lost_facts(log, window: tuple[float, float]) -> str:
-    """Links longer than the median link's (module docstring)."""
-    rows = log.streams["tdoa"]
-    t = rows[:, 0]
-    inside = (t > window[0]) & (t < window[1]) & (t < log.truth[-1, 0])
-    rows, t = rows[inside], t[inside]
-    r = _tdoa_residuals(log, t, rows)
+LINK_BIN_S = 0.1
+"""Span of time differences each link's error is fitted to, s."""
+LINK_FIT_OFF_M = 3.0
+"""A difference this far off or more is left out of the links' fit, m."""
+
+
+def link_excess(rows: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each link's error less the median link's, per bin of [`LINK_BIN_S`]
+    from the first row: ``(bin of each row, excess[bin, link])``, NaN where
+    a bin has too few differences or links to fit.
+
+    ``rows`` are ``tdoa.csv`` rows (t, tag, a, b, diff) in time order and
+    ``r`` their measured − true differences. A difference of anchors a, b
+    carries link b's error less link a's, so each bin's differences within
+    [`LINK_FIT_OFF_M`] are fitted by least squares with the links' errors
+    summing to zero (the differences alone fix them only up to a common
+    part)."""
     a, b = rows[:, 2].astype(int), rows[:, 3].astype(int)
-    n = len(log.rig["responders_t"])
-    bins = np.floor((t - t[0]) / 0.1).astype(int)
+    bins = np.floor((rows[:, 0] - rows[0, 0]) / LINK_BIN_S).astype(int)
     excess = np.full((bins.max() + 1, n), np.nan)
     for k in np.unique(bins):
-        mine = np.flatnonzero((bins == k) & (np.abs(r) < 3.0))
+        mine = np.flatnonzero((bins == k) & (np.abs(r) < LINK_FIT_OFF_M))
         links = np.unique(np.concatenate([a[mine], b[mine]]))
         if len(mine) < 4 or len(links) < 4:
             continue
@@ -484,6 +493,19 @@ def lost_facts(log, window: tuple[float, float]) -> str:
         design[-1, links] = 1.0
         fit = np.linalg.lstsq(design, np.append(r[mine], 0.0), rcond=None)[0]
         excess[k, links] = fit[links] - np.median(fit[links])
+    return bins, excess
+
+
+def lost_facts(log, window: tuple[float, float]) -> str:
+    """Links longer than the median link's (module docstring)."""
+    rows = log.streams["tdoa"]
+    t = rows[:, 0]
+    inside = (t > window[0]) & (t < window[1]) & (t < log.truth[-1, 0])
+    rows, t = rows[inside], t[inside]
+    r = tdoa_residuals(log, t, rows)
+    a, b = rows[:, 2].astype(int), rows[:, 3].astype(int)
+    n = len(log.rig["responders_t"])
+    bins, excess = link_excess(rows, r, n)
     seen = ~np.isnan(excess)
     long3 = np.where(seen, excess, 0.0) >= 0.3
     long6 = np.where(seen, excess, 0.0) >= 0.6
