@@ -129,6 +129,25 @@ def test_run_calibrate_and_live_refuse_a_list_for_a_section(tmp_path: Path, caps
     assert not (tmp_path / "est.csv").exists() and not (tmp_path / "live.json").exists()
 
 
+def _refused_reproduce(
+    capsys, data: Path, out: Path, *argv: object, parts: tuple[str, ...]
+) -> None:
+    """``relnav reproduce`` of the dataset ``data`` (no scenarios, no
+    figures) is refused with ``parts`` in its one line."""
+    refused(
+        capsys,
+        "reproduce",
+        "--no-scenarios",
+        "--no-figures",
+        "--data",
+        data,
+        *argv,
+        "--out",
+        out,
+        parts=parts,
+    )
+
+
 def _icra_dataset(folder: Path, responder_z: float = 1.7) -> Path:
     """A dataset folder with a MANIFEST.yaml of the ICRA 2018 layout (its
     one log need not exist: everything here is refused before it is read)."""
@@ -148,17 +167,12 @@ def test_reproduce_names_its_config_file_not_the_imported_rig(tmp_path: Path, ca
     data = _icra_dataset(tmp_path / "data")
     override = tmp_path / "override.yaml"
     override.write_text("noise:\n  uwb_range: 0.1\nfilter: [1, 2]\n")
-    refused(
+    _refused_reproduce(
         capsys,
-        "reproduce",
-        "--no-scenarios",
-        "--no-figures",
-        "--data",
         data,
+        tmp_path / "out",
         "--config",
         override,
-        "--out",
-        tmp_path / "out",
         parts=(f"{override}:3: filter: expected a mapping of keys, got a list of 2",),
     )
 
@@ -253,16 +267,8 @@ def test_a_manifest_position_beyond_the_bound_is_refused_naming_the_manifest(
     message = "rig.responder_sets.far_static_w[0][2]: 1e+308 m is beyond the physical bound"
     with pytest.raises(RelnavError, match=r"MANIFEST.yaml: " + re.escape(message)):
         icra2018.load_manifest(data / "MANIFEST.yaml")
-    refused(
-        capsys,
-        "reproduce",
-        "--no-scenarios",
-        "--no-figures",
-        "--data",
-        data,
-        "--out",
-        tmp_path / "out",
-        parts=(f"{data / 'MANIFEST.yaml'}: {message}",),
+    _refused_reproduce(
+        capsys, data, tmp_path / "out", parts=(f"{data / 'MANIFEST.yaml'}: {message}",)
     )
 
 
@@ -303,16 +309,8 @@ def test_a_misspelt_manifest_key_is_refused_naming_it_and_the_manifest(
     problem = f"{key}: unknown key (did you mean '{near}'?)"
     with pytest.raises(RelnavError, match=re.escape(problem)):
         icra2018.load_manifest(data / "MANIFEST.yaml")
-    refused(
-        capsys,
-        "reproduce",
-        "--no-scenarios",
-        "--no-figures",
-        "--data",
-        data,
-        "--out",
-        tmp_path / "out",
-        parts=(f"{data / 'MANIFEST.yaml'}:", f": {problem}"),
+    _refused_reproduce(
+        capsys, data, tmp_path / "out", parts=(f"{data / 'MANIFEST.yaml'}:", f": {problem}")
     )
 
 
